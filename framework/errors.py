@@ -1,0 +1,47 @@
+"""The project's own error type: one line naming the file, the line and what was expected.
+
+Every parser and every user-facing check raises :class:`InputError` instead of letting a
+``ValueError`` or ``IndexError`` escape from deep inside NumPy. ``run.py`` catches it and prints
+``str(error)`` alone, so a user sees one line, never a traceback.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class PersistBenchError(Exception):
+    """Base class of every error this project raises on purpose."""
+
+
+class InputError(PersistBenchError):
+    """Bad input: a malformed file, a missing frame, NaN, an unknown plugin, a wrong path.
+
+    Parameters
+    ----------
+    path
+        The file or directory at fault (``None`` when the input is not a file, e.g. a config key).
+    expected
+        What was expected, phrased so that the message reads as one sentence.
+    line
+        1-based line number inside ``path``, when the fault is on a line.
+    """
+
+    def __init__(self, path: str | Path | None, expected: str, line: int | None = None) -> None:
+        self.path = None if path is None else Path(path)
+        self.line = line
+        self.expected = expected
+        super().__init__(self._format())
+
+    def _format(self) -> str:
+        where = ""
+        if self.path is not None:
+            where = str(self.path)
+            if self.line is not None:
+                where += f":{self.line}"
+            where += ": "
+        return f"{where}{self.expected}".replace("\n", " ")
+
+
+class ConfigError(PersistBenchError):
+    """A configuration value that cannot work (unknown plugin, impossible combination)."""

@@ -1,0 +1,406 @@
+"""Typed per-frame records: frozen dataclasses whose fields are NumPy column arrays.
+
+Why this shape (DESIGN.md §3.1): kernels (IoU, Kalman filters, numba loops) want contiguous
+``(N, 5)`` float64 blocks, and names beat column offsets. Each record validates shapes, dtypes and
+finiteness once in ``__post_init__`` and freezes its arrays, so a tracker cannot silently change
+its input and a NaN is caught where it enters, not three modules later.
+
+Coordinate frame used everywhere (SPEC "Conventions"): bird's-eye view (BEV) with x forward,
+y left, z up, origin at the camera. KITTI rectified-camera labels map as x = z_cam, y = -x_cam,
+heading = 3π/2 - rotation_y (wrapped to [-π, π)). **Box sizes are half-lengths and half-widths.**
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+from numpy.typing import NDArray
+
+from framework.errors import InputError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Columns of :attr:`Boxes.bev`.
+BEV_COLUMNS = ("x", "y", "heading", "half_length", "half_width")
+
+
+def _frozen(array: object, dtype: type, name: str, shape_tail: tuple[int, ...] = ()) -> NDArray:
+    """Return a read-only contiguous copy of ``array`` with checked trailing shape."""
+    out = np.array(array, dtype=dtype, copy=True, order="C")
+    if out.ndim == 0 and not shape_tail:
+        out = out.reshape(1)
+    if out.ndim != 1 + len(shape_tail) or tuple(out.shape[1:]) != shape_tail:
+        if out.size == 0:
+            out = out.reshape((0, *shape_tail))
+        else:
+            raise InputError(None, f"{name} must have shape (N, {', '.join(map(str, shape_tail))}); got {out.shape}")
+    if np.issubdtype(out.dtype, np.floating) and not np.all(np.isfinite(out)):
+        raise InputError(None, f"{name} contains NaN or infinity")
+    out.flags.writeable = False
+    return out
+
+
+def wrap_angle(angle: NDArray | float) -> NDArray | float:
+    """Wrap angles to [-π, π)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+@dataclass(frozen=True, slots=True)
+class Boxes:
+    """Oriented boxes in the BEV frame.
+
+    Attributes
+    ----------
+    bev
+        ``(N, 5)`` float64: x [m], y [m], heading [rad], half length [m], half width [m].
+    z
+        ``(N,)`` float64 box-centre height [m, up, camera origin], or ``None`` for BEV-only sources.
+    half_height
+        ``(N,)`` float64 half height [m], or ``None``.
+    """
+
+    bev: FloatArray
+    z: FloatArray | None = None
+    half_height: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        bev = _frozen(self.bev, np.float64, "boxes", (5,))
+        object.__setattr__(self, "bev", bev)
+        for name in ("z", "half_height"):
+            value = getattr(self, name)
+            if value is not None:
+                col = _frozen(value, np.float64, name)
+                if len(col) != len(bev):
+                    raise InputError(None, f"{name} has {len(col)} rows but boxes have {len(bev)}")
+                object.__setattr__(self, name, col)
+        if np.any(bev[:, 3:5] < 0):
+            raise InputError(None, "box half sizes must be non-negative")
+
+    def __len__(self) -> int:
+        return len(self.bev)
+
+    @property
+    def has_height(self) -> bool:
+        """True when both ``z`` and ``half_height`` are known (3-D boxes)."""
+        return self.z is not None and self.half_height is not None
+
+    def take(self, index: NDArray | slice) -> Boxes:
+        """Rows ``index`` of these boxes, as new boxes."""
+        return Boxes(
+            self.bev[index],
+            None if self.z is None else self.z[index],
+            None if self.half_height is None else self.half_height[index],
+        )
+
+    @staticmethod
+    def empty(with_height: bool = False) -> Boxes:
+        """No boxes."""
+        zero = np.zeros(0) if with_height else None
+        return Boxes(np.zeros((0, 5)), zero, zero)
+
+    @staticmethod
+    def concatenate(parts: list[Boxes]) -> Boxes:
+        """Stack several box sets (heights kept only if every part has them)."""
+        if not parts:
+            return Boxes.empty()
+        bev = np.concatenate([p.bev for p in parts])
+        if all(p.has_height for p in parts):
+            return Boxes(bev, np.concatenate([p.z for p in parts]), np.concatenate([p.half_height for p in parts]))
+        return Boxes(bev)
+
+
+def _mapping(extras: Mapping[str, NDArray], n: int, owner: str) -> Mapping[str, NDArray]:
+    checked = {}
+    for key, value in extras.items():
+        arr = np.array(value, copy=True)
+        if len(arr) != n:
+            raise InputError(None, f"{owner} extra column {key!r} has {len(arr)} rows, expected {n}")
+        arr.flags.writeable = False
+        checked[key] = arr
+    return MappingProxyType(checked)
+
+
+@dataclass(frozen=True, slots=True)
+class Detections:
+    """One detector batch at one frame.
+
+    Attributes
+    ----------
+    frame
+        Frame index within the sequence.
+    boxes
+        The detected boxes.
+    score
+        ``(N,)`` the detector's raw score (any monotone scale; AB3DMOT reports it).
+    probability
+        ``(N,)`` calibrated probability that the detection is genuine (SPEC §1.4; PDFMHT uses it).
+    covariance
+        ``(N, 5, 5)`` measurement noise of (x, y, heading, half_length, half_width). Detectors own
+        their noise model (SPEC §1.3) so that trackers stay detector-agnostic.
+    sensor
+        Name of the sensor batch ("pointrcnn", "camera", "laser6", ...). A multi-sensor detector
+        returns several batches per frame, each applied as its own update (DESIGN §3.7).
+    extras
+        Per-row columns with checked length (e.g. a 2-D image box for fusion).
+    """
+
+    frame: int
+    boxes: Boxes
+    score: FloatArray
+    probability: FloatArray
+    covariance: FloatArray
+    sensor: str = ""
+    extras: Mapping[str, NDArray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.boxes)
+        object.__setattr__(self, "score", _frozen(self.score, np.float64, "detection score"))
+        object.__setattr__(self, "probability", _frozen(self.probability, np.float64, "detection probability"))
+        object.__setattr__(self, "covariance", _frozen(self.covariance, np.float64, "detection covariance", (5, 5)))
+        for name in ("score", "probability", "covariance"):
+            if len(getattr(self, name)) != n:
+                raise InputError(None, f"detection {name} has {len(getattr(self, name))} rows, expected {n}")
+        if np.any((self.probability < 0) | (self.probability > 1)):
+            raise InputError(None, "detection probability must lie in [0, 1]")
+        object.__setattr__(self, "extras", _mapping(self.extras, n, "detection"))
+
+    def __len__(self) -> int:
+        return len(self.boxes)
+
+    def take(self, index: NDArray) -> Detections:
+        """The rows ``index`` of this batch."""
+        return Detections(
+            self.frame,
+            self.boxes.take(index),
+            self.score[index],
+            self.probability[index],
+            self.covariance[index],
+            self.sensor,
+            {k: v[index] for k, v in self.extras.items()},
+        )
+
+    @staticmethod
+    def empty(frame: int, sensor: str = "") -> Detections:
+        """A batch with no detections."""
+        return Detections(frame, Boxes.empty(), np.zeros(0), np.zeros(0), np.zeros((0, 5, 5)), sensor)
+
+
+@dataclass(frozen=True, slots=True)
+class TrackEstimates:
+    """What a tracker reports at one frame.
+
+    Attributes
+    ----------
+    frame
+        Frame index.
+    track_id
+        ``(N,)`` int64 identities, unique within the frame, stable over time.
+    boxes
+        Current estimates.
+    score
+        ``(N,)`` confidence in (0, 1]; the evaluation sweeps a threshold over it (SPEC §2.4). It
+        must be positive because the matcher's cost is ``-score``.
+    predicted
+        Optional horizon (frames) → boxes aligned row by row with ``track_id``: the tracker's
+        prediction of where each object will be ``horizon`` frames later, expressed in the BEV
+        frame of that future frame (true future ego motion applied, paper footnote 1).
+    """
+
+    frame: int
+    track_id: IntArray
+    boxes: Boxes
+    score: FloatArray
+    predicted: Mapping[int, Boxes] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.boxes)
+        object.__setattr__(self, "track_id", _frozen(self.track_id, np.int64, "track_id"))
+        object.__setattr__(self, "score", _frozen(self.score, np.float64, "estimate score"))
+        if len(self.track_id) != n or len(self.score) != n:
+            raise InputError(None, f"track estimates: {len(self.track_id)} ids, {len(self.score)} scores, {n} boxes")
+        if len(np.unique(self.track_id)) != n:
+            raise InputError(None, f"frame {self.frame}: track ids are not unique")
+        if np.any(self.score <= 0) or np.any(self.score > 1):
+            raise InputError(None, f"frame {self.frame}: estimate scores must lie in (0, 1]")
+        for horizon, boxes in self.predicted.items():
+            if len(boxes) != n:
+                raise InputError(None, f"prediction at horizon {horizon} has {len(boxes)} rows, expected {n}")
+        object.__setattr__(self, "predicted", MappingProxyType(dict(self.predicted)))
+
+    def __len__(self) -> int:
+        return len(self.boxes)
+
+    @staticmethod
+    def empty(frame: int) -> TrackEstimates:
+        """No estimates."""
+        return TrackEstimates(frame, np.zeros(0, np.int64), Boxes.empty(), np.zeros(0))
+
+
+#: Ground-truth categories (:attr:`GroundTruth.category`).
+CATEGORY_CODES = {"Car": 0, "Van": 1, "Truck": 2, "Pedestrian": 3, "Person_sitting": 4, "Cyclist": 5,
+                  "Tram": 6, "Misc": 7, "DontCare": 8}
+CAR, VAN, DONTCARE = CATEGORY_CODES["Car"], CATEGORY_CODES["Van"], CATEGORY_CODES["DontCare"]
+
+
+@dataclass(frozen=True, slots=True)
+class GroundTruth:
+    """KITTI tracking labels of one frame (all categories, DontCare included).
+
+    Attributes
+    ----------
+    frame
+        Frame index.
+    track_id
+        ``(N,)`` int64; -1 for DontCare regions.
+    category
+        ``(N,)`` int8 codes from :data:`CATEGORY_CODES`.
+    truncated, occluded
+        ``(N,)`` KITTI truncation (float) and occlusion level (int, 0..3).
+    bbox2d
+        ``(N, 4)`` image box x1, y1, x2, y2 [px] in camera 2.
+    boxes
+        BEV boxes (meaningless rows for DontCare, which have no 3-D box).
+    """
+
+    frame: int
+    track_id: IntArray
+    category: NDArray[np.int8]
+    truncated: FloatArray
+    occluded: IntArray
+    bbox2d: FloatArray
+    boxes: Boxes
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "track_id", _frozen(self.track_id, np.int64, "track_id"))
+        object.__setattr__(self, "category", _frozen(self.category, np.int8, "category"))
+        object.__setattr__(self, "truncated", _frozen(self.truncated, np.float64, "truncated"))
+        object.__setattr__(self, "occluded", _frozen(self.occluded, np.int64, "occluded"))
+        object.__setattr__(self, "bbox2d", _frozen(self.bbox2d, np.float64, "bbox2d", (4,)))
+        n = len(self.track_id)
+        for name in ("category", "truncated", "occluded", "bbox2d", "boxes"):
+            if len(getattr(self, name)) != n:
+                raise InputError(None, f"ground truth {name} has {len(getattr(self, name))} rows, expected {n}")
+
+    def __len__(self) -> int:
+        return len(self.track_id)
+
+    def take(self, index: NDArray) -> GroundTruth:
+        """The rows ``index``."""
+        return GroundTruth(self.frame, self.track_id[index], self.category[index], self.truncated[index],
+                           self.occluded[index], self.bbox2d[index], self.boxes.take(index))
+
+
+@dataclass(frozen=True, slots=True)
+class Calibration:
+    """KITTI calibration of one sequence (rows as in the devkit).
+
+    Attributes
+    ----------
+    P2
+        ``(3, 4)`` projection of rectified camera-2 coordinates into the left colour image.
+    R0_rect
+        ``(3, 3)`` rectifying rotation.
+    Tr_velo_to_cam
+        ``(3, 4)`` velodyne → camera-0 (unrectified).
+    Tr_imu_to_velo
+        ``(3, 4)`` IMU/OXTS → velodyne.
+    image_size
+        (width, height) in pixels of camera 2; KITTI tracking images are 1242×375 on 2011_09_26.
+    """
+
+    P2: FloatArray
+    R0_rect: FloatArray
+    Tr_velo_to_cam: FloatArray
+    Tr_imu_to_velo: FloatArray
+    image_size: tuple[int, int] = (1242, 375)
+
+    @staticmethod
+    def _homogeneous(m: NDArray) -> FloatArray:
+        out = np.eye(4)
+        out[: m.shape[0], : m.shape[1]] = m
+        return out
+
+    @property
+    def imu_to_rect(self) -> FloatArray:
+        """``(4, 4)`` IMU → rectified camera (R0_rect · Tr_velo_to_cam · Tr_imu_to_velo)."""
+        h = self._homogeneous
+        return h(self.R0_rect) @ h(self.Tr_velo_to_cam) @ h(self.Tr_imu_to_velo)
+
+    @property
+    def velo_to_rect(self) -> FloatArray:
+        """``(4, 4)`` velodyne → rectified camera."""
+        h = self._homogeneous
+        return h(self.R0_rect) @ h(self.Tr_velo_to_cam)
+
+
+#: ``(4, 4)`` rectified camera (x right, y down, z forward) → BEV frame (x forward, y left, z up).
+RECT_TO_BEV = np.array([[0.0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
+
+
+@dataclass(frozen=True, slots=True)
+class SequenceInfo:
+    """What a detector or tracker may know about a sequence before its first frame.
+
+    Attributes
+    ----------
+    sequence
+        KITTI sequence number (0..20 for training).
+    frames
+        ``(F,)`` the frame indices that will be processed, ascending and contiguous.
+    calibration
+        The sequence's calibration.
+    ego_poses
+        ``(n_frames, 4, 4)`` IMU pose of every frame of the sequence in the frame-0 IMU frame
+        (KITTI devkit convention), indexed by absolute frame number.
+    seed
+        Seed for any randomness of this sequence (derive with ``numpy.random.default_rng``).
+    """
+
+    sequence: int
+    frames: IntArray
+    calibration: Calibration
+    ego_poses: FloatArray
+    seed: int = 0
+
+    def bev_motion(self, frame_from: int, frame_to: int) -> FloatArray:
+        """``(4, 4)`` transform of BEV coordinates at ``frame_from`` into BEV coordinates at ``frame_to``.
+
+        Composes pose_to⁻¹ · pose_from in IMU coordinates with the calibrated IMU → camera →
+        BEV change of frame, so the IMU-to-camera lever arm is respected (the authors' code applies
+        the IMU-frame transform directly to camera-frame states; see SPEC §1.2).
+        """
+        imu_to_bev = RECT_TO_BEV @ self.calibration.imu_to_rect
+        imu_motion = np.linalg.solve(self.ego_poses[frame_to], self.ego_poses[frame_from])
+        return imu_to_bev @ imu_motion @ np.linalg.inv(imu_to_bev)
+
+
+@dataclass(frozen=True, slots=True)
+class FrameInputs:
+    """Everything the runner hands to a detector and a tracker at one frame.
+
+    Attributes
+    ----------
+    frame
+        Frame index.
+    ego_from_previous
+        ``(4, 4)`` BEV motion from the previous frame's BEV frame into this one (identity at the
+        first frame of a run).
+    future_ego
+        ``(H, 4, 4)``: element h-1 maps BEV frame ``frame + h - 1`` into ``frame + h`` (true future
+        ego motion, used only to place 1-second predictions, paper footnote 1). Shorter than the
+        prediction horizon near the end of the sequence.
+    lidar
+        ``(M, 4)`` float32 velodyne points (x, y, z, reflectance) or ``None``.
+    lidar_is_stand_in
+        True when ``lidar`` is simulated, so every result derived from it can say so.
+    """
+
+    frame: int
+    ego_from_previous: FloatArray
+    future_ego: FloatArray
+    lidar: NDArray[np.float32] | None = None
+    lidar_is_stand_in: bool = False
