@@ -38,7 +38,7 @@ def _frozen(array: object, dtype: type, name: str, shape_tail: tuple[int, ...] =
             out = out.reshape((0, *shape_tail))
         else:
             raise InputError(None, f"{name} must have shape (N, {', '.join(map(str, shape_tail))}); got {out.shape}")
-    if np.issubdtype(out.dtype, np.floating) and not np.all(np.isfinite(out)):
+    if out.dtype.kind == "f" and not np.isfinite(out).all():
         raise InputError(None, f"{name} contains NaN or infinity")
     out.flags.writeable = False
     return out

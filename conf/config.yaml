@@ -1,0 +1,22 @@
+# PersistBench top-level config. Every key can be overridden on the command line (key=value).
+defaults:
+  - dataset: kitti          # KITTI tracking training tree (embedded data by default)
+  - detector: pointrcnn     # conf/detector/<name>.yaml, or any plugin's name
+  - tracker: ab3dmot        # conf/tracker/<name>.yaml, or any plugin's name
+  - eval: paper             # the paper's evaluation policy (SPEC §2)
+  - _self_
+
+mode: run                   # run | report
+seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
+progress: true              # progress bars (tqdm); set false in logs
+results_dir: results        # where runs and reports go (relative to the working directory)
+
+hydra:
+  run:
+    # results/runs/<detector>/<tracker>[-<variant>]; the variant is the sorted tracker/detector overrides
+    dir: ${results_dir}/runs/${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task}}
+  sweep:
+    dir: ${results_dir}/runs
+    subdir: ${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task}}
+  job:
+    chdir: false

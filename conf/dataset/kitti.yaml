@@ -1,0 +1,7 @@
+# A standard KITTI tracking tree: <root>/training/{label_02,calib,poses|oxts,velodyne}/ .
+# The default is the embedded copy (data/kitti, real KITTI labels, calib and ego poses of all 21
+# training sequences). Point root at a full KITTI download to use it instead.
+root: ${pb_data:kitti}
+# paper = the paper's 10 scenes with its frame ranges (SPEC §2.1); all = every sequence present;
+# or a list: [0, 3] (whole sequences) or ["1:181-447"] (sequence 1, frames 181..446).
+scenes: paper

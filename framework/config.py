@@ -1,0 +1,113 @@
+"""Hydra glue: plugin schemas in the ConfigStore, resolvers, and config → :class:`RunSettings`.
+
+Config groups map to *registry names*, not import paths (DESIGN §3.3): ``detector=pointrcnn`` picks
+``conf/detector/pointrcnn.yaml`` whose defaults list starts with ``/schema/detector/pointrcnn@_here_``,
+the plugin's params dataclass stored here, so YAML keys are type-checked (``detector.max_x=abc``
+fails with "could not be converted", ``detector.max_xx=1`` with "not in struct"). A plugin with
+no YAML file (the usual third-party case) gets a ``detector/<name>`` option stored directly, so it
+shows in Hydra's list of options and can be swept like a built-in.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import typing
+from pathlib import Path
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+import framework
+from framework.evaluation.prepare import EvalParams
+from framework.plugins import PluginSpec, Registry
+from framework.runner import RunSettings
+
+REPO_ROOT = Path(framework.__file__).resolve().parents[1]
+CONF_DIR = REPO_ROOT / "conf"
+#: Overrides that choose *what* runs, not a variant of it (they are already in the directory name).
+_NOT_VARIANT = re.compile(r"^(\+?experiment=|detector=|tracker=|mode=|force=|hydra[./]|dataset\.root=|detector\.path=|"
+                          r"results_dir=|progress=)")
+
+
+def _schema_of(params: type, name: str | None = None) -> type:
+    """A mutable copy of ``params`` for OmegaConf (frozen dataclasses become read-only nodes,
+    tuples become lists), plus the ``name`` key every plugin config carries."""
+    hints = typing.get_type_hints(params)
+    fields = [] if name is None else [("name", str, dataclasses.field(default=name))]
+    for f in dataclasses.fields(params):
+        kind = hints[f.name]
+        if typing.get_origin(kind) is tuple:
+            kind = list[typing.get_args(kind)[0]]
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+            if isinstance(default, tuple):
+                default = dataclasses.field(default_factory=lambda d=default: list(d))
+            else:
+                default = dataclasses.field(default=default)
+        else:
+            default = dataclasses.field(default_factory=f.default_factory)
+        fields.append((f.name, kind, default))
+    return dataclasses.make_dataclass(f"{params.__name__}Schema", fields)
+
+
+def _schema(spec: PluginSpec) -> type:
+    return _schema_of(spec.params, spec.name)
+
+
+def register_configs(registry: Registry) -> None:
+    """Store every plugin's schema (and an option for plugins without YAML) in Hydra's ConfigStore."""
+    store = ConfigStore.instance()
+    store.store(group="schema", name="eval", node=_schema_of(EvalParams))
+    for kind, table in (("detector", registry.detectors), ("tracker", registry.trackers)):
+        for name, spec in table.items():
+            schema = _schema(spec)
+            store.store(group=f"schema/{kind}", name=name, node=schema)
+            if not (CONF_DIR / kind / f"{name}.yaml").is_file():
+                store.store(group=kind, name=name, node=schema)
+
+
+def variant_name(task_overrides: list[str]) -> str:
+    """The run's variant: its tracker/detector/dataset overrides, sorted, ``tracker.`` prefix dropped.
+
+    ``python run.py tracker=pdfmht tracker.genuity=false`` → ``genuity=false``, the directory
+    ``results/runs/pointrcnn/pdfmht-genuity=false`` and the key of the paper's row.
+    """
+    kept = sorted(o.removeprefix("tracker.") for o in task_overrides if not _NOT_VARIANT.match(o))
+    return ",".join(kept).replace("/", "_")
+
+
+def _register_resolvers() -> None:
+    if not OmegaConf.has_resolver("pb_data"):
+        OmegaConf.register_new_resolver("pb_data", lambda name: str(REPO_ROOT / "data" / name))
+    if not OmegaConf.has_resolver("pb_variant"):
+        OmegaConf.register_new_resolver("pb_variant", lambda overrides: variant_name(list(overrides)))
+    if not OmegaConf.has_resolver("pb_suffix"):
+        OmegaConf.register_new_resolver("pb_suffix", lambda overrides: (
+            "-" + variant_name(list(overrides))) if variant_name(list(overrides)) else "")
+
+
+_register_resolvers()
+
+
+def _plain(node: Any) -> Any:
+    return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+
+
+def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> RunSettings:
+    """Turn the composed config into the runner's settings."""
+    eval_values = _plain(cfg.eval)
+    eval_values["scored_classes"] = tuple(eval_values.get("scored_classes", ("Car",)))
+    return RunSettings(
+        detector=_plain(cfg.detector),
+        tracker=_plain(cfg.tracker),
+        dataset_root=Path(cfg.dataset.root),
+        scenes=_plain(cfg.dataset.scenes),
+        eval=EvalParams(**eval_values),
+        output_dir=output_dir,
+        variant=variant,
+        seed=int(cfg.seed),
+        prediction_frames=int(cfg.eval.prediction_frames),
+        progress=bool(cfg.progress),
+    )

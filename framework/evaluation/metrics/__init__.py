@@ -1,0 +1,29 @@
+"""Standard multi-object tracking metrics computed from per-frame GT × tracker similarity matrices.
+
+- :mod:`~framework.evaluation.metrics.data`: the input record :class:`SequenceMatches`.
+- :mod:`~framework.evaluation.metrics.clear`: CLEAR MOT (MOTA, MOTP, IDSW) with MT/PT/ML and Frag.
+- :mod:`~framework.evaluation.metrics.hota`: HOTA, DetA, AssA, LocA.
+- :mod:`~framework.evaluation.metrics.identity`: IDF1, IDR, IDP.
+
+Each ``*_metrics(seq)`` evaluates one sequence and each ``combine_*(results)`` sums the counts of
+several sequences and recomputes the ratios, as TrackEval's ``combine_sequences`` does.
+"""
+
+from __future__ import annotations
+
+from framework.evaluation.metrics.clear import clear_metrics, combine_clear
+from framework.evaluation.metrics.data import SequenceMatches, dense_ids
+from framework.evaluation.metrics.hota import ALPHAS, combine_hota, hota_metrics
+from framework.evaluation.metrics.identity import combine_identity, identity_metrics
+
+__all__ = [
+    "ALPHAS",
+    "SequenceMatches",
+    "clear_metrics",
+    "combine_clear",
+    "combine_hota",
+    "combine_identity",
+    "dense_ids",
+    "hota_metrics",
+    "identity_metrics",
+]

@@ -1,0 +1,189 @@
+"""Ground-truth scoring, estimate filtering and per-frame matching, computed once (SPEC §2.2–2.4).
+
+This is the "dataset" half of the evaluation (TrackEval's split, DESIGN §1.2): it turns labels and
+an estimate table into per-frame match records. Every metric — the paper's curves, MOTA/MOTP,
+CLEAR, HOTA, IDF1 — is computed from these records, so the filtering and the matching are
+defined in exactly one place.
+
+Policy, every item a documented config value of :class:`EvalParams`:
+
+* **Scored ground truth**: class Car passing KITTI's "hard" difficulty (truncation ≤ 0.5,
+  occlusion ≤ 2, image-box height ≥ 25 px). **Ignored**: Vans and harder Cars — a match to them
+  is neither a true nor a false positive. Other classes are not ground truth at all. With the
+  paper's scenes this gives 8307 scored annotations of 281 vehicles, the paper's counts.
+* **Estimates dropped before scoring**: outside the camera wedge |y| > 0.9·x + 3; or whose 3-D
+  box (1.7 m high on flat ground 1.65 m below the camera — we have no lidar ground planes) is
+  more than 40 % outside the image or less than 22 px high once clipped; or whose clipped image
+  box lies more than 60 % inside a DontCare region.
+* **Matching**: BEV IoU (exact rotated rectangles). Pairs with IoU > ``iou_threshold`` may match;
+  the Hungarian method maximises the summed estimate score, doubled for scored GT, over those
+  pairs. It runs once with all estimates, not per threshold (as the authors' evaluator).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+from framework.geometry.bev import project_to_image
+from framework.geometry.iou import bev_iou_matrix
+from framework.tables import EstimateTable
+from framework.types import CAR, DONTCARE, VAN, Boxes, Calibration, GroundTruth
+
+
+@dataclass(frozen=True)
+class EvalParams:
+    """Evaluation policy (``conf/eval/paper.yaml``); defaults are the paper's (SPEC §2)."""
+
+    iou_threshold: float = 0.3  #: "ok" match, paper panels 1 and 3 and MOTA
+    close_fit_iou: float = 0.7  #: "good" match, panel 2 (KITTI detection benchmark's car IoU)
+    prediction_iou: float = 0.1  #: panel 4 (paper text; the authors' code hard-codes 0.3)
+    prediction_frames: int = 10  #: 1 s at 10 Hz
+    max_truncation: float = 0.5  #: KITTI "hard"
+    max_occlusion: int = 2  #: KITTI "hard"
+    min_height_px: float = 25.0  #: KITTI "hard"
+    fov_slope: float = 0.9  #: drop estimates with |y| > slope·x + offset
+    fov_offset: float = 3.0
+    max_image_truncation: float = 0.4  #: drop estimates more than 40 % outside the image
+    min_estimate_height_px: float = 22.0
+    dontcare_overlap: float = 0.6  #: fraction of the estimate's image box inside a DontCare box
+    camera_height: float = 1.65  #: flat ground below the camera (no lidar ground planes here)
+    box_height: float = 1.7  #: height of the evaluation box (SPEC §2.3)
+    scored_classes: tuple[str, ...] = field(default=("Car",))
+
+
+def scored_and_ignored(gt: GroundTruth, params: EvalParams) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Masks of scored and ignored ground truth of one frame (SPEC §2.2)."""
+    height = gt.bbox2d[:, 3] - gt.bbox2d[:, 1]
+    car = gt.category == CAR
+    easy_enough = (gt.truncated <= params.max_truncation) & (gt.occluded <= params.max_occlusion) & (
+        height >= params.min_height_px)
+    scored = car & easy_enough
+    ignored = (car & ~easy_enough) | (gt.category == VAN)
+    return scored, ignored
+
+
+def keep_estimates(boxes: Boxes, dontcare_boxes: NDArray, calibration: Calibration,
+                   params: EvalParams) -> NDArray[np.bool_]:
+    """Mask of estimates that survive the field-of-view, image and DontCare filters (SPEC §2.3)."""
+    bev = boxes.bev
+    if len(bev) == 0:
+        return np.zeros(0, bool)
+    keep = np.abs(bev[:, 1]) <= params.fov_slope * bev[:, 0] + params.fov_offset
+    bbox, in_front = project_to_image(Boxes(bev), calibration.P2, params.box_height, params.camera_height)
+    keep &= in_front
+    width, height = calibration.image_size
+    full = np.nan_to_num(bbox)
+    clipped = np.column_stack([np.clip(full[:, 0], 0, width), np.clip(full[:, 1], 0, height),
+                               np.clip(full[:, 2], 0, width), np.clip(full[:, 3], 0, height)])
+    full_area = (full[:, 2] - full[:, 0]) * (full[:, 3] - full[:, 1])
+    clipped_area = np.maximum(clipped[:, 2] - clipped[:, 0], 0) * np.maximum(clipped[:, 3] - clipped[:, 1], 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        truncation = np.where(full_area > 0, 1 - clipped_area / full_area, 1.0)
+    keep &= truncation <= params.max_image_truncation
+    keep &= (clipped[:, 3] - clipped[:, 1]) >= params.min_estimate_height_px
+    if len(dontcare_boxes) and np.any(keep):
+        ix = np.clip(np.minimum(clipped[:, None, 2], dontcare_boxes[None, :, 2])
+                     - np.maximum(clipped[:, None, 0], dontcare_boxes[None, :, 0]), 0, None)
+        iy = np.clip(np.minimum(clipped[:, None, 3], dontcare_boxes[None, :, 3])
+                     - np.maximum(clipped[:, None, 1], dontcare_boxes[None, :, 1]), 0, None)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inside = np.where(clipped_area[:, None] > 0, ix * iy / clipped_area[:, None], 0.0)
+        keep &= ~np.any(inside > params.dontcare_overlap, axis=1)
+    return keep
+
+
+@dataclass(frozen=True, slots=True)
+class FrameMatches:
+    """Match records of one frame, over the estimates that survived filtering.
+
+    Attributes
+    ----------
+    frame : frame index
+    est_track_id, est_score : ``(E,)`` the kept estimates
+    est_gt_row : ``(E,)`` row of the matched ground truth in ``gt_track_id`` or -1
+    est_iou : ``(E,)`` IoU with the matched GT (0 if none)
+    est_is_tp : ``(E,)`` matched to a scored GT
+    est_is_ignored : ``(E,)`` matched to an ignored GT (discarded from every count)
+    gt_track_id : ``(G,)`` ids of the scored GT of this frame
+    iou_scored : ``(G, E)`` BEV IoU between scored GT and kept estimates (for CLEAR/HOTA/IDF1)
+    """
+
+    frame: int
+    est_track_id: NDArray[np.int64]
+    est_score: NDArray[np.float64]
+    est_gt_row: NDArray[np.int64]
+    est_iou: NDArray[np.float64]
+    est_is_tp: NDArray[np.bool_]
+    est_is_ignored: NDArray[np.bool_]
+    gt_track_id: NDArray[np.int64]
+    iou_scored: NDArray[np.float64]
+
+    @property
+    def n_missed(self) -> int:
+        """Scored GT without a true-positive match."""
+        return len(self.gt_track_id) - int(self.est_is_tp.sum())
+
+
+def match_frame(gt: GroundTruth, est_boxes: Boxes, est_ids: NDArray, est_scores: NDArray,
+                calibration: Calibration, params: EvalParams, iou_threshold: float) -> FrameMatches:
+    """Filter one frame's estimates and match them to ground truth (SPEC §2.4 steps 1–2)."""
+    scored, ignored = scored_and_ignored(gt, params)
+    dontcare = gt.bbox2d[gt.category == DONTCARE]
+    keep = keep_estimates(est_boxes, dontcare, calibration, params)
+    bev = est_boxes.bev[keep]
+    ids, scores = np.asarray(est_ids)[keep], np.asarray(est_scores)[keep]
+    relevant = np.flatnonzero(scored | ignored)
+    iou = bev_iou_matrix(gt.boxes.bev[relevant], bev)
+    ok = iou > iou_threshold
+    weight = np.where(scored[relevant], 2.0, 1.0)
+    cost = np.where(ok, -scores[None, :] * weight[:, None], 0.0)
+    gt_row = np.full(len(ids), -1, np.int64)
+    match_iou = np.zeros(len(ids))
+    if ok.any():
+        rows, cols = linear_sum_assignment(cost)
+        good = ok[rows, cols]
+        rows, cols = rows[good], cols[good]
+        gt_row[cols] = rows
+        match_iou[cols] = iou[rows, cols]
+    matched = gt_row >= 0
+    is_scored = np.zeros(len(ids), bool)
+    is_scored[matched] = scored[relevant][gt_row[matched]]
+    # Re-index the matched rows into the scored-only GT list used by the identity metrics.
+    scored_positions = np.cumsum(scored[relevant]) - 1
+    est_gt_row = np.full(len(ids), -1, np.int64)
+    est_gt_row[is_scored] = scored_positions[gt_row[is_scored]]
+    return FrameMatches(
+        frame=gt.frame,
+        est_track_id=ids.astype(np.int64),
+        est_score=scores.astype(np.float64),
+        est_gt_row=est_gt_row.astype(np.int64),
+        est_iou=match_iou,
+        est_is_tp=is_scored,
+        est_is_ignored=matched & ~is_scored,
+        gt_track_id=gt.track_id[scored],
+        iou_scored=iou[scored[relevant]],
+    )
+
+
+def match_sequence(labels: dict[int, GroundTruth], table: EstimateTable, frames: NDArray, calibration: Calibration,
+                   params: EvalParams, iou_threshold: float) -> list[FrameMatches]:
+    """:func:`match_frame` for every frame in ``frames`` (missing label frames count as empty)."""
+    order = np.argsort(table.frame, kind="stable")
+    sorted_frames = table.frame[order]
+    out = []
+    for frame in frames:
+        lo, hi = np.searchsorted(sorted_frames, [frame, frame + 1])
+        rows = order[lo:hi]
+        gt = labels.get(int(frame)) or _empty_gt(int(frame))
+        out.append(match_frame(gt, table.boxes.take(rows), table.track_id[rows], table.score[rows],
+                               calibration, params, iou_threshold))
+    return out
+
+
+def _empty_gt(frame: int) -> GroundTruth:
+    return GroundTruth(frame, np.zeros(0, np.int64), np.zeros(0, np.int8), np.zeros(0), np.zeros(0, np.int64),
+                       np.zeros((0, 4)), Boxes.empty())

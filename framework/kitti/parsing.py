@@ -1,0 +1,185 @@
+"""Shared text-table parsing for the KITTI readers: fast whole-file conversion, exact error lines.
+
+Why a private helper: every KITTI text format is "one record per line, a fixed number of
+columns", and every reader must obey the same error rule (one :class:`InputError` naming the file,
+the 1-based line and what was expected; never a bare ``ValueError``). Conversion is done by
+``np.loadtxt`` on all lines at once; only when that fails does a slow pass walk the lines to find
+the first bad cell and say what is wrong with it.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from framework.errors import InputError
+
+#: Largest frame number accepted. KITTI tracking sequences have at most 1,106 frames; a frame
+#: number beyond this is a corrupt cell, and trusting it would allocate one record per frame.
+MAX_FRAME = 99_999
+
+#: Largest magnitude of any integer column (exactly representable as float64).
+MAX_INTEGER = 2**53
+
+
+def read_text(path: str | Path) -> str:
+    """Whole file as text; a missing, unreadable or non-text file becomes an :class:`InputError`."""
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(path, "file not found") from None
+    except IsADirectoryError:
+        raise InputError(path, "expected a file, found a directory") from None
+    except UnicodeDecodeError as err:
+        raise InputError(path, f"expected a UTF-8 text file, found an undecodable byte at offset {err.start}") from None
+    except OSError as err:
+        raise InputError(path, f"cannot read file ({err.strerror})") from None
+
+
+@dataclass(frozen=True, slots=True)
+class Lines:
+    """The non-blank lines of a text table, each checked to hold an accepted number of cells.
+
+    Attributes
+    ----------
+    path
+        The file, for error messages.
+    rows
+        The non-blank lines, stripped.
+    line
+        ``(N,)`` int64 1-based line number of each row in the file.
+    separator
+        ``None`` for whitespace-separated cells, else the delimiter (e.g. ``","``).
+    names
+        Column names, used in messages.
+    """
+
+    path: Path
+    rows: list[str]
+    line: NDArray[np.int64]
+    separator: str | None
+    names: Sequence[str]
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def error(self, row: int, expected: str) -> InputError:
+        """An :class:`InputError` located at row ``row`` (0-based among the non-blank lines)."""
+        return InputError(self.path, expected, int(self.line[row]))
+
+    def _column_label(self, column: int) -> str:
+        return f"column {column + 1} ({self.names[column]})"
+
+    def floats(self, columns: Sequence[int]) -> NDArray[np.float64]:
+        """``(N, len(columns))`` float64; the first non-number or NaN/inf is reported on its line."""
+        columns = list(columns)
+        if not self.rows:
+            return np.zeros((0, len(columns)))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                values = np.loadtxt(self.rows, dtype=np.float64, delimiter=self.separator, usecols=columns,
+                                    comments=None, ndmin=2)
+        except ValueError:
+            self._locate_non_number(columns)
+            raise InputError(self.path, f"expected numbers in columns {[c + 1 for c in columns]}") from None
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row, k = (int(i) for i in np.argwhere(bad)[0])
+            raise self.error(row, f"expected a finite number in {self._column_label(columns[k])}, "
+                                  f"got {self._cell(row, columns[k])!r}")
+        return values
+
+    def strings(self, column: int) -> NDArray[np.str_]:
+        """``(N,)`` the text of one column (e.g. the object type)."""
+        if not self.rows:
+            return np.zeros(0, dtype=np.str_)
+        return np.loadtxt(self.rows, dtype=np.str_, delimiter=self.separator, usecols=[column], comments=None,
+                          ndmin=1)
+
+    def integers(self, values: NDArray[np.float64], column: int, minimum: int | None = None,
+                 maximum: int = MAX_INTEGER) -> NDArray[np.int64]:
+        """Check that ``values`` (column ``column``, already parsed) are whole numbers in range."""
+        bad = (values != np.round(values)) | (values > maximum)
+        if minimum is not None:
+            bad |= values < minimum
+        if bad.any():
+            row = int(np.argmax(bad))
+            if maximum == MAX_INTEGER:
+                bounds = "" if minimum is None else f" >= {minimum}"
+            else:
+                bounds = f" <= {maximum}" if minimum is None else f" in {minimum}..{maximum}"
+            raise self.error(row, f"expected an integer{bounds} in {self._column_label(column)}, "
+                                  f"got {self._cell(row, column)!r}")
+        return values.astype(np.int64)
+
+    def nonnegative(self, values: NDArray[np.float64], mask: NDArray[np.bool_] | None, what: str) -> None:
+        """Raise on the first row (among ``mask``) where any of ``values`` ``(N, k)`` is negative."""
+        bad = np.any(values < 0, axis=1)
+        if mask is not None:
+            bad &= mask
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise self.error(row, f"expected non-negative {what}, got {values[row].tolist()}")
+
+    def _cell(self, row: int, column: int) -> str:
+        return self.rows[row].split(self.separator)[column].strip()
+
+    def _locate_non_number(self, columns: list[int]) -> None:
+        """Slow pass: raise at the first cell of ``columns`` that ``float`` rejects."""
+        for row, text in enumerate(self.rows):
+            cells = text.split(self.separator)
+            for column in columns:
+                try:
+                    float(cells[column])
+                except ValueError:
+                    raise self.error(row, f"expected a number in {self._column_label(column)}, "
+                                          f"got {cells[column].strip()!r}") from None
+
+
+def split_lines(path: str | Path, text: str, columns: Sequence[int], names: Sequence[str], description: str,
+                separator: str | None = None, allow_empty: bool = False) -> Lines:
+    """Check the cell count of every non-blank line of ``text`` and wrap the lines as :class:`Lines`.
+
+    Parameters
+    ----------
+    path
+        The file the text came from (for messages).
+    text
+        The file's content.
+    columns
+        Accepted cell counts per line (e.g. ``(17, 18)`` when a trailing score is tolerated).
+    names
+        Column names for messages.
+    description
+        What a line should hold, e.g. ``"15 comma-separated numbers (frame, type, ...)"``; the
+        message reads ``expected <description>, got <n>``.
+    separator
+        ``None`` splits on whitespace; ``","`` on commas (cells may carry spaces).
+    allow_empty
+        If False, a file without any non-blank line is an error: for a per-sequence KITTI file an
+        empty file means a failed download or export, not "no data".
+    """
+    path = Path(path)
+    numbers: list[int] = []
+    rows: list[str] = []
+    counts: list[int] = []
+    for number, raw in enumerate(text.split("\n"), 1):
+        stripped = raw.strip()
+        if stripped:
+            numbers.append(number)
+            rows.append(stripped)
+            counts.append(len(stripped.split(separator)))
+    if not rows and not allow_empty:
+        raise InputError(path, f"empty file: expected lines of {description}")
+    bad = ~np.isin(np.asarray(counts, dtype=np.int64), np.asarray(columns))
+    if bad.any():
+        row = int(np.argmax(bad))
+        raise InputError(path, f"expected {description}, got {counts[row]}", numbers[row])
+    return Lines(path, rows, np.asarray(numbers, dtype=np.int64), separator, names)

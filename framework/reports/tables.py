@@ -1,0 +1,116 @@
+"""``python run.py mode=report``: gather every ``metrics.json`` into tables and per-detector figures.
+
+Reads only finished runs (``metrics.json`` is written last and atomically, so a crashed run is
+never half-counted). Each row carries the paper's MOTA where the paper has that row, and its data
+provenance, so stand-in results can never be read as real ones.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+from pathlib import Path
+
+import pandas as pd
+
+from framework.io import atomic_write_text
+from framework.reports.plots import four_panel
+
+log = logging.getLogger(__name__)
+
+PAPER_VALUES = Path(__file__).with_name("paper_values.csv")
+PAPER_SCENES = [[0, 0, 153], [1, 181, 447], [2, 0, 233], [3, 0, 144], [4, 0, 314], [5, 0, 296], [6, 0, 270],
+                [7, 0, 799], [8, 0, 390], [9, 0, 802]]
+COLUMNS = ["detector", "tracker", "variant", "scenes", "paper_row", "paper_mota", "mota", "motp", "hota", "idf1",
+           "id_switches", "clear_id_switches", "recall", "precision", "threshold", "n_gt", "tracker_fps", "data",
+           "run_dir"]
+
+
+def paper_values() -> pd.DataFrame:
+    """The paper's table as (detector, tracker, variant) → row name and MOTA."""
+    table = pd.read_csv(PAPER_VALUES, comment="#", dtype={"variant": str}, keep_default_na=False)
+    table["paper_mota"] = table["paper_mota"].astype(float)
+    return table
+
+
+def collect_runs(results_dir: Path) -> list[tuple[Path, dict]]:
+    """Every finished run below ``results_dir`` (sorted by path, so reports are deterministic)."""
+    runs = []
+    for path in sorted(Path(results_dir).rglob("metrics.json")):
+        try:
+            runs.append((path.parent, json.loads(path.read_text())))
+        except json.JSONDecodeError as error:
+            log.warning("skipping unreadable %s: %s", path, error)
+    return runs
+
+
+def _data_label(metrics: dict) -> str:
+    data = metrics.get("data", {})
+    stand_ins = data.get("stand_ins", [])
+    return data.get("detections", "") + (f" (stand-ins: {', '.join(stand_ins)})" if stand_ins else "")
+
+
+def build_table(runs: list[tuple[Path, dict]], results_dir: Path) -> pd.DataFrame:
+    """One row per run, with the paper's value beside it when the run used the paper's scenes."""
+    paper = paper_values().set_index(["detector", "tracker", "variant"])
+    rows = []
+    for run_dir, m in runs:
+        key = (m["detector"], m["tracker"], m.get("variant", ""))
+        on_paper_scenes = m.get("scenes") == PAPER_SCENES
+        paper_row, paper_mota = "", float("nan")
+        if on_paper_scenes and key in paper.index:
+            paper_row, paper_mota = paper.loc[key, "paper_row"], float(paper.loc[key, "paper_mota"])
+        rows.append({
+            **{k: m.get(k) for k in COLUMNS if k in m},
+            "variant": m.get("variant", ""),
+            "scenes": "paper" if on_paper_scenes else f"{len(m.get('scenes', []))} custom",
+            "paper_row": paper_row, "paper_mota": paper_mota,
+            "data": _data_label(m),
+            "run_dir": str(run_dir.relative_to(results_dir)) if run_dir.is_relative_to(results_dir) else str(run_dir),
+        })
+    table = pd.DataFrame(rows, columns=COLUMNS)
+    return table.sort_values(["detector", "tracker", "variant", "run_dir"], kind="stable").reset_index(drop=True)
+
+
+def to_markdown(table: pd.DataFrame) -> str:
+    """A readable markdown table (numbers rounded as the paper prints them)."""
+    shown = table.drop(columns=["run_dir"]).copy()
+    for col in ("paper_mota", "mota", "motp", "hota", "idf1"):
+        shown[col] = shown[col].map(lambda v: "" if pd.isna(v) else f"{v:.1f}")
+    for col in ("recall", "precision", "threshold"):
+        shown[col] = shown[col].map(lambda v: "" if pd.isna(v) else f"{v:.3f}")
+    shown["tracker_fps"] = shown["tracker_fps"].map(lambda v: "" if pd.isna(v) else f"{v:.0f}")
+    header = "| " + " | ".join(shown.columns) + " |\n|" + "---|" * len(shown.columns) + "\n"
+    body = "".join("| " + " | ".join(str(v) for v in row) + " |\n" for row in shown.itertuples(index=False))
+    return (
+        "# PersistBench results\n\nMOTA and MOTP in percent, CLEAR at BEV IoU 0.3, best score threshold per run "
+        "(as the paper). `paper_mota` is Table II of Motro & Ghosh 2019 where the run used the paper's scenes. "
+        "The `data` column says what each run's inputs are; stand-ins are marked.\n\n" + header + body
+    )
+
+
+def write_report(results_dir: Path) -> pd.DataFrame:
+    """Write ``table.md``, ``table.csv`` and one four-panel figure per detector into ``results_dir``."""
+    results_dir = Path(results_dir)
+    runs = collect_runs(results_dir)
+    table = build_table(runs, results_dir)
+    buffer = io.StringIO()
+    table.to_csv(buffer, index=False)
+    atomic_write_text(results_dir / "table.csv", buffer.getvalue())
+    atomic_write_text(results_dir / "table.md", to_markdown(table))
+    for detector in sorted({m["detector"] for _, m in runs}):
+        curves = {}
+        for run_dir, m in runs:
+            if m["detector"] != detector or not (run_dir / "curves.csv").is_file():
+                continue
+            label = m["tracker"] + (f" {m['variant']}" if m.get("variant") else "")
+            if label in curves:
+                label += f" [{run_dir.name}]"
+            pred_path = run_dir / "prediction_curves.csv"
+            pred = pd.read_csv(pred_path) if pred_path.is_file() else None
+            curves[label] = (pd.read_csv(run_dir / "curves.csv"), pred)
+        provenance = {_data_label(m) for _, m in runs if m["detector"] == detector}
+        four_panel(curves, results_dir / f"four_panel_{detector}.png", title=f"detector {detector}",
+                   notes="; ".join(sorted(provenance)))
+    return table

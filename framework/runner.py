@@ -1,0 +1,150 @@
+"""The run: dataset → detector → tracker → written tables → evaluation → ``metrics.json``.
+
+Each arrow carries one typed record (DESIGN §3.7). The runner owns the sequence × frame loop, the
+ego motion handed to trackers, timing (only ``Tracker.step`` is timed: ``tracker_fps`` excludes
+detection and I/O, and says so), and the provenance of every input.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from framework.errors import InputError
+from framework.evaluation.evaluate import SceneData, evaluate_scenes
+from framework.evaluation.prepare import EvalParams
+from framework.interfaces import Detector, Tracker
+from framework.io import atomic_write_json, atomic_write_text
+from framework.kitti.calib import read_calibration
+from framework.kitti.labels import read_tracking_labels
+from framework.kitti.layout import KittiTrackingRoot, resolve_scenes
+from framework.kitti.poses import ego_poses_path, load_ego_poses
+from framework.plugins import Registry, build_registry
+from framework.reports.plots import four_panel
+from framework.tables import EstimateTable
+from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """The resolved settings of one run (built from the Hydra config by ``run.py``)."""
+
+    detector: dict[str, Any]
+    tracker: dict[str, Any]
+    dataset_root: Path
+    scenes: Any
+    eval: EvalParams
+    output_dir: Path
+    variant: str = ""
+    seed: int = 0
+    prediction_frames: int = 10
+    progress: bool = True
+
+
+def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...]:
+    if isinstance(result, Detections):
+        return (result,)
+    return tuple(result)
+
+
+def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,
+              horizon: int, progress: bool = False) -> tuple[list[TrackEstimates], float]:
+    """Run one scene frame by frame; return the estimates and the seconds spent in ``Tracker.step``."""
+    detector.start_sequence(info)
+    tracker.start_sequence(info)
+    n_poses = len(info.ego_poses)
+    motions = np.stack([info.bev_motion(k - 1, k) for k in range(max(first, 1), n_poses)]) if n_poses > 1 else None
+    estimates = []
+    seconds = 0.0
+    frames = range(first, end)
+    for frame in tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress):
+        ego = np.eye(4) if frame == first or motions is None else motions[frame - max(first, 1)]
+        future_end = min(frame + horizon, n_poses - 1)
+        future = motions[frame + 1 - max(first, 1): future_end + 1 - max(first, 1)] if motions is not None else None
+        inputs = FrameInputs(frame=frame, ego_from_previous=ego,
+                             future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)))
+        batches = _batches(detector.detect(inputs))
+        start = time.perf_counter()
+        est = tracker.step(inputs, batches)
+        seconds += time.perf_counter() - start
+        if est.frame != frame:
+            raise InputError(None, f"tracker returned estimates for frame {est.frame} at frame {frame}")
+        estimates.append(est)
+    return estimates, seconds
+
+
+def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, Any]:
+    """Run the detector and tracker on every scene, write the outputs, evaluate, return the metrics."""
+    registry = registry or build_registry()
+    det_spec = registry.get("detector", settings.detector["name"])
+    trk_spec = registry.get("tracker", settings.tracker["name"])
+    detector = det_spec.build(settings.detector)
+    tracker = trk_spec.build(settings.tracker)
+    root = KittiTrackingRoot(settings.dataset_root)
+    scenes = resolve_scenes(settings.scenes, root)
+    out = settings.output_dir
+    (out / "estimates").mkdir(parents=True, exist_ok=True)
+    (out / "predictions").mkdir(parents=True, exist_ok=True)
+
+    scene_data, tracker_seconds, frames_done, pose_sources = [], 0.0, 0, set()
+    for sequence, first, end in tqdm(scenes, desc="scenes", disable=not settings.progress):
+        calibration = read_calibration(root.calib_path(sequence))
+        poses = load_ego_poses(root.root, sequence)
+        pose_sources.add("raw OXTS" if ego_poses_path(root.root, sequence).parent.name == "oxts"
+                         else "poses derived from KITTI OXTS")
+        labels = read_tracking_labels(root.label_path(sequence))
+        if end > len(poses):
+            raise InputError(root.root, f"sequence {sequence:04d} has {len(poses)} ego poses; scene needs frames "
+                                        f"up to {end - 1}")
+        info = SequenceInfo(sequence, np.arange(first, end), calibration, poses,
+                            seed=int(np.random.SeedSequence([settings.seed, sequence]).generate_state(1)[0]))
+        estimates, seconds = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
+                                       settings.progress)
+        tracker_seconds += seconds
+        frames_done += end - first
+        table = EstimateTable.from_estimates(estimates)
+        pred = EstimateTable.from_estimates(estimates, horizon=settings.prediction_frames)
+        table.to_kitti_text(out / "estimates" / f"{sequence:04d}.txt", calibration)
+        pred.to_kitti_text(out / "predictions" / f"{sequence:04d}.txt", calibration)
+        # Evaluate what was written, so re-scoring the files gives the same numbers.
+        scene_data.append(SceneData(
+            sequence, first, end, labels, calibration,
+            EstimateTable.read_kitti_text(out / "estimates" / f"{sequence:04d}.txt"),
+            EstimateTable.read_kitti_text(out / "predictions" / f"{sequence:04d}.txt") if len(pred) else None,
+        ))
+
+    metrics, curves, pred_curves = evaluate_scenes(scene_data, settings.eval)
+    data = {
+        "labels": "real: KITTI tracking training label_02",
+        "detections": detector.provenance + (" [STAND-IN]" if detector.is_stand_in else ""),
+        "ego_motion": "real: " + ", ".join(sorted(pose_sources)),
+        "lidar": "none",
+        "stand_ins": [name for name, flag in (("detections", detector.is_stand_in),) if flag],
+    }
+    metrics.update({
+        "detector": det_spec.name,
+        "tracker": trk_spec.name,
+        "variant": settings.variant,
+        "scenes": [[s, a, b] for s, a, b in scenes],
+        "tracker_seconds": tracker_seconds,
+        "tracker_fps": frames_done / tracker_seconds if tracker_seconds > 0 else float("inf"),
+        "timing_note": "tracker_fps times Tracker.step only (no detection, I/O or evaluation)",
+        "data": data,
+        "config": {"detector": settings.detector, "tracker": settings.tracker, "eval": settings.eval.__dict__},
+    })
+    atomic_write_text(out / "curves.csv", curves.to_csv(index=False))
+    atomic_write_text(out / "prediction_curves.csv", pred_curves.to_csv(index=False))
+    label = f"{trk_spec.name}{'-' + settings.variant if settings.variant else ''}"
+    four_panel({label: (curves, pred_curves)}, out / "four_panel.png",
+               title=f"{det_spec.name}: {detector.provenance}")
+    atomic_write_json(out / "metrics.json", metrics)
+    return metrics

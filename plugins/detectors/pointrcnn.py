@@ -1,0 +1,98 @@
+"""Detector ``pointrcnn``: saved PointRCNN car detections, with the paper's calibration and noise.
+
+PointRCNN itself needs a GPU; like the authors, we replay its saved outputs. Both formats are read:
+one comma-separated file per sequence (AB3DMOT's, the embedded default) and KITTI-object text, one
+file per frame (PointRCNN's own output; see :func:`framework.kitti.detections.read_detections`).
+
+Each detection gets (SPEC §1.3–1.4):
+
+* probability p = min(sigmoid(score − 3), 0.99), fitted by the authors from matched/unmatched score
+  densities; detections with p ≤ 0.03 are dropped;
+* the paper's region of interest: x < 57 m and |y| < 48 m (the occupancy grid's extent);
+* a diagonal measurement noise with standard deviations (0.4, 0.4, 0.2, 0.5, 0.25) for
+  (x, y, heading, half length, half width), the authors' final v2 values.
+
+Data caveat: the embedded detections are AB3DMOT's PointRCNN, trained on the KITTI object train
+split, which may share drives with tracking scenes 0–9; the paper's own PointRCNN was trained
+without them and its files are not public. Results are real detections, but not the paper's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from framework.errors import InputError
+from framework.hookspecs import hookimpl
+from framework.interfaces import Detector
+from framework.kitti.detections import RawDetections, read_detections
+from framework.plugins import DetectorSpec
+from framework.types import Detections, FrameInputs, SequenceInfo
+
+
+@dataclass
+class PointRCNNParams:
+    """Config keys ``detector.*`` of ``pointrcnn`` (``conf/detector/pointrcnn.yaml``)."""
+
+    path: str = ""  #: folder of saved detections; empty = ``<dataset.root>/detections/pointrcnn``
+    score_offset: float = 3.0  #: p = sigmoid(score − offset)  (SPEC §1.4)
+    max_probability: float = 0.99
+    min_probability: float = 0.03  #: keep p > this
+    max_x: float = 57.0  #: region of interest, m
+    max_abs_y: float = 48.0
+    noise_std: list[float] = field(default_factory=lambda: [0.4, 0.4, 0.2, 0.5, 0.25])  #: x, y, θ, l/2, w/2
+
+
+def score_to_probability(score: np.ndarray, offset: float = 3.0, cap: float = 0.99) -> np.ndarray:
+    """The authors' PointRCNN calibration, min(sigmoid(score − offset), cap)."""
+    return np.minimum(1.0 / (1.0 + np.exp(-(np.asarray(score, np.float64) - offset))), cap)
+
+
+class PointRCNN(Detector):
+    """Replays saved PointRCNN detections sequence by sequence."""
+
+    provenance = "real PointRCNN detections (AB3DMOT's saved outputs)"
+    is_stand_in = False
+
+    def __init__(self, params: PointRCNNParams) -> None:
+        self.params = params
+        if len(params.noise_std) != 5 or min(params.noise_std) <= 0:
+            raise InputError(None, f"detector.noise_std must be 5 positive numbers, got {params.noise_std}")
+        self._covariance = np.diag(np.square(np.asarray(params.noise_std, np.float64)))
+        self._frames: dict[int, RawDetections] = {}
+
+    def start_sequence(self, info: SequenceInfo) -> None:
+        """Read this sequence's detection file(s) once."""
+        folder = Path(self.params.path)
+        if not folder.is_dir():
+            raise InputError(folder, "detection folder not found (set detector.path=<folder of saved detections>)")
+        self._frames = read_detections(folder, info.sequence)
+
+    def detect(self, inputs: FrameInputs) -> Detections:
+        """Detections of one frame after calibration and the region of interest."""
+        raw = self._frames.get(inputs.frame)
+        if raw is None or len(raw.score) == 0:
+            return Detections.empty(inputs.frame, "pointrcnn")
+        p = self.params
+        prob = score_to_probability(raw.score, p.score_offset, p.max_probability)
+        bev = raw.boxes.bev
+        keep = (prob > p.min_probability) & (bev[:, 0] < p.max_x) & (np.abs(bev[:, 1]) < p.max_abs_y)
+        n = int(keep.sum())
+        return Detections(
+            frame=inputs.frame,
+            boxes=raw.boxes.take(keep),
+            score=raw.score[keep],
+            probability=prob[keep],
+            covariance=np.broadcast_to(self._covariance, (n, 5, 5)),
+            sensor="pointrcnn",
+            extras={"bbox2d": raw.bbox2d[keep]},
+        )
+
+
+@hookimpl
+def persistbench_detectors() -> list[DetectorSpec]:
+    """The built-in ``pointrcnn`` detector."""
+    return [DetectorSpec(name="pointrcnn", factory=PointRCNN, params=PointRCNNParams,
+                         summary="saved PointRCNN car detections (real), calibrated as the paper")]

@@ -1,0 +1,470 @@
+"""Tracker ``ab3dmot``: a faithful reimplementation of AB3DMOT (Weng et al.), the paper's baseline.
+
+Why it is here: Motro & Ghosh compare PDFMHT against AB3DMOT run on the same PointRCNN
+detections. To reproduce that comparison, and to see how much of it depends on which AB3DMOT was
+run, both versions are available as presets (SPEC §3):
+
+* ``preset="2019"`` (default): the July–Aug 2019 code the paper compared against (SPEC §3.1):
+  3-D IoU, Hungarian, threshold 0.1, min_hits 3, max_age 2, no ego-motion compensation.
+* ``preset="2022"``: the 2022 refactor's Car configuration (SPEC §3.2): generalized 3-D IoU,
+  Hungarian, threshold -0.2, min_hits 3, max_age 2, ego-motion compensation of track positions.
+
+Every constant can be overridden individually (:class:`AB3DMOTParams`).
+
+Algorithm (both presets; SPEC §3.1, §3.2)
+-----------------------------------------
+State per track ``[x, y, z, θ, l, w, h, vx, vy, vz]``: a constant-velocity Kalman filter with
+dt = 1 frame, ``H = [I7 0]``, ``R = I7``, ``P0 = diag(10 ×7, 10000 ×3)``,
+``Q = diag(1 ×7, 0.01 ×3)``, born at the detection with zero velocity. Per frame:
+
+1. predict every track (``time_since_update += 1``; the hit streak resets if the previous step
+   was unmatched); wrap θ;
+2. 2022 only: move each predicted position (x, y, z) by the ego motion from the previous frame;
+   heading and velocity are deliberately *not* rotated, as in the authors' code;
+3. associate detections with predicted tracks on the affinity matrix (3-D IoU, GIoU-3D or minus
+   the 3-D centre distance) by Hungarian assignment on ``-affinity`` or by greedy
+   first-come-first-served matching; assigned pairs with affinity below the threshold are
+   rejected (a distance threshold is negated, since affinity = -distance);
+4. update matched tracks after the orientation correction (the track's heading is turned by π
+   when it differs from the detection's by more than 90°, then shifted by 2π towards it); wrap θ;
+5. start a track at every unmatched detection (``hits = 1``);
+6. report every track with ``time_since_update < max_age`` and
+   (``hits >= min_hits`` or ``frame_count <= min_hits``); a track missed in this frame is
+   reported at its predicted box. Output id = internal id + 1;
+7. delete tracks with ``time_since_update >= max_age``.
+
+The filter is vectorised: all means are one ``(K, 10)`` array and all covariances one
+``(K, 10, 10)`` array, predicted and updated in batched NumPy operations.
+
+1-second prediction
+-------------------
+``predicted[predict_frames]`` extrapolates each reported track at constant velocity,
+``p + h·v``, in the current frame and then moves it by the *true* future ego motion into frame
+``k + h`` (paper footnote 1: the sensing vehicle's motion "is directly accounted for rather than
+predicted"); the heading is kept and turned by the future ego yaw.
+
+Without ego compensation (2019) the filter works in the moving ego frame, so its velocity is
+relative to the ego car and already contains the ego motion: a parked car seen from a car
+driving at 10 m/s has v ≈ -1 m/frame. Adding the true future ego motion on top would count the
+ego motion twice. The prediction therefore first removes the ego-induced part: a static world
+point now at ``p`` was at ``T⁻¹p`` one frame ago (``T`` = ``inputs.ego_from_previous``), so its
+apparent velocity is ``u = p - T⁻¹p`` and ``v - u`` estimates the velocity over the ground. This
+uses the latest ego step only, so it is exact for steady ego motion and approximate while the
+ego car accelerates or turns harder. With ego compensation (2022) the filter's velocity is
+already over the ground and is used as is.
+
+Differences from the authors' code
+----------------------------------
+* **BEV frame instead of the rectified camera frame.** The authors filter
+  ``[x_cam, y_cam, z_cam, ry, l, w, h, ...]`` with ``y_cam`` the box *bottom* (camera y points
+  down). Here the state is ``[x_bev, y_bev, z_bottom, θ, l, w, h, ...]`` with
+  ``x_bev = z_cam``, ``y_bev = -x_cam``, ``z_bottom = -y_cam`` (bottom height, z up),
+  ``θ = 3π/2 - ry`` and **full** sizes l, w, h. The position block and, identically, the velocity
+  block are mapped by a signed permutation (an orthogonal matrix); θ is negated and offset.
+  Because P0, Q and R are multiples of the identity within the position block and within the
+  velocity block and F applies the same map to both, every gain and every estimate is exactly
+  the camera-frame one mapped into BEV. Keeping the bottom height and full sizes in the state
+  (not the box centre or half sizes) is what keeps this exact: the centre ``z_bottom + h/2``
+  would couple z with h, and half sizes would need R = I/4 to match. Boxes are converted to
+  centre height and half sizes only for association and output. Headings are wrapped to
+  [-π, π) in BEV rather than in camera angles; since the orientation correction works on the
+  wrapped difference, it gives the same heading modulo 2π.
+* **Score.** The authors output the raw detector score of the last matched detection. The
+  evaluator needs scores in (0, 1], so the reported score is its logistic function
+  ``1 / (1 + exp(-raw))``, a strictly monotone transform that leaves every threshold-swept curve
+  unchanged (:func:`plugins.trackers.no_tracking.positive_score`).
+* **Ids** restart at 1 in every sequence; the 2019 code used one class-level counter for all
+  sequences (only per-sequence uniqueness matters to the evaluation).
+* **frame_count** counts frames from the first frame handed to the tracker; the 2019 driver
+  started each sequence at its first frame with a detection.
+* **Orientation correction** is the flip-by-π rule of SPEC §3.1; the very first public commit
+  (4009ba5) negated the track heading instead and was superseded in the 2019 code.
+* **Hungarian solver**: SciPy's ``linear_sum_assignment`` instead of sklearn's removed
+  ``linear_assignment``; both return an optimal assignment and can differ only between exactly
+  tied assignments. The 2019 code stored its IoU matrix in float32; here it is float64.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+from framework.errors import ConfigError
+from framework.geometry.iou import giou3d_matrix, iou3d_matrix
+from framework.hookspecs import hookimpl
+from framework.interfaces import Tracker
+from framework.plugins import TrackerSpec
+from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates, wrap_angle
+from plugins.trackers.no_tracking import concatenate_batches, future_motion, move_boxes, positive_score
+
+METRICS = ("iou_3d", "giou_3d", "dist_3d")
+ALGORITHMS = ("hungarian", "greedy")
+
+#: The presets: every constant of the tracker that differs between versions, in one place.
+PRESETS: dict[str, dict[str, Any]] = {
+    # SPEC §3.1 — 2019 code (July–Aug 2019), the version the paper compared against.
+    "2019": {
+        "metric": "iou_3d",          # 3-D IoU of BEV polygon intersection × vertical overlap
+        "algorithm": "hungarian",    # sklearn linear_assignment on -IoU
+        "threshold": 0.1,            # 2019 default (0.01 is the 2020 default, not the 2019 one)
+        "min_hits": 3,
+        "max_age": 2,
+        "ego_compensation": False,   # "There is no ego-motion compensation in 2019"
+    },
+    # SPEC §3.2 — 2022 refactor, configs/KITTI.yml, Car row (same for pointrcnn and pvrcnn).
+    "2022": {
+        "metric": "giou_3d",         # GIoU-3D = I/U - (C - U)/C
+        "algorithm": "hungarian",
+        "threshold": -0.2,
+        "min_hits": 3,
+        "max_age": 2,
+        "ego_compensation": True,    # ego_com: true; positions only, heading and velocity not rotated
+    },
+}
+
+# Kalman filter constants (SPEC §3.1; identical in the 2022 class KF, SPEC §3.2).
+_DIM_X, _DIM_Z = 10, 7
+_THETA = 3
+_F = np.eye(_DIM_X)
+_F[0, 7] = _F[1, 8] = _F[2, 9] = 1.0                    # x += vx, y += vy, z += vz (dt = 1 frame)
+_H = np.eye(_DIM_Z, _DIM_X)                             # H = [I7 0]
+_P0 = np.diag([10.0] * 7 + [10000.0] * 3)               # filterpy I10, velocity ×1000, then all ×10
+_Q = np.diag([1.0] * 7 + [0.01] * 3)                    # filterpy I10, velocity ×0.01
+_I10 = np.eye(_DIM_X)                                   # R = I7 enters as S = HPHᵀ + I and KKᵀ
+
+
+@dataclass(frozen=True)
+class AB3DMOTSettings:
+    """Fully resolved constants of one tracker instance (preset values plus overrides)."""
+
+    preset: str
+    metric: str
+    algorithm: str
+    threshold: float
+    min_hits: int
+    max_age: int
+    ego_compensation: bool
+    predict_frames: int
+
+    @property
+    def affinity_threshold(self) -> float:
+        """The threshold on the affinity: a distance threshold is negated (affinity = -distance)."""
+        return -self.threshold if self.metric == "dist_3d" else self.threshold
+
+
+@dataclass
+class AB3DMOTParams:
+    """Config keys of tracker ``ab3dmot``.
+
+    Every constant defaults to ``None``, meaning "take the preset's value" (:data:`PRESETS`), so
+    ``preset=2022 threshold=-0.4`` changes one number and keeps the rest of the 2022 setup.
+
+    Attributes
+    ----------
+    preset
+        ``"2019"`` (the code the paper compared against) or ``"2022"`` (the refactor).
+    metric
+        ``iou_3d``, ``giou_3d`` or ``dist_3d`` (3-D box-centre distance).
+    algorithm
+        ``hungarian`` or ``greedy``.
+    threshold
+        Minimum affinity of an accepted match; for ``dist_3d`` the maximum distance [m].
+    min_hits
+        Hits before a track is reported (except within the first ``min_hits`` frames).
+    max_age
+        A track is reported while ``time_since_update < max_age`` and deleted after.
+    ego_compensation
+        Move predicted track positions by the ego motion from the previous frame.
+    predict_frames
+        Horizon [frames] of the reported prediction (10 = 1 s at 10 Hz); 0 disables it.
+    """
+
+    preset: str = "2019"
+    metric: str | None = None
+    algorithm: str | None = None
+    threshold: float | None = None
+    min_hits: int | None = None
+    max_age: int | None = None
+    ego_compensation: bool | None = None
+    predict_frames: int = 10
+
+    def __post_init__(self) -> None:
+        self.resolve()  # fail when the config is built, not at the first frame
+
+    def resolve(self) -> AB3DMOTSettings:
+        """The preset's values with every non-``None`` field overriding, checked."""
+        preset = str(self.preset)
+        if preset not in PRESETS:
+            raise ConfigError(f"ab3dmot: unknown preset {self.preset!r}; presets: {', '.join(PRESETS)}")
+        values = dict(PRESETS[preset])
+        for f in fields(self):
+            if f.name in values and getattr(self, f.name) is not None:
+                values[f.name] = getattr(self, f.name)
+        if values["metric"] not in METRICS:
+            raise ConfigError(f"ab3dmot: unknown metric {values['metric']!r}; metrics: {', '.join(METRICS)}")
+        if values["algorithm"] not in ALGORITHMS:
+            raise ConfigError(f"ab3dmot: unknown algorithm {values['algorithm']!r}; "
+                              f"algorithms: {', '.join(ALGORITHMS)}")
+        values["predict_frames"] = self.predict_frames
+        for name, low in (("min_hits", 0), ("max_age", 1), ("predict_frames", 0)):
+            values[name] = _as_int(values[name], name, low)
+        try:
+            values["threshold"] = float(values["threshold"])
+        except (TypeError, ValueError):
+            raise ConfigError(f"ab3dmot: threshold must be a number; got {values['threshold']!r}") from None
+        if not isinstance(values["ego_compensation"], bool):
+            raise ConfigError(f"ab3dmot: ego_compensation must be true or false; got {values['ego_compensation']!r}")
+        return AB3DMOTSettings(
+            preset=preset,
+            metric=values["metric"],
+            algorithm=values["algorithm"],
+            threshold=values["threshold"],
+            min_hits=values["min_hits"],
+            max_age=values["max_age"],
+            ego_compensation=values["ego_compensation"],
+            predict_frames=values["predict_frames"],
+        )
+
+
+def _as_int(value: Any, name: str, low: int) -> int:
+    """``value`` as an integer >= ``low`` (integral floats accepted), else a one-line ConfigError."""
+    if not isinstance(value, bool) and isinstance(value, int | float | np.integer | np.floating) \
+            and float(value).is_integer() and value >= low:
+        return int(value)
+    raise ConfigError(f"ab3dmot: {name} must be an integer >= {low}; got {value!r}")
+
+
+def _box_columns(rows: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """``(bev, z_centre, half_height)`` of state/measurement rows ``[x, y, z_bottom, θ, l, w, h, ...]``."""
+    sizes = np.maximum(rows[:, 4:7], 0.0)
+    bev = np.column_stack([rows[:, 0], rows[:, 1], wrap_angle(rows[:, _THETA]), sizes[:, 0] / 2, sizes[:, 1] / 2])
+    return bev, rows[:, 2] + sizes[:, 2] / 2, sizes[:, 2] / 2
+
+
+def _boxes_from_rows(rows: NDArray) -> Boxes:
+    """Boxes (centre height, half sizes) from state/measurement rows (see :func:`_box_columns`)."""
+    return Boxes(*_box_columns(rows))
+
+
+def _measurements(boxes: Boxes) -> NDArray:
+    """``(N, 7)`` measurement rows ``[x, y, z_bottom, θ, l, w, h]`` (full sizes; see module notes)."""
+    if len(boxes) == 0:
+        return np.zeros((0, _DIM_Z))
+    bev = boxes.bev
+    return np.column_stack([bev[:, 0], bev[:, 1], boxes.z - boxes.half_height, wrap_angle(bev[:, 2]),
+                            2 * bev[:, 3], 2 * bev[:, 4], 2 * boxes.half_height])
+
+
+def orientation_correction(track_theta: NDArray, det_theta: NDArray) -> NDArray:
+    """Track headings made to agree with the detections' before the update (SPEC §3.1).
+
+    A detector often reports a car facing backwards; averaging headings π apart would make the box
+    spin. Both angles are wrapped; when they differ by more than 90° (and less than 270°) the
+    track is turned by π and re-wrapped; when they still differ by 270° or more (they straddle
+    ±π) the track is shifted by 2π towards the detection. The result lies within 90° of the
+    detection, possibly outside [-π, π) until the update re-wraps it.
+    """
+    trk = wrap_angle(track_theta)
+    det = wrap_angle(det_theta)
+    diff = np.abs(det - trk)
+    flip = (diff > np.pi / 2) & (diff < 1.5 * np.pi)
+    trk = np.where(flip, wrap_angle(trk + np.pi), trk)
+    straddle = np.abs(det - trk) >= 1.5 * np.pi
+    return np.where(straddle, trk + np.where(det > trk, 2 * np.pi, -2 * np.pi), trk)
+
+
+def greedy_assignment(affinity: NDArray, threshold: float) -> tuple[NDArray, NDArray]:
+    """Greedy matching: all pairs by affinity descending, each taken unless a side is taken.
+
+    AB3DMOT 2022 matches first and rejects pairs below the threshold afterwards; since pairs come in
+    descending order, stopping at the first pair below the threshold gives the same matches.
+    """
+    n, m = affinity.shape
+    order = np.argsort(-affinity, axis=None, kind="stable")
+    row_used = np.zeros(n, bool)
+    col_used = np.zeros(m, bool)
+    rows: list[int] = []
+    cols: list[int] = []
+    limit = min(n, m)
+    for flat in order:
+        r, c = divmod(int(flat), m)
+        if affinity[r, c] < threshold or len(rows) == limit:
+            break
+        if not row_used[r] and not col_used[c]:
+            row_used[r] = col_used[c] = True
+            rows.append(r)
+            cols.append(c)
+    return np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64)
+
+
+class AB3DMOT(Tracker):
+    """AB3DMOT, 2019 or 2022 (see the module docstring for the algorithm and its provenance).
+
+    Parameters
+    ----------
+    params
+        The config; :meth:`AB3DMOTParams.resolve` gives the constants in use (:attr:`settings`).
+    """
+
+    def __init__(self, params: AB3DMOTParams) -> None:
+        self.settings = params.resolve()
+        self.start_sequence(None)
+
+    # ----------------------------------------------------------------------------------- state
+    def start_sequence(self, info: SequenceInfo | None) -> None:
+        """Forget every track; ids restart at 1 and ``frame_count`` at 0."""
+        self._x = np.zeros((0, _DIM_X))             # means [x, y, z_bottom, θ, l, w, h, vx, vy, vz]
+        self._P = np.zeros((0, _DIM_X, _DIM_X))     # covariances
+        self._id = np.zeros(0, np.int64)            # internal ids (output id = id + 1)
+        self._hits = np.zeros(0, np.int64)          # all hits, the birth detection included
+        self._hit_streak = np.zeros(0, np.int64)    # consecutive hits (kept for fidelity; unused for output)
+        self._since_update = np.zeros(0, np.int64)  # time_since_update
+        self._raw_score = np.zeros(0)               # raw score of the last matched detection
+        self._next_id = 0
+        self._frame_count = 0
+
+    def _keep(self, mask: NDArray) -> None:
+        self._x, self._P, self._id = self._x[mask], self._P[mask], self._id[mask]
+        self._hits, self._hit_streak = self._hits[mask], self._hit_streak[mask]
+        self._since_update, self._raw_score = self._since_update[mask], self._raw_score[mask]
+
+    # ------------------------------------------------------------------------------- the steps
+    def _predict(self) -> None:
+        """Constant-velocity prediction of every track at once."""
+        self._x = self._x @ _F.T
+        self._x[:, _THETA] = wrap_angle(self._x[:, _THETA])
+        self._P = _F @ self._P @ _F.T + _Q
+        self._hit_streak[self._since_update > 0] = 0
+        self._since_update += 1
+
+    def _compensate_ego(self, ego_from_previous: NDArray) -> None:
+        """Move predicted positions into the current frame (2022); heading and velocity untouched."""
+        rotation, translation = ego_from_previous[:3, :3], ego_from_previous[:3, 3]
+        self._x[:, 0:3] = self._x[:, 0:3] @ rotation.T + translation
+
+    def _affinity(self, measurements: NDArray) -> NDArray:
+        """``(N_det, K)`` affinity of detections with predicted tracks."""
+        det_bev, det_z, det_hh = _box_columns(measurements)
+        trk_bev, trk_z, trk_hh = _box_columns(self._x)
+        metric = self.settings.metric
+        if metric == "iou_3d":
+            return iou3d_matrix(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh)
+        if metric == "giou_3d":
+            return giou3d_matrix(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh)
+        det_centre = np.column_stack([det_bev[:, :2], det_z])
+        trk_centre = np.column_stack([trk_bev[:, :2], trk_z])
+        return -np.linalg.norm(det_centre[:, None, :] - trk_centre[None, :, :], axis=-1)
+
+    def _associate(self, measurements: NDArray) -> tuple[NDArray, NDArray]:
+        """Matched (detection, track) index pairs, pairs below the threshold rejected."""
+        if len(measurements) == 0 or len(self._x) == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        affinity = self._affinity(measurements)
+        threshold = self.settings.affinity_threshold
+        if self.settings.algorithm == "hungarian":
+            rows, cols = linear_sum_assignment(-affinity)
+        else:
+            rows, cols = greedy_assignment(affinity, threshold)
+        keep = affinity[rows, cols] >= threshold
+        return rows[keep].astype(np.int64), cols[keep].astype(np.int64)
+
+    def _update(self, tracks: NDArray, measurements: NDArray, raw_score: NDArray) -> None:
+        """Kalman update of the matched tracks, all at once (filterpy's Joseph-form covariance)."""
+        if len(tracks) == 0:
+            return
+        x, P = self._x[tracks], self._P[tracks]
+        x[:, _THETA] = orientation_correction(x[:, _THETA], measurements[:, _THETA])
+        S = P[:, :_DIM_Z, :_DIM_Z] + np.eye(_DIM_Z)                     # H P Hᵀ + R
+        K = np.linalg.solve(S, P[:, :_DIM_Z, :]).transpose(0, 2, 1)     # P Hᵀ S⁻¹ (P, S symmetric)
+        x = x + np.einsum("kij,kj->ki", K, measurements - x[:, :_DIM_Z])
+        x[:, _THETA] = wrap_angle(x[:, _THETA])
+        I_KH = _I10 - K @ _H
+        P = I_KH @ P @ I_KH.transpose(0, 2, 1) + K @ K.transpose(0, 2, 1)
+        self._x[tracks], self._P[tracks] = x, P
+        self._since_update[tracks] = 0
+        self._hits[tracks] += 1
+        self._hit_streak[tracks] += 1
+        self._raw_score[tracks] = raw_score
+
+    def _birth(self, measurements: NDArray, raw_score: NDArray) -> None:
+        """A new track at each unmatched detection: zero velocity, P0, one hit."""
+        n = len(measurements)
+        if n == 0:
+            return
+        x = np.zeros((n, _DIM_X))
+        x[:, :_DIM_Z] = measurements
+        self._x = np.concatenate([self._x, x])
+        self._P = np.concatenate([self._P, np.broadcast_to(_P0, (n, _DIM_X, _DIM_X))])
+        self._id = np.concatenate([self._id, np.arange(self._next_id, self._next_id + n, dtype=np.int64)])
+        self._next_id += n
+        self._hits = np.concatenate([self._hits, np.ones(n, np.int64)])
+        self._hit_streak = np.concatenate([self._hit_streak, np.ones(n, np.int64)])
+        self._since_update = np.concatenate([self._since_update, np.zeros(n, np.int64)])
+        self._raw_score = np.concatenate([self._raw_score, raw_score])
+
+    def _predict_ahead(self, x: NDArray, inputs: FrameInputs) -> Boxes | None:
+        """Boxes of the states ``x`` ``predict_frames`` ahead, in that future frame (module notes)."""
+        horizon = self.settings.predict_frames
+        motion = future_motion(inputs.future_ego, horizon)
+        if motion is None:
+            return None
+        velocity = x[:, 7:10]
+        if not self.settings.ego_compensation:
+            # The filter's velocity is relative to the moving ego car: remove the apparent velocity
+            # u = p - T⁻¹p that a static point at p has, or the true ego motion is counted twice.
+            back = np.linalg.inv(inputs.ego_from_previous)
+            position = x[:, 0:3]
+            velocity = velocity - (position - (position @ back[:3, :3].T + back[:3, 3]))
+        ahead = x[:, :_DIM_Z].copy()
+        ahead[:, 0:3] += horizon * velocity
+        return move_boxes(_boxes_from_rows(ahead), motion)
+
+    def _check_heights(self, detections: Sequence[Detections]) -> None:
+        for batch in detections:
+            if len(batch) and not batch.boxes.has_height:
+                raise ConfigError(f"ab3dmot with metric {self.settings.metric} needs 3-D boxes; "
+                                  f"detector {batch.sensor or '(unnamed)'} gives BEV only")
+
+    def step(self, inputs: FrameInputs, detections: Sequence[Detections]) -> TrackEstimates:
+        """One AB3DMOT frame: predict, (2022) compensate ego motion, associate, update, birth, report, delete."""
+        self._check_heights(detections)
+        boxes, raw = concatenate_batches(detections)
+        measurements = _measurements(boxes)
+        self._frame_count += 1
+
+        self._predict()
+        if self.settings.ego_compensation and len(self._x):
+            self._compensate_ego(np.asarray(inputs.ego_from_previous, dtype=np.float64))
+        det_index, trk_index = self._associate(measurements)
+        self._update(trk_index, measurements[det_index], raw[det_index])
+        unmatched = np.ones(len(measurements), bool)
+        unmatched[det_index] = False
+        self._birth(measurements[unmatched], raw[unmatched])
+
+        s = self.settings
+        report = (self._since_update < s.max_age) & ((self._hits >= s.min_hits) | (self._frame_count <= s.min_hits))
+        x = self._x[report]
+        predicted = {}
+        ahead = self._predict_ahead(x, inputs)
+        if ahead is not None:
+            predicted[s.predict_frames] = ahead
+        estimates = TrackEstimates(inputs.frame, self._id[report] + 1, _boxes_from_rows(x),
+                                   positive_score(self._raw_score[report]), predicted)
+        self._keep(self._since_update < s.max_age)
+        return estimates
+
+
+@hookimpl
+def persistbench_trackers() -> list[TrackerSpec]:
+    """The ``ab3dmot`` tracker."""
+    return [TrackerSpec(
+        name="ab3dmot",
+        factory=AB3DMOT,
+        params=AB3DMOTParams,
+        summary="AB3DMOT (Weng et al.) 3-D Kalman + Hungarian baseline; presets 2019 (paper's) and 2022",
+    )]

@@ -1,0 +1,76 @@
+"""PersistBench command line: ``python run.py detector=<name> tracker=<name> [key=value ...]``.
+
+Modes (``mode=``):
+
+* ``run`` (default): run a detector and a tracker on the chosen scenes, evaluate, write
+  ``metrics.json``, ``curves.csv``, ``four_panel.png``, ``estimates/`` and ``predictions/`` into
+  ``results/runs/<detector>/<tracker>[-<variant>]/``.
+* ``report``: gather every ``metrics.json`` under ``results/`` into ``results/table.md`` / ``.csv``
+  and one four-panel figure per detector.
+
+Errors in the input (a malformed file, an unknown plugin, a wrong path) end the program with one
+line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from framework.config import CONF_DIR, register_configs, settings_from_config, variant_name
+from framework.errors import PersistBenchError
+from framework.plugins import build_registry
+
+log = logging.getLogger("persistbench")
+
+
+def _check_plugin_choice(argv: list[str], registry) -> None:
+    """Fail early, in one line, on ``detector=typo`` (Hydra's own message is a multi-line listing)."""
+    for arg in argv:
+        for kind, table in (("detector", registry.detectors), ("tracker", registry.trackers)):
+            if arg.startswith(f"{kind}="):
+                for name in arg.split("=", 1)[1].split(","):
+                    if name and name not in table:
+                        print(f"error: unknown {kind} {name!r}; available {kind}s: {', '.join(sorted(table))}",
+                              file=sys.stderr)
+                        sys.exit(2)
+
+
+REGISTRY = build_registry()
+register_configs(REGISTRY)
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
+def main(cfg: DictConfig) -> None:
+    """Hydra entry point (one job of a run or a multirun)."""
+    hc = HydraConfig.get()
+    try:
+        if cfg.mode == "report":
+            from framework.reports.tables import write_report
+
+            table = write_report(Path(cfg.results_dir))
+            print(f"{len(table)} runs -> {Path(cfg.results_dir) / 'table.md'}")
+            return
+        if cfg.mode != "run":
+            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report")
+        from framework.runner import run
+
+        settings = settings_from_config(cfg, Path(hc.runtime.output_dir), variant_name(list(hc.overrides.task)))
+        metrics = run(settings, REGISTRY)
+        print(f"{metrics['detector']}/{metrics['tracker']}{'-' + metrics['variant'] if metrics['variant'] else ''}: "
+              f"MOTA {metrics['mota']:.1f}  MOTP {metrics['motp']:.1f}  HOTA {metrics['hota']:.1f}  "
+              f"IDF1 {metrics['idf1']:.1f}  IDS {metrics['id_switches']}  n_gt {metrics['n_gt']}  "
+              f"tracker {metrics['tracker_fps']:.0f} frames/s  -> {settings.output_dir}")
+    except PersistBenchError as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    _check_plugin_choice(sys.argv[1:], REGISTRY)
+    main()
