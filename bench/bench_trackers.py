@@ -1,0 +1,82 @@
+"""Tracker frames per second on the paper scenes (median of repeats, min and max).
+
+Only ``Tracker.step`` is timed (the runner's convention): detections are read and calibrated
+once beforehand, so the figure excludes detection, file I/O and evaluation.
+
+    python bench/bench_trackers.py [--repeats 3] [--trackers none ab3dmot ab3dmot:2022]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from framework.kitti.calib import read_calibration
+from framework.kitti.layout import KittiTrackingRoot, default_root, resolve_scenes
+from framework.kitti.poses import load_ego_poses
+from framework.plugins import build_registry
+from framework.types import FrameInputs, SequenceInfo
+
+
+def prepare(detector_name: str = "pointrcnn") -> list[tuple[SequenceInfo, list[tuple[FrameInputs, tuple]]]]:
+    """Every paper scene's frame inputs and detections, computed once."""
+    registry = build_registry()
+    root = KittiTrackingRoot(default_root())
+    detector = registry.get("detector", detector_name).build({"path": str(default_root() / "detections" /
+                                                                        detector_name)})
+    scenes = []
+    for seq, first, end in resolve_scenes("paper", root):
+        poses = load_ego_poses(root.root, seq)
+        info = SequenceInfo(seq, np.arange(first, end), read_calibration(root.calib_path(seq)), poses)
+        detector.start_sequence(info)
+        frames = []
+        for k in range(first, end):
+            ego = np.eye(4) if k == first else info.bev_motion(k - 1, k)
+            future = np.stack([info.bev_motion(j - 1, j) for j in range(k + 1, min(k + 11, len(poses)))]) \
+                if k + 1 < len(poses) else np.zeros((0, 4, 4))
+            inputs = FrameInputs(k, ego, future)
+            frames.append((inputs, (detector.detect(inputs),)))
+        scenes.append((info, frames))
+    return scenes
+
+
+def time_tracker(name: str, values: dict, scenes: list, repeats: int) -> tuple[float, float, float]:
+    """Frames/s of one tracker: (median, min, max) over ``repeats`` passes over all scenes."""
+    spec = build_registry().get("tracker", name)
+    n_frames = sum(len(frames) for _, frames in scenes)
+    rates = []
+    for _ in range(repeats):
+        tracker = spec.build(values)
+        seconds = 0.0
+        for info, frames in scenes:
+            tracker.start_sequence(info)
+            for inputs, batches in frames:
+                start = time.perf_counter()
+                tracker.step(inputs, batches)
+                seconds += time.perf_counter() - start
+        rates.append(n_frames / seconds)
+    return statistics.median(rates), min(rates), max(rates)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--trackers", nargs="+", default=["none", "ab3dmot", "ab3dmot:2022"],
+                        help="tracker names; name:preset selects a preset")
+    args = parser.parse_args()
+    scenes = prepare()
+    n_frames = sum(len(frames) for _, frames in scenes)
+    print(f"paper scenes: {len(scenes)} scenes, {n_frames} frames; timing Tracker.step only, {args.repeats} repeats")
+    print(f"{'tracker':18s} {'median fps':>11s} {'min':>8s} {'max':>8s}")
+    for item in args.trackers:
+        name, _, preset = item.partition(":")
+        values = {"preset": preset} if preset else {}
+        med, lo, hi = time_tracker(name, values, scenes, args.repeats)
+        print(f"{item:18s} {med:11.0f} {lo:8.0f} {hi:8.0f}")
+
+
+if __name__ == "__main__":
+    main()
