@@ -72,7 +72,7 @@ Differences from the authors' code
 * **Score.** The authors output the raw detector score of the last matched detection. The
   evaluator needs scores in (0, 1], so the reported score is its logistic function
   ``1 / (1 + exp(-raw))``, a strictly monotone transform that leaves every threshold-swept curve
-  unchanged (:func:`plugins.trackers.no_tracking.positive_score`).
+  unchanged (:func:`framework.tracking.common.positive_score`).
 * **Ids** restart at 1 in every sequence; the 2019 code used one class-level counter for all
   sequences (only per-sequence uniqueness matters to the evaluation).
 * **frame_count** counts frames from the first frame handed to the tracker; the 2019 driver
@@ -99,8 +99,8 @@ from framework.geometry.iou import giou3d_matrix, iou3d_matrix
 from framework.hookspecs import hookimpl
 from framework.interfaces import Tracker
 from framework.plugins import TrackerSpec
+from framework.tracking.common import concatenate_batches, future_motion, move_boxes, positive_score
 from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates, wrap_angle
-from plugins.trackers.no_tracking import concatenate_batches, future_motion, move_boxes, positive_score
 
 METRICS = ("iou_3d", "giou_3d", "dist_3d")
 ALGORITHMS = ("hungarian", "greedy")
