@@ -33,6 +33,7 @@ BUILTIN_PLUGINS = {
     "pointrcnn": "plugins.detectors.pointrcnn",
     "ab3dmot": "plugins.trackers.ab3dmot",
     "none": "plugins.trackers.no_tracking",
+    "pdfmht": "plugins.trackers.pdfmht.plugin",
 }
 
 

@@ -29,12 +29,15 @@ BEV_COLUMNS = ("x", "y", "heading", "half_length", "half_width")
 
 
 def _frozen(array: object, dtype: type, name: str, shape_tail: tuple[int, ...] = ()) -> NDArray:
-    """Return a read-only contiguous copy of ``array`` with checked trailing shape."""
-    out = np.array(array, dtype=dtype, copy=True, order="C")
-    if out.ndim == 0 and not shape_tail:
-        out = out.reshape(1)
-    if out.ndim != 1 + len(shape_tail) or tuple(out.shape[1:]) != shape_tail:
-        if out.size == 0:
+    """Return a read-only contiguous copy of ``array`` with checked trailing shape and finite values.
+
+    Kept lean (method calls, one pass each) because every frame builds a few of these records.
+    """
+    out = np.array(array, dtype=dtype, order="C")  # always a copy: the caller may reuse its buffer
+    if out.ndim != 1 + len(shape_tail) or out.shape[1:] != shape_tail:
+        if out.ndim == 0 and not shape_tail:
+            out = out.reshape(1)
+        elif out.size == 0:
             out = out.reshape((0, *shape_tail))
         else:
             raise InputError(None, f"{name} must have shape (N, {', '.join(map(str, shape_tail))}); got {out.shape}")
@@ -77,7 +80,7 @@ class Boxes:
                 if len(col) != len(bev):
                     raise InputError(None, f"{name} has {len(col)} rows but boxes have {len(bev)}")
                 object.__setattr__(self, name, col)
-        if np.any(bev[:, 3:5] < 0):
+        if (bev[:, 3:5] < 0).any():
             raise InputError(None, "box half sizes must be non-negative")
 
     def __len__(self) -> int:
@@ -222,9 +225,9 @@ class TrackEstimates:
         object.__setattr__(self, "score", _frozen(self.score, np.float64, "estimate score"))
         if len(self.track_id) != n or len(self.score) != n:
             raise InputError(None, f"track estimates: {len(self.track_id)} ids, {len(self.score)} scores, {n} boxes")
-        if len(np.unique(self.track_id)) != n:
+        if n > 1 and not (np.diff(np.sort(self.track_id)) != 0).all():
             raise InputError(None, f"frame {self.frame}: track ids are not unique")
-        if np.any(self.score <= 0) or np.any(self.score > 1):
+        if n and ((self.score <= 0).any() or (self.score > 1).any()):
             raise InputError(None, f"frame {self.frame}: estimate scores must lie in (0, 1]")
         for horizon, boxes in self.predicted.items():
             if len(boxes) != n:

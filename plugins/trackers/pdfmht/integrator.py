@@ -1,0 +1,183 @@
+"""Existence, genuity and detectability of each object: the paper's state augmentation (SPEC §1.5).
+
+* **existence** r: probability the object exists (the standard tracker's only such number);
+* **genuity** g: probability that an existing object is a genuine vehicle rather than a persistent
+  false positive (paper §IV-B). Scores are averaged over the object's detections and a moving
+  object is more likely genuine (false detections are static);
+* **detectability** d: probability the detector *can* see the object now — a two-state Markov
+  chain, so a miss makes the next miss more likely (paper §IV-A).
+
+The reported score is r·g = P(exists and is a genuine vehicle).
+
+Everything here is vectorised over object slots. The ablations are the parameters, not module
+flags: ``genuity=False`` is the authors' NOFAKES (scores only scale the new-object existence) and
+``detectability=False`` makes the detectability chain reset every step (misses independent).
+
+Differences from the authors' code (SPEC §7.10): with ``genuity=False`` the new object's existence
+is scaled by the detection *score*; the authors' code multiplied by ``msmt[2]``, the heading angle,
+a bug — the code's own comment and the paper say the score was intended.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from plugins.trackers.pdfmht.params import PDFMHTParams
+
+
+@njit(cache=True)
+def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rms: NDArray, stationary: NDArray,
+                    x: NDArray, y: NDArray, speed: NDArray, survival: float, slope: float, inner: NDArray,
+                    outer: NDArray, stationary_speed: float, min_stationary: float, a: float,
+                    d_star: float) -> None:
+    """:meth:`Integrator.predict` for every live slot, in place (SPEC §1.5 prediction steps 1–5)."""
+    for k in range(exist.shape[0]):
+        r = exist[k]
+        if r <= 0.0:
+            continue
+        r *= survival
+        if not (inner[0] <= x[k] <= inner[1] and abs(y[k]) <= slope * x[k] + inner[2]):
+            r *= 0.5
+        if not (outer[0] <= x[k] <= outer[1] and abs(y[k]) <= slope * x[k] + outer[2]):
+            r = 0.0
+        s = max(min(stationary[k], stationary_speed / max(abs(speed[k]), stationary_speed)), min_stationary)
+        m = rms[k]
+        g = m / max(m + (1.0 - m) * s, 1e-12)
+        # Keep P(exists ∧ genuine) for uncertain objects: multiply the existence odds by g_old / g_new.
+        ratio = genuity[k] / max(g, 1e-12)
+        r = r * ratio / max(1.0 - r + r * ratio, 1e-12)
+        exist[k] = r
+        stationary[k] = s
+        genuity[k] = g
+        detectability[k] = detectability[k] * (1.0 - a) + d_star * a
+
+
+@njit(cache=True)
+def _miss_odds_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, visibility: NDArray) -> NDArray:
+    out = np.empty(slots.shape[0])
+    for a in range(slots.shape[0]):
+        rd = exist[slots[a]] * detectability[slots[a]]
+        if rd <= 0.0:
+            out[a] = 25.0
+            continue
+        out[a] = min(max(-math.log(rd / max(1.0 - rd * visibility[a], 1e-300)), -25.0), 25.0)
+    return out
+
+
+@njit(cache=True)
+def _matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, count: NDArray, rms: NDArray,
+                    stationary: NDArray, slots: NDArray, probability: NDArray, use_genuity: bool,
+                    window: int) -> None:
+    for a in range(slots.shape[0]):
+        k = slots[a]
+        p = probability[a] if use_genuity else 1.0
+        n, m = count[k], rms[k]
+        if n < window:  # running RMS of the scores, then an exponential 0.9 / 0.1 average
+            m = math.sqrt((m * m * n + p * p) / (n + 1.0))
+        else:
+            m = math.sqrt(0.9 * m * m + 0.1 * p * p)
+        rms[k] = m
+        genuity[k] = m / max(m + (1.0 - m) * stationary[k], 1e-12)
+        exist[k] = 1.0  # single-hypothesis conditioning on the association (SPEC §7.5)
+        detectability[k] = 1.0
+        count[k] = n + 1.0
+
+
+@njit(cache=True)
+def _missed_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, visibility: NDArray) -> None:
+    for a in range(slots.shape[0]):
+        k = slots[a]
+        r, d, v = exist[k], detectability[k], visibility[a]
+        dv = d * v
+        exist[k] = r * (1.0 - dv) / max(1.0 - r * dv, 1e-12)  # paper eq. (existence after a miss)
+        detectability[k] = d * (1.0 - v) / max(1.0 - dv, 1e-12)  # paper §IV-A detectability posterior
+
+
+@dataclass
+class Integrator:
+    """The per-slot arrays and the update rules; slots with existence 0 are free."""
+
+    params: PDFMHTParams
+    capacity: int
+
+    def __post_init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        """Empty every slot."""
+        k = self.capacity
+        self.exist = np.zeros(k)
+        self.genuity = np.ones(k)
+        self.detectability = np.ones(k)
+        self.count = np.zeros(k)
+        self.score_rms = np.ones(k)
+        self.stationary = np.ones(k)
+
+    @property
+    def alive(self) -> NDArray[np.bool_]:
+        """Slots holding an object."""
+        return self.exist > 0
+
+    @property
+    def reported_score(self) -> NDArray[np.float64]:
+        """P(exists and genuine) of every slot."""
+        return self.exist * self.genuity
+
+    def _genuity_from(self, rms: NDArray, stationary: NDArray) -> NDArray:
+        return rms / np.maximum(rms + (1.0 - rms) * stationary, 1e-12)
+
+    def predict(self, x: NDArray, y: NDArray, speed: NDArray) -> None:
+        """Survival, region-of-interest decay, motion-based genuity and the detectability chain.
+
+        ``x``, ``y`` and ``speed`` are the predicted means of every slot (current ego frame).
+        """
+        p = self.params
+        a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
+        _predict_kernel(self.exist, self.genuity, self.detectability, self.score_rms, self.stationary,
+                        np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(speed),
+                        p.survival, p.roi_slope, np.asarray(p.roi_inner, np.float64),
+                        np.asarray(p.roi_outer, np.float64), p.stationary_speed, p.min_stationaryness, a,
+                        p.detectability_steady_state)
+
+    def miss_odds(self, slots: NDArray, visibility: NDArray) -> NDArray:
+        """A_i of the association cost for ``slots``: −log[r·d / (1 − r·d·v)], clipped to ±25 (SPEC §1.7)."""
+        return _miss_odds_kernel(self.exist, self.detectability, slots, visibility)
+
+    def matched(self, slots: NDArray, probability: NDArray) -> None:
+        """Objects ``slots`` were associated with detections of ``probability`` (SPEC §1.5)."""
+        _matched_kernel(self.exist, self.genuity, self.detectability, self.count, self.score_rms, self.stationary,
+                        slots, probability, self.params.genuity, self.params.rms_window)
+
+    def missed(self, slots: NDArray, visibility: NDArray) -> None:
+        """Objects ``slots`` were not detected; ``visibility`` is their probability of being in view."""
+        _missed_kernel(self.exist, self.detectability, slots, visibility)
+
+    def new_existence(self, occupancy: NDArray, probability: NDArray) -> NDArray:
+        """Existence of objects born from detections in tiles of expected occupancy ``occupancy``."""
+        q = self.params.exist_object_ratio
+        r = q * occupancy / (q * occupancy + (1.0 - q))
+        return r if self.params.genuity else r * probability
+
+    def born(self, slots: NDArray, existence: NDArray, probability: NDArray) -> None:
+        """Start objects in ``slots`` (existence from :meth:`new_existence`)."""
+        genuine = self.params.genuity
+        self.exist[slots] = existence
+        self.genuity[slots] = probability if genuine else 1.0
+        self.score_rms[slots] = probability if genuine else 1.0
+        self.detectability[slots] = 1.0
+        self.count[slots] = 1.0
+        self.stationary[slots] = 1.0
+
+    def kill(self, slots: NDArray) -> None:
+        """Free ``slots``."""
+        self.exist[slots] = 0.0
+
+    def prune_weight_match(self, slots: NDArray, probability: NDArray) -> NDArray:
+        """Pruning weight of a matched object (SPEC §1.7): posterior genuity odds of the match."""
+        g = self.genuity[slots]
+        return g * probability / np.maximum(g * probability + (1 - g) * (1 - probability), 1e-12)

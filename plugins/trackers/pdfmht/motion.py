@@ -1,0 +1,245 @@
+"""PDFMHT's object state: the 7-state BEV motion model and the box measurement model (SPEC §1.2–1.3).
+
+State (per object slot): x, y [m], θ [rad, wrapped to [-π, π)], l, w (**half** length and width
+[m]), v (speed along the heading [m/s]) and ω (turn rate [rad/s]); covariance 7×7. All kernels
+are numba loops over object slots, so no per-object Python code runs in the per-frame path.
+
+Differences from the authors' code (SPEC §7.10), decided deliberately:
+
+* **Ego motion rotates the covariance.** v2 rotates the x-y covariance block on a copy that is
+  never written back, so uncertainty stays aligned with the old ego heading after a turn; we
+  apply P ← J P Jᵀ (as the authors' v1 and fusion code do).
+* **The ego transform is the calibrated one** (:meth:`framework.types.SequenceInfo.bev_motion`):
+  IMU motion conjugated into the camera/BEV frame, where v2 applied the IMU-frame transform to
+  camera-frame states directly (a lever-arm error of ~1 m between IMU and camera).
+* **Invalid states are dropped, not asserted.** v2 asserts on out-of-range means and covariances;
+  we delete such an object (existence 0) so a long run cannot crash on one bad update.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from framework.types import FloatArray
+
+TWO_PI = 2.0 * math.pi
+LOG_2PI = math.log(2.0 * math.pi)
+#: Cost of a gated (impossible) pair in the association matrix (the authors' value).
+GATED = 100.0
+
+
+@njit(cache=True)
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % TWO_PI - math.pi
+
+
+@njit(cache=True)
+def reorient(mean: FloatArray, cov: FloatArray, alive: np.ndarray, motion: FloatArray) -> None:
+    """Move every live object into the current ego frame: p ← R p + t, θ += yaw, P ← J P Jᵀ."""
+    r00, r01, r10, r11 = motion[0, 0], motion[0, 1], motion[1, 0], motion[1, 1]
+    tx, ty = motion[0, 3], motion[1, 3]
+    yaw = math.atan2(r10, r00)
+    for k in range(mean.shape[0]):
+        if not alive[k]:
+            continue
+        x, y = mean[k, 0], mean[k, 1]
+        mean[k, 0] = r00 * x + r01 * y + tx
+        mean[k, 1] = r10 * x + r11 * y + ty
+        mean[k, 2] = _wrap(mean[k, 2] + yaw)
+        p = cov[k]
+        for j in range(7):  # rows 0, 1 ← R · rows 0, 1
+            a, b = p[0, j], p[1, j]
+            p[0, j] = r00 * a + r01 * b
+            p[1, j] = r10 * a + r11 * b
+        for i in range(7):  # columns 0, 1 ← columns 0, 1 · Rᵀ
+            a, b = p[i, 0], p[i, 1]
+            p[i, 0] = r00 * a + r01 * b
+            p[i, 1] = r10 * a + r11 * b
+
+
+@njit(cache=True)
+def predict(mean: FloatArray, cov: FloatArray, alive: np.ndarray, dt: float, q2dt: FloatArray,
+            damping_variance: float) -> None:
+    """One motion step of every live object (SPEC §1.2 steps 1–6), in place.
+
+    Second-order mean correction for the heading uncertainty, linearised covariance propagation
+    plus the second-order term, process noise, the backward-motion flip, then the turn-rate
+    damping pseudo-measurement ω = 0 applied as a full Kalman update.
+    """
+    for k in range(mean.shape[0]):
+        if not alive[k]:
+            continue
+        p = cov[k]
+        th, v, om = mean[k, 2], mean[k, 5], mean[k, 6]
+        c, s = math.cos(th), math.sin(th)
+        paa, pav, pvv = p[2, 2], p[2, 5], p[5, 5]
+        mean[k, 0] += c * v * dt * (1.0 - paa / 2.0) - s * dt * pav
+        mean[k, 1] += s * v * dt * (1.0 - paa / 2.0) + c * dt * pav
+        mean[k, 2] = th + om * dt
+        f02, f05, f12, f15 = -s * dt * v, c * dt, c * dt * v, s * dt
+        for j in range(7):  # F P: rows 0 and 1 use the old row 2, so update row 2 last
+            p[0, j] += f02 * p[2, j] + f05 * p[5, j]
+            p[1, j] += f12 * p[2, j] + f15 * p[5, j]
+            p[2, j] += dt * p[6, j]
+        for i in range(7):  # (F P) Fᵀ
+            p[i, 0] += f02 * p[i, 2] + f05 * p[i, 5]
+            p[i, 1] += f12 * p[i, 2] + f15 * p[i, 5]
+            p[i, 2] += dt * p[i, 6]
+        m2 = (pav * pav + paa * pvv) * dt * dt
+        p[0, 0] += s * s * m2
+        p[1, 1] += c * c * m2
+        p[0, 1] -= c * s * m2
+        p[1, 0] -= c * s * m2
+        for i in range(7):
+            p[i, i] += q2dt[i]
+        if mean[k, 5] < -2.0 - 2.0 * math.sqrt(max(p[5, 5], 0.0)):  # driving backwards: flip the heading
+            mean[k, 5] = -mean[k, 5]
+            for i in range(7):
+                if i != 5:
+                    p[i, 5] = -p[i, 5]
+                    p[5, i] = -p[5, i]
+            mean[k, 2] = (mean[k, 2] % TWO_PI) - math.pi
+        # Turn-rate damping: pseudo-measurement ω = 0 with variance `damping_variance`.
+        gain_den = p[6, 6] + damping_variance
+        innovation = -mean[k, 6]
+        col = p[:, 6].copy()
+        for i in range(7):
+            mean[k, i] += col[i] / gain_den * innovation
+            for j in range(7):
+                p[i, j] -= col[i] * col[j] / gain_den
+        mean[k, 2] = _wrap(mean[k, 2])
+
+
+@njit(cache=True)
+def predict_ahead(mean: FloatArray, cov: FloatArray, future_ego: FloatArray, dt: float, q2dt: FloatArray,
+                  damping_variance: float) -> None:
+    """Predict copies of objects through ``len(future_ego)`` steps, re-orienting after each (in place)."""
+    alive = np.ones(mean.shape[0], np.bool_)
+    for h in range(future_ego.shape[0]):
+        predict(mean, cov, alive, dt, q2dt, damping_variance)
+        reorient(mean, cov, alive, future_ego[h])
+
+
+@njit(cache=True)
+def peak_nll_of_doubled_noise(r: FloatArray) -> FloatArray:
+    """NLL at the peak of a Gaussian with covariance 2R, per detection (the "new or false" density)."""
+    out = np.empty(r.shape[0])
+    for b in range(r.shape[0]):
+        chol = np.linalg.cholesky(2.0 * r[b])
+        logdet = 0.0
+        for i in range(5):
+            logdet += 2.0 * math.log(chol[i, i])
+        out[b] = 0.5 * (logdet + 5.0 * LOG_2PI)
+    return out
+
+
+@njit(cache=True)
+def position_spread(cov: FloatArray) -> FloatArray:
+    """Largest standard deviation of each object's x-y position (principal axis), m."""
+    out = np.empty(cov.shape[0])
+    for k in range(cov.shape[0]):
+        a, b, c = cov[k, 0, 0], cov[k, 1, 1], cov[k, 0, 1]
+        out[k] = math.sqrt(max((a + b + math.hypot(a - b, 2.0 * c)) / 2.0, 0.0))
+    return out
+
+
+@njit(cache=True)
+def _angle_residual(d: float, tolerance: float) -> tuple[float, bool]:
+    """Heading residual with flip handling: (residual, flipped)."""
+    if d > math.pi + tolerance:
+        return d - TWO_PI, False
+    if d < -math.pi - tolerance:
+        return d + TWO_PI, False
+    if d > math.pi - tolerance:
+        return d - math.pi, True
+    if d < -math.pi + tolerance:
+        return d + math.pi, True
+    return d, False
+
+
+@njit(cache=True)
+def nll_matrix(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r: FloatArray,
+               gate2: float, flip_tolerance: float, flip_cost: float) -> FloatArray:
+    """Negative log-likelihood of each detection for each object in ``rows`` (SPEC §1.3).
+
+    Gated pairs (any component with d² > gate²·(P_ii + R_ii)) get :data:`GATED`.
+    """
+    n, m = rows.shape[0], z.shape[0]
+    out = np.empty((n, m))
+    d = np.empty(5)
+    for a in range(n):
+        k = rows[a]
+        for b in range(m):
+            gated = False
+            flipped = False
+            for i in range(5):
+                d[i] = z[b, i] - mean[k, i]
+            d[2], flipped = _angle_residual(d[2], flip_tolerance)
+            for i in range(5):
+                if d[i] * d[i] > gate2 * (cov[k, i, i] + r[b, i, i]):
+                    gated = True
+                    break
+            if gated:
+                out[a, b] = GATED
+                continue
+            s = cov[k, :5, :5] + r[b]
+            chol = np.linalg.cholesky(s)
+            y = np.linalg.solve(chol, d)
+            logdet = 0.0
+            for i in range(5):
+                logdet += 2.0 * math.log(chol[i, i])
+            out[a, b] = 0.5 * (np.dot(y, y) + logdet + 5.0 * LOG_2PI + (flip_cost if flipped else 0.0))
+    return out
+
+
+@njit(cache=True)
+def update(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r: FloatArray,
+           flip_tolerance: float) -> None:
+    """Kalman update of object ``rows[i]`` with detection ``z[i]`` (H = [I5 0]), in place (SPEC §1.3)."""
+    d = np.empty(5)
+    for a in range(rows.shape[0]):
+        k = rows[a]
+        p = cov[k]
+        for i in range(5):
+            d[i] = z[a, i] - mean[k, i]
+        dth = (d[2] + math.pi) % TWO_PI - math.pi
+        if dth > math.pi - flip_tolerance:
+            dth -= math.pi
+        elif dth < -math.pi + flip_tolerance:
+            dth += math.pi
+        d[2] = dth
+        s = p[:5, :5] + r[a]
+        gain = np.linalg.solve(s, p[:5, :]).T  # (7, 5) = P Hᵀ S⁻¹ (S symmetric)
+        mean[k] += gain @ d
+        cov[k] = p - gain @ p[:5, :]
+        cov[k] = 0.5 * (cov[k] + cov[k].T)
+        for i in (3, 4):  # a negative half size: take its absolute value and flip its correlations
+            if mean[k, i] < 0:
+                mean[k, i] = -mean[k, i]
+                for j in range(7):
+                    if j != i:
+                        cov[k, i, j] = -cov[k, i, j]
+                        cov[k, j, i] = -cov[k, j, i]
+        mean[k, 2] = _wrap(mean[k, 2])
+
+
+@njit(cache=True)
+def invalid(mean: FloatArray, cov: FloatArray, alive: np.ndarray) -> np.ndarray:
+    """Objects whose state left the plausible range (the authors' validity assertion, SPEC §1.2)."""
+    out = np.zeros(mean.shape[0], np.bool_)
+    for k in range(mean.shape[0]):
+        if not alive[k]:
+            continue
+        x = mean[k]
+        p = cov[k]
+        bad = not (-30.0 < x[0] < 100.0 and abs(x[1]) < 100.0 and 0.0 < x[3] < 20.0 and 0.0 < x[4] < 20.0)
+        bad = bad or not (p[0, 0] < 400.0 and p[1, 1] < 400.0 and p[2, 2] < 2.5 and p[3, 3] < 36.0
+                          and p[4, 4] < 20.0)
+        for i in range(7):
+            if not p[i, i] > 0.0 or not math.isfinite(x[i]):
+                bad = True
+        out[k] = bad
+    return out

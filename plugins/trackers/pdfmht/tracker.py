@@ -1,0 +1,257 @@
+"""The PDFMHT tracker loop (SPEC §1.8): ego motion, prediction, occupancy, association, updates, report.
+
+Per frame, in the authors' order:
+
+1. move every object into the current ego frame (means *and* covariances) and predict it
+   (motion model, survival, region of interest, genuity, detectability); objects whose position
+   is more uncertain than 8 m are recycled into the occupancy grid;
+2. occupancy grid: re-orient (after 1.2 m of travel), mix, add the entry term, clear the host tile;
+3. tile visibility (``visibility=tracks``: line-of-sight shadows of the tracked objects on flat
+   ground; ``constant``; ``lidar`` with the lidar issue) and each object's visibility;
+4. drop detections outside the check tiles; tag each with its tile's (predicted) occupancy;
+5. negative information: occupancy ← occupancy·(1 − visibility); add recycled mass;
+6. association (single hypothesis: Hungarian on the cost of SPEC §1.7; or MHT with Murty's k-best,
+   ``hypotheses > 1``), then matched / missed / new updates and pruning to ``n_objects``;
+7. report objects with existence·genuity > 0.1 with labels that are created when an object is
+   first reported, and (optionally) their 1-second-ahead prediction.
+
+Differences from the authors' code, each deliberate (SPEC §7.10):
+
+* the occupancy grid is reset at every new sequence (the authors' grid carried over between
+  scenes, so scene *n* started with scene *n − 1*'s untracked-vehicle map);
+* ego motion rotates covariances and respects the IMU-camera lever arm (see :mod:`.motion`);
+* "w/o genuity" scales new-object existence by the detection score, not by the heading;
+* without lidar, tile visibility comes from the tracked objects' shadows (SPEC §1.11 suggests a
+  constant; both are available).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+from framework.errors import ConfigError
+from framework.interfaces import Tracker
+from framework.tracking.common import concatenate_batches
+from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates
+from plugins.trackers.pdfmht import motion
+from plugins.trackers.pdfmht.grid import GridSpec, check_tiles
+from plugins.trackers.pdfmht.integrator import Integrator
+from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
+from plugins.trackers.pdfmht.params import PDFMHTParams
+from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, object_visibility
+from plugins.trackers.pdfmht.visibility import constant_visibility, track_visibility
+
+VISIBILITY_MODES = ("tracks", "constant", "lidar")
+
+
+@njit(cache=True)
+def _in_check_tiles(bev: NDArray, check: NDArray, x0: float, y0: float, tile: float) -> NDArray:
+    """Detections whose centre lies in a check tile (the detector's mask, SPEC §1.8 step 7)."""
+    out = np.zeros(bev.shape[0], np.bool_)
+    for j in range(bev.shape[0]):
+        i = int(math.floor((bev[j, 0] - x0) / tile))
+        k = int(math.floor((bev[j, 1] - y0) / tile))
+        if 0 <= i < check.shape[0] and 0 <= k < check.shape[1]:
+            out[j] = check[i, k]
+    return out
+
+
+class PDFMHT(Tracker):
+    """Persistent Detector Failures MHT (Motro & Ghosh 2019)."""
+
+    def __init__(self, params: PDFMHTParams) -> None:
+        if params.visibility not in VISIBILITY_MODES:
+            raise ConfigError(f"tracker.visibility must be one of {', '.join(VISIBILITY_MODES)}; "
+                              f"got {params.visibility!r}")
+        if params.visibility == "lidar":
+            raise ConfigError("tracker.visibility=lidar needs lidar sweeps (dataset.lidar), which arrive with the "
+                              "lidar issue; use tracks or constant")
+        if params.hypotheses < 1 or params.n_objects < 1:
+            raise ConfigError("tracker.hypotheses and tracker.n_objects must be at least 1")
+        if len(params.process_noise) != 7:
+            raise ConfigError(f"tracker.process_noise needs 7 values, got {len(params.process_noise)}")
+        self.params = params
+        self.spec = GridSpec()
+        self.check = check_tiles(self.spec)
+        self.q2dt = np.square(np.asarray(params.process_noise, np.float64)) * params.dt
+        self.occupancy = OccupancyGrid(self.spec, OccupancyParams(entry=params.occupancy_entry))
+        self.mhts = None
+        if params.hypotheses > 1:
+            from plugins.trackers.pdfmht.mht import HypothesisSet
+
+            self.mhts = HypothesisSet(params.hypotheses)
+        self.start_sequence(None)
+
+    # ------------------------------------------------------------------ state
+    def start_sequence(self, info: SequenceInfo | None) -> None:
+        """Forget all objects, labels and the occupancy map."""
+        k = self.params.n_objects
+        self.mean = np.zeros((k, 7))
+        self.cov = np.tile(np.eye(7), (k, 1, 1))
+        self.state = Integrator(self.params, k)
+        self.label = np.zeros(k, np.int64)
+        self.next_label = 1
+        self.occupancy.reset()
+
+    # ------------------------------------------------------------------ per frame
+    def step(self, inputs: FrameInputs, detections: Sequence[Detections]) -> TrackEstimates:
+        """One frame of SPEC §1.8."""
+        p = self.params
+        boxes, _ = concatenate_batches(detections)
+        probability = np.concatenate([d.probability for d in detections]) if detections else np.zeros(0)
+        noise = np.concatenate([d.covariance for d in detections]) if detections else np.zeros((0, 5, 5))
+
+        # 1. ego motion and prediction
+        alive = self.state.alive
+        motion.reorient(self.mean, self.cov, alive, inputs.ego_from_previous)
+        motion.predict(self.mean, self.cov, alive, p.dt, self.q2dt, p.turn_damping_variance)
+        self.state.predict(self.mean[:, 0], self.mean[:, 1], self.mean[:, 5])
+        self.state.kill(np.flatnonzero(motion.invalid(self.mean, self.cov, self.state.alive)))
+        alive = self.state.alive
+        recycle = alive & (motion.position_spread(self.cov) > p.recycle_std)
+
+        # 2. occupancy prediction
+        self.occupancy.reorient(inputs.ego_from_previous)
+        self.occupancy.predict()
+
+        # 3. visibility
+        if p.visibility == "constant":
+            tile_vis = constant_visibility(self.spec, p.constant_visibility)
+        else:
+            live = np.flatnonzero(alive & ~recycle)
+            tile_vis = track_visibility(self.spec, self.mean[live, :5], self.state.exist[live],
+                                        p.constant_visibility, p.min_visibility)
+        live = np.flatnonzero(alive)
+        centre, probs = gaussian_to_subgrid(self.mean[live, :2], self.cov[live, :2, :2], self.spec)
+        obj_vis = np.zeros(p.n_objects)
+        obj_vis[live] = object_visibility(centre, probs, tile_vis)
+
+        # 4. detections in the check tiles, tagged with predicted occupancy
+        bev = boxes.bev
+        keep = _in_check_tiles(bev, self.check, self.spec.x0, self.spec.y0, self.spec.tile)
+        if not keep.all():
+            bev, probability, noise = bev[keep], probability[keep], noise[keep]
+        occupancy = self.occupancy.occupancy_at(bev[:, :2])
+
+        # 5. negative information, then recycled objects' mass
+        self.occupancy.observe(tile_vis)
+        if recycle.any():
+            r_idx = np.flatnonzero(recycle[live])
+            self.occupancy.add_mass(centre[r_idx], probs[r_idx], self.state.exist[live[r_idx]])
+            self.state.kill(np.flatnonzero(recycle))
+
+        # 6. association and updates
+        self._associate_and_update(bev, probability, noise, occupancy, obj_vis)
+
+        # 7. report
+        return self._report(inputs)
+
+    # ------------------------------------------------------------------ association
+    def _costs(self, rows: NDArray, bev: NDArray, probability: NDArray, noise: NDArray, occupancy: NDArray,
+               obj_vis: NDArray) -> tuple[NDArray, NDArray]:
+        """Association cost of SPEC §1.7 (relative to "missed" and "new or false"), and gated pairs."""
+        p = self.params
+        nll = motion.nll_matrix(self.mean, self.cov, rows, bev, noise, p.gate_sigma ** 2, p.flip_tolerance,
+                                p.flip_cost)
+        miss = self.state.miss_odds(rows, obj_vis[rows])
+        q = p.exist_object_ratio
+        new_mass = q * occupancy * (1.0 if p.genuity else probability) + (1.0 - q)
+        nll_new = motion.peak_nll_of_doubled_noise(noise)
+        new = np.log(new_mass) - nll_new + p.match_nll_offset
+        gated = nll >= motion.GATED
+        cost = nll + miss[:, None] + new[None, :]
+        cost[gated] = motion.GATED
+        return cost, gated
+
+    def _associate_and_update(self, bev: NDArray, probability: NDArray, noise: NDArray, occupancy: NDArray,
+                              obj_vis: NDArray) -> None:
+        p = self.params
+        rows = np.flatnonzero(self.state.alive)
+        cost, _ = self._costs(rows, bev, probability, noise, occupancy, obj_vis)
+        pair_rows, pair_cols = self._single_hypothesis(cost)
+        matched_slots = rows[pair_rows]
+        is_missed = np.ones(len(rows), bool)
+        is_missed[pair_rows] = False
+        missed_slots = rows[is_missed]
+        is_new = np.ones(len(bev), bool)
+        is_new[pair_cols] = False
+        new_cols = np.flatnonzero(is_new)
+
+        # Matched and missed updates (existing slots, in place).
+        if len(matched_slots):
+            motion.update(self.mean, self.cov, matched_slots, bev[pair_cols], noise[pair_cols], p.flip_tolerance)
+            self.state.matched(matched_slots, probability[pair_cols])
+        if len(missed_slots):
+            self.state.missed(missed_slots, obj_vis[missed_slots])
+
+        # New objects from unmatched detections, then pruning to the slot capacity.
+        new_exist = self.state.new_existence(occupancy[new_cols], probability[new_cols])
+        weights_new = new_exist * probability[new_cols]
+        free = np.flatnonzero(~self.state.alive)
+        if len(new_cols) > len(free):
+            weights_old = np.zeros(p.n_objects)
+            weights_old[matched_slots] = self.state.prune_weight_match(matched_slots, probability[pair_cols])
+            weights_old[missed_slots] = self.state.reported_score[missed_slots]
+            alive = np.flatnonzero(self.state.alive)
+            everything = np.concatenate([weights_old[alive], weights_new])
+            keep = np.argsort(-everything, kind="stable")[: p.n_objects]
+            keep_old = np.zeros(len(alive), bool)
+            keep_old[keep[keep < len(alive)]] = True
+            self.state.kill(alive[~keep_old])
+            kept_new = np.sort(keep[keep >= len(alive)] - len(alive))
+            new_cols, new_exist = new_cols[kept_new], new_exist[kept_new]
+            free = np.flatnonzero(~self.state.alive)
+        slots = free[: len(new_cols)]
+        self._birth(slots, bev[new_cols], noise[new_cols], new_exist, probability[new_cols])
+
+    def _single_hypothesis(self, cost: NDArray) -> tuple[NDArray, NDArray]:
+        """Hungarian on the cost clipped at 0; keep pairs with negative cost (SPEC §1.7)."""
+        if cost.size == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        rows, cols = linear_sum_assignment(np.minimum(cost, 0.0))
+        good = cost[rows, cols] < 0
+        return rows[good], cols[good]
+
+    def _birth(self, slots: NDArray, bev: NDArray, noise: NDArray, existence: NDArray, probability: NDArray) -> None:
+        p = self.params
+        self.mean[slots] = 0.0
+        self.mean[slots, :5] = bev
+        self.cov[slots] = 0.0
+        self.cov[slots, :5, :5] = noise
+        self.cov[slots, 5, 5] = p.new_speed_variance
+        self.cov[slots, 6, 6] = p.new_turn_variance
+        self.label[slots] = 0
+        self.state.born(slots, existence, probability)
+        self.state.kill(slots[existence <= 0])
+
+    # ------------------------------------------------------------------ output
+    def _report(self, inputs: FrameInputs) -> TrackEstimates:
+        p = self.params
+        score = self.state.reported_score
+        reported = np.flatnonzero(self.state.alive & (score > p.report_cutoff))
+        unlabelled = reported[self.label[reported] == 0]
+        self.label[unlabelled] = np.arange(self.next_label, self.next_label + len(unlabelled))
+        self.next_label += len(unlabelled)
+        boxes = Boxes(self.mean[reported, :5])
+        predicted = {}
+        if p.predict_frames > 0 and len(inputs.future_ego) >= p.predict_frames:
+            predicted[p.predict_frames] = self._predict_ahead(reported, inputs.future_ego[: p.predict_frames])
+        return TrackEstimates(inputs.frame, self.label[reported], boxes, np.minimum(score[reported], 1.0), predicted)
+
+    def _predict_ahead(self, slots: NDArray, future_ego: NDArray) -> Boxes:
+        """Each object's box ``len(future_ego)`` frames ahead, in that frame (SPEC §1.8 prediction mode)."""
+        p = self.params
+        mean = self.mean[slots].copy()
+        cov = self.cov[slots].copy()
+        scale = math.sqrt(p.prediction_heading_variance_scale)
+        cov[:, 2, :] *= scale
+        cov[:, :, 2] *= scale
+        motion.predict_ahead(mean, cov, np.ascontiguousarray(future_ego), p.dt, self.q2dt, p.turn_damping_variance)
+        mean[:, 3:5] = np.abs(mean[:, 3:5])
+        return Boxes(mean[:, :5])
