@@ -3,7 +3,7 @@
 Only ``Tracker.step`` is timed (the runner's convention): detections are read and calibrated
 once beforehand, so the figure excludes detection, file I/O and evaluation.
 
-    python bench/bench_trackers.py [--repeats 3] [--trackers none ab3dmot ab3dmot:2022]
+    python bench/bench_trackers.py [--repeats 3] [--trackers none ab3dmot ab3dmot:preset=2022 pdfmht ...]
 """
 
 from __future__ import annotations
@@ -50,6 +50,10 @@ def time_tracker(name: str, values: dict, scenes: list, repeats: int) -> tuple[f
     rates = []
     for _ in range(repeats):
         tracker = spec.build(values)
+        warm_info, warm_frames = scenes[0]  # compile numba kernels outside the timing
+        tracker.start_sequence(warm_info)
+        for inputs, batches in warm_frames[:3]:
+            tracker.step(inputs, batches)
         seconds = 0.0
         for info, frames in scenes:
             tracker.start_sequence(info)
@@ -64,18 +68,22 @@ def time_tracker(name: str, values: dict, scenes: list, repeats: int) -> tuple[f
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--trackers", nargs="+", default=["none", "ab3dmot", "ab3dmot:2022"],
-                        help="tracker names; name:preset selects a preset")
+    parser.add_argument("--trackers", nargs="+",
+                        default=["none", "ab3dmot", "ab3dmot:preset=2022", "pdfmht", "pdfmht:hypotheses=10"],
+                        help="tracker names, optionally name:key=value,key=value")
     args = parser.parse_args()
     scenes = prepare()
     n_frames = sum(len(frames) for _, frames in scenes)
     print(f"paper scenes: {len(scenes)} scenes, {n_frames} frames; timing Tracker.step only, {args.repeats} repeats")
-    print(f"{'tracker':18s} {'median fps':>11s} {'min':>8s} {'max':>8s}")
+    print(f"{'tracker':24s} {'median fps':>11s} {'min':>8s} {'max':>8s}")
     for item in args.trackers:
-        name, _, preset = item.partition(":")
-        values = {"preset": preset} if preset else {}
+        name, _, options = item.partition(":")
+        values = {}
+        for option in filter(None, options.split(",")):
+            key, _, value = option.partition("=")
+            values[key] = int(value) if value.isdigit() else value
         med, lo, hi = time_tracker(name, values, scenes, args.repeats)
-        print(f"{item:18s} {med:11.0f} {lo:8.0f} {hi:8.0f}")
+        print(f"{item:24s} {med:11.0f} {lo:8.0f} {hi:8.0f}")
 
 
 if __name__ == "__main__":

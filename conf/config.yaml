@@ -2,7 +2,7 @@
 defaults:
   - dataset: kitti          # KITTI tracking training tree (embedded data by default)
   - detector: pointrcnn     # conf/detector/<name>.yaml, or any plugin's name
-  - tracker: ab3dmot        # conf/tracker/<name>.yaml, or any plugin's name
+  - tracker: pdfmht         # conf/tracker/<name>.yaml, or any plugin's name
   - eval: paper             # the paper's evaluation policy (SPEC §2)
   - _self_
 

@@ -57,8 +57,12 @@ def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...
 
 
 def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,
-              horizon: int, progress: bool = False) -> tuple[list[TrackEstimates], float]:
-    """Run one scene frame by frame; return the estimates and the seconds spent in ``Tracker.step``."""
+              horizon: int, progress: bool = False) -> tuple[list[TrackEstimates], float, int]:
+    """Run one scene frame by frame.
+
+    Returns the estimates, the seconds spent in ``Tracker.step`` and the number of frames timed:
+    the first frame of a scene is not timed, because numba compiles (or loads) kernels there.
+    """
     detector.start_sequence(info)
     tracker.start_sequence(info)
     n_poses = len(info.ego_poses)
@@ -75,11 +79,12 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
         batches = _batches(detector.detect(inputs))
         start = time.perf_counter()
         est = tracker.step(inputs, batches)
-        seconds += time.perf_counter() - start
+        if frame != first:
+            seconds += time.perf_counter() - start
         if est.frame != frame:
             raise InputError(None, f"tracker returned estimates for frame {est.frame} at frame {frame}")
         estimates.append(est)
-    return estimates, seconds
+    return estimates, seconds, max(end - first - 1, 0)
 
 
 def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, Any]:
@@ -107,10 +112,10 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
                                         f"up to {end - 1}")
         info = SequenceInfo(sequence, np.arange(first, end), calibration, poses,
                             seed=int(np.random.SeedSequence([settings.seed, sequence]).generate_state(1)[0]))
-        estimates, seconds = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
-                                       settings.progress)
+        estimates, seconds, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
+                                              settings.progress)
         tracker_seconds += seconds
-        frames_done += end - first
+        frames_done += timed
         table = EstimateTable.from_estimates(estimates)
         pred = EstimateTable.from_estimates(estimates, horizon=settings.prediction_frames)
         table.to_kitti_text(out / "estimates" / f"{sequence:04d}.txt", calibration)
@@ -137,7 +142,8 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
         "scenes": [[s, a, b] for s, a, b in scenes],
         "tracker_seconds": tracker_seconds,
         "tracker_fps": frames_done / tracker_seconds if tracker_seconds > 0 else float("inf"),
-        "timing_note": "tracker_fps times Tracker.step only (no detection, I/O or evaluation)",
+        "timing_note": "tracker_fps times Tracker.step only (no detection, I/O or evaluation), first frame of "
+                       "each scene excluded (JIT compilation)",
         "data": data,
         "config": {"detector": settings.detector, "tracker": settings.tracker, "eval": settings.eval.__dict__},
     })

@@ -6,6 +6,9 @@ defaults:
 name: pdfmht
 genuity: true                           # model persistent false positives (genuity); false = "w/o genuity"
 detectability: true                     # model persistent misses (detectability); false = "w/o detectability"
+no_genuity_min_probability: 0.15        # with genuity=false, ignore detections with p <= this (authors' note
+                                        # in their PointRCNN reader: the no-genuity tracker works better with 0.15
+                                        # than with the default 0.03). 0 keeps every detection.
 hypotheses: 1                           # 1 = single hypothesis (Hungarian, authors' v2); N > 1 = MHT with Murty k-best (v1)
 n_objects: 120                          # object slots kept after pruning (v2: 120; v1 MHT: 400 with 100 hypotheses)
 match_nll_offset: -6.0                  # log-likelihood offset of the "new or false" hypothesis (v1 used -2)

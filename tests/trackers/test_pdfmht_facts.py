@@ -58,7 +58,7 @@ def test_persistent_low_score_detections_become_a_confident_track_without_genuit
     # Paper §IV-B: four detections of score 0.15, false-or-undetected likelihood ratio 0.01:
     # if false objects are not tracked, the object ends at existence 0.15⁴ / (0.15⁴ + 0.01³) ≈ 0.998.
     assert pytest.approx(0.998, abs=0.0005) == 0.15**4 / (0.15**4 + 0.01**3)
-    no_genuity = reported_after(PDFMHTParams(genuity=False), 4, 0.15)
+    no_genuity = reported_after(PDFMHTParams(genuity=False, no_genuity_min_probability=0.0), 4, 0.15)
     assert no_genuity >= 0.99
 
 

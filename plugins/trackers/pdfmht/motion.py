@@ -137,6 +137,20 @@ def peak_nll_of_doubled_noise(r: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
+def birth(mean: FloatArray, cov: FloatArray, slots: np.ndarray, z: FloatArray, r: FloatArray,
+          speed_variance: float, turn_variance: float) -> None:
+    """New objects at detections ``z``: mean (z, v = 0, ω = 0), covariance blockdiag(R, Var v, Var ω)."""
+    for a in range(slots.shape[0]):
+        k = slots[a]
+        mean[k, :] = 0.0
+        mean[k, :5] = z[a]
+        cov[k, :, :] = 0.0
+        cov[k, :5, :5] = r[a]
+        cov[k, 5, 5] = speed_variance
+        cov[k, 6, 6] = turn_variance
+
+
+@njit(cache=True)
 def position_spread(cov: FloatArray) -> FloatArray:
     """Largest standard deviation of each object's x-y position (principal axis), m."""
     out = np.empty(cov.shape[0])
@@ -227,11 +241,10 @@ def update(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r
 
 
 @njit(cache=True)
-def invalid(mean: FloatArray, cov: FloatArray, alive: np.ndarray) -> np.ndarray:
-    """Objects whose state left the plausible range (the authors' validity assertion, SPEC §1.2)."""
-    out = np.zeros(mean.shape[0], np.bool_)
+def kill_invalid(mean: FloatArray, cov: FloatArray, exist: FloatArray) -> None:
+    """Delete (existence 0) objects whose state left the plausible range (the authors' assertion, SPEC §1.2)."""
     for k in range(mean.shape[0]):
-        if not alive[k]:
+        if exist[k] <= 0.0:
             continue
         x = mean[k]
         p = cov[k]
@@ -241,5 +254,5 @@ def invalid(mean: FloatArray, cov: FloatArray, alive: np.ndarray) -> np.ndarray:
         for i in range(7):
             if not p[i, i] > 0.0 or not math.isfinite(x[i]):
                 bad = True
-        out[k] = bad
-    return out
+        if bad:
+            exist[k] = 0.0

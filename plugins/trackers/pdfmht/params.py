@@ -18,6 +18,7 @@ class PDFMHTParams:
     # --- ablations (paper Table II) ---
     genuity: bool = True  #: model persistent false positives (genuity); false = "w/o genuity"
     detectability: bool = True  #: model persistent misses (detectability); false = "w/o detectability"
+    no_genuity_min_probability: float = 0.15  #: with genuity=false, ignore detections with p ≤ this (authors' note)
     # --- association (SPEC §1.7, §1.9) ---
     hypotheses: int = 1  #: 1 = single hypothesis (Hungarian, authors' v2); N > 1 = MHT with Murty k-best (v1)
     n_objects: int = 120  #: object slots kept after pruning (v2: 120; v1 MHT: 400 with 100 hypotheses)

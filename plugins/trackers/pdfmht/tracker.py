@@ -22,7 +22,12 @@ Differences from the authors' code, each deliberate (SPEC §7.10):
 * ego motion rotates covariances and respects the IMU-camera lever arm (see :mod:`.motion`);
 * "w/o genuity" scales new-object existence by the detection score, not by the heading;
 * without lidar, tile visibility comes from the tracked objects' shadows (SPEC §1.11 suggests a
-  constant; both are available).
+  constant; both are available);
+* "w/o genuity" ignores detections with probability ≤ 0.15 (``no_genuity_min_probability``): the
+  authors' PointRCNN reader notes that the no-genuity tracker works better with that cutoff than
+  with 0.03. Without genuity every matched object gets score 1, so low-probability false
+  detections become confident tracks; with the 0.03 cutoff our "w/o genuity" MOTA is 68.0, with
+  0.15 it is 81.4 (paper: 81.4). Set it to 0 to see the former.
 """
 
 from __future__ import annotations
@@ -37,17 +42,28 @@ from scipy.optimize import linear_sum_assignment
 
 from framework.errors import ConfigError
 from framework.interfaces import Tracker
-from framework.tracking.common import concatenate_batches
 from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates
-from plugins.trackers.pdfmht import motion
+from plugins.trackers.pdfmht import mht, motion
 from plugins.trackers.pdfmht.grid import GridSpec, check_tiles
 from plugins.trackers.pdfmht.integrator import Integrator
+from plugins.trackers.pdfmht.mht import HypothesisSet
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, object_visibility
 from plugins.trackers.pdfmht.visibility import constant_visibility, track_visibility
 
 VISIBILITY_MODES = ("tracks", "constant", "lidar")
+
+
+def _stack(detections: Sequence[Detections]) -> tuple[NDArray, NDArray, NDArray]:
+    """Boxes, probabilities and noise of all batches of a frame (the single-batch case copies nothing)."""
+    parts = [d for d in detections if len(d)]
+    if len(parts) == 1:
+        return parts[0].boxes.bev, parts[0].probability, parts[0].covariance
+    if not parts:
+        return np.zeros((0, 5)), np.zeros(0), np.zeros((0, 5, 5))
+    return (np.concatenate([d.boxes.bev for d in parts]), np.concatenate([d.probability for d in parts]),
+            np.concatenate([d.covariance for d in parts]))
 
 
 @njit(cache=True)
@@ -81,11 +97,7 @@ class PDFMHT(Tracker):
         self.check = check_tiles(self.spec)
         self.q2dt = np.square(np.asarray(params.process_noise, np.float64)) * params.dt
         self.occupancy = OccupancyGrid(self.spec, OccupancyParams(entry=params.occupancy_entry))
-        self.mhts = None
-        if params.hypotheses > 1:
-            from plugins.trackers.pdfmht.mht import HypothesisSet
-
-            self.mhts = HypothesisSet(params.hypotheses)
+        self.mhts = HypothesisSet(params.hypotheses) if params.hypotheses > 1 else None
         self.start_sequence(None)
 
     # ------------------------------------------------------------------ state
@@ -98,21 +110,24 @@ class PDFMHT(Tracker):
         self.label = np.zeros(k, np.int64)
         self.next_label = 1
         self.occupancy.reset()
+        if self.mhts is not None:
+            self.mhts.reset(k)
 
     # ------------------------------------------------------------------ per frame
     def step(self, inputs: FrameInputs, detections: Sequence[Detections]) -> TrackEstimates:
         """One frame of SPEC §1.8."""
         p = self.params
-        boxes, _ = concatenate_batches(detections)
-        probability = np.concatenate([d.probability for d in detections]) if detections else np.zeros(0)
-        noise = np.concatenate([d.covariance for d in detections]) if detections else np.zeros((0, 5, 5))
+        bev, probability, noise = _stack(detections)
+        if not p.genuity and p.no_genuity_min_probability > 0:
+            confident = probability > p.no_genuity_min_probability
+            bev, probability, noise = bev[confident], probability[confident], noise[confident]
 
         # 1. ego motion and prediction
         alive = self.state.alive
         motion.reorient(self.mean, self.cov, alive, inputs.ego_from_previous)
         motion.predict(self.mean, self.cov, alive, p.dt, self.q2dt, p.turn_damping_variance)
         self.state.predict(self.mean[:, 0], self.mean[:, 1], self.mean[:, 5])
-        self.state.kill(np.flatnonzero(motion.invalid(self.mean, self.cov, self.state.alive)))
+        motion.kill_invalid(self.mean, self.cov, self.state.exist)
         alive = self.state.alive
         recycle = alive & (motion.position_spread(self.cov) > p.recycle_std)
 
@@ -124,7 +139,10 @@ class PDFMHT(Tracker):
         if p.visibility == "constant":
             tile_vis = constant_visibility(self.spec, p.constant_visibility)
         else:
-            live = np.flatnonzero(alive & ~recycle)
+            occluders = alive & ~recycle
+            if self.mhts is not None:
+                occluders &= self.mhts.members[self.mhts.best]
+            live = np.flatnonzero(occluders)
             tile_vis = track_visibility(self.spec, self.mean[live, :5], self.state.exist[live],
                                         p.constant_visibility, p.min_visibility)
         live = np.flatnonzero(alive)
@@ -133,7 +151,6 @@ class PDFMHT(Tracker):
         obj_vis[live] = object_visibility(centre, probs, tile_vis)
 
         # 4. detections in the check tiles, tagged with predicted occupancy
-        bev = boxes.bev
         keep = _in_check_tiles(bev, self.check, self.spec.x0, self.spec.y0, self.spec.tile)
         if not keep.all():
             bev, probability, noise = bev[keep], probability[keep], noise[keep]
@@ -147,7 +164,10 @@ class PDFMHT(Tracker):
             self.state.kill(np.flatnonzero(recycle))
 
         # 6. association and updates
-        self._associate_and_update(bev, probability, noise, occupancy, obj_vis)
+        if self.mhts is None:
+            self._associate_and_update(bev, probability, noise, occupancy, obj_vis)
+        else:
+            mht.associate_and_update(self, bev, probability, noise, occupancy, obj_vis)
 
         # 7. report
         return self._report(inputs)
@@ -208,7 +228,8 @@ class PDFMHT(Tracker):
             new_cols, new_exist = new_cols[kept_new], new_exist[kept_new]
             free = np.flatnonzero(~self.state.alive)
         slots = free[: len(new_cols)]
-        self._birth(slots, bev[new_cols], noise[new_cols], new_exist, probability[new_cols])
+        if len(slots):
+            self._birth(slots, bev[new_cols], noise[new_cols], new_exist, probability[new_cols])
 
     def _single_hypothesis(self, cost: NDArray) -> tuple[NDArray, NDArray]:
         """Hungarian on the cost clipped at 0; keep pairs with negative cost (SPEC §1.7)."""
@@ -220,12 +241,7 @@ class PDFMHT(Tracker):
 
     def _birth(self, slots: NDArray, bev: NDArray, noise: NDArray, existence: NDArray, probability: NDArray) -> None:
         p = self.params
-        self.mean[slots] = 0.0
-        self.mean[slots, :5] = bev
-        self.cov[slots] = 0.0
-        self.cov[slots, :5, :5] = noise
-        self.cov[slots, 5, 5] = p.new_speed_variance
-        self.cov[slots, 6, 6] = p.new_turn_variance
+        motion.birth(self.mean, self.cov, slots, bev, noise, p.new_speed_variance, p.new_turn_variance)
         self.label[slots] = 0
         self.state.born(slots, existence, probability)
         self.state.kill(slots[existence <= 0])
@@ -234,7 +250,10 @@ class PDFMHT(Tracker):
     def _report(self, inputs: FrameInputs) -> TrackEstimates:
         p = self.params
         score = self.state.reported_score
-        reported = np.flatnonzero(self.state.alive & (score > p.report_cutoff))
+        if self.mhts is None:
+            reported = np.flatnonzero(self.state.alive & (score > p.report_cutoff))
+        else:
+            reported = mht.reported_slots(self)
         unlabelled = reported[self.label[reported] == 0]
         self.label[unlabelled] = np.arange(self.next_label, self.next_label + len(unlabelled))
         self.next_label += len(unlabelled)
@@ -242,7 +261,7 @@ class PDFMHT(Tracker):
         predicted = {}
         if p.predict_frames > 0 and len(inputs.future_ego) >= p.predict_frames:
             predicted[p.predict_frames] = self._predict_ahead(reported, inputs.future_ego[: p.predict_frames])
-        return TrackEstimates(inputs.frame, self.label[reported], boxes, np.minimum(score[reported], 1.0), predicted)
+        return TrackEstimates(inputs.frame, self.label[reported], boxes, score[reported], predicted)
 
     def _predict_ahead(self, slots: NDArray, future_ego: NDArray) -> Boxes:
         """Each object's box ``len(future_ego)`` frames ahead, in that frame (SPEC §1.8 prediction mode)."""
