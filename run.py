@@ -22,7 +22,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from framework.config import CONF_DIR, register_configs, settings_from_config, variant_name
+from framework.config import CONF_DIR, plugin_defaults, register_configs, settings_from_config, variant_name
 from framework.errors import PersistBenchError
 from framework.plugins import build_registry
 
@@ -60,7 +60,9 @@ def main(cfg: DictConfig) -> None:
             raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report")
         from framework.runner import run
 
-        settings = settings_from_config(cfg, Path(hc.runtime.output_dir), variant_name(list(hc.overrides.task)))
+        defaults = plugin_defaults(REGISTRY, cfg.detector.name, cfg.tracker.name)
+        variant = variant_name(list(hc.overrides.task), defaults)
+        settings = settings_from_config(cfg, Path(hc.runtime.output_dir), variant)
         metrics = run(settings, REGISTRY)
         print(f"{metrics['detector']}/{metrics['tracker']}{'-' + metrics['variant'] if metrics['variant'] else ''}: "
               f"MOTA {metrics['mota']:.1f}  MOTP {metrics['motp']:.1f}  HOTA {metrics['hota']:.1f}  "

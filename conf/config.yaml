@@ -14,9 +14,9 @@ results_dir: results        # where runs and reports go (relative to the working
 hydra:
   run:
     # results/runs/<detector>/<tracker>[-<variant>]; the variant is the sorted tracker/detector overrides
-    dir: ${results_dir}/runs/${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task}}
+    dir: ${results_dir}/runs/${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task},${detector.name},${tracker.name}}
   sweep:
     dir: ${results_dir}/runs
-    subdir: ${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task}}
+    subdir: ${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task},${detector.name},${tracker.name}}
   job:
     chdir: false

@@ -16,6 +16,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
+import yaml
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
@@ -66,26 +67,68 @@ def register_configs(registry: Registry) -> None:
             store.store(group=f"schema/{kind}", name=name, node=schema)
             if not (CONF_DIR / kind / f"{name}.yaml").is_file():
                 store.store(group=kind, name=name, node=schema)
+    register_variant_resolver(registry)
 
 
-def variant_name(task_overrides: list[str]) -> str:
-    """The run's variant: its tracker/detector/dataset overrides, sorted, ``tracker.`` prefix dropped.
+def _parse_value(text: str) -> Any:
+    """An override's value as YAML would read it (``True``/``true`` → True, ``0.15`` → 0.15)."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
 
-    ``python run.py tracker=pdfmht tracker.genuity=false`` → ``genuity=false``, the directory
-    ``results/runs/pointrcnn/pdfmht-genuity=false`` and the key of the paper's row.
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    return str(value)
+
+
+def variant_name(task_overrides: list[str], defaults: dict[str, dict[str, Any]] | None = None) -> str:
+    """The run's variant: overrides that change a tracker/detector/dataset value, sorted.
+
+    The ``tracker.`` prefix is dropped and values are normalised (``True`` → ``true``); an override
+    that sets a plugin key to its default is not a variant, so ``tracker.genuity=true`` and no
+    override name the same run. ``python run.py tracker=pdfmht tracker.genuity=false`` →
+    ``genuity=false``: the directory ``results/runs/pointrcnn/pdfmht-genuity=false`` and the key of
+    the paper's row. ``defaults`` maps "tracker"/"detector" to the chosen plugin's default values.
     """
-    kept = sorted(o.removeprefix("tracker.") for o in task_overrides if not _NOT_VARIANT.match(o))
-    return ",".join(kept).replace("/", "_")
+    kept = []
+    for override in task_overrides:
+        if _NOT_VARIANT.match(override) or "=" not in override:
+            continue
+        key, _, text = override.partition("=")
+        value = _parse_value(text)
+        kind, _, field_name = key.partition(".")
+        if defaults and kind in defaults and field_name in defaults[kind]:
+            default = defaults[kind][field_name]
+            if value == default or (isinstance(default, list) and list(value or []) == default):
+                continue
+        kept.append(f"{key.removeprefix('tracker.')}={_format_value(value)}")
+    return ",".join(sorted(kept)).replace("/", "_")
+
+
+def plugin_defaults(registry: Registry, detector: str, tracker: str) -> dict[str, dict[str, Any]]:
+    """Default config values of the chosen detector and tracker."""
+    out: dict[str, dict[str, Any]] = {}
+    for kind, name, table in (("detector", detector, registry.detectors), ("tracker", tracker, registry.trackers)):
+        if name in table:
+            out[kind] = dataclasses.asdict(table[name].params())
+    return out
 
 
 def _register_resolvers() -> None:
     if not OmegaConf.has_resolver("pb_data"):
         OmegaConf.register_new_resolver("pb_data", lambda name: str(REPO_ROOT / "data" / name))
-    if not OmegaConf.has_resolver("pb_variant"):
-        OmegaConf.register_new_resolver("pb_variant", lambda overrides: variant_name(list(overrides)))
-    if not OmegaConf.has_resolver("pb_suffix"):
-        OmegaConf.register_new_resolver("pb_suffix", lambda overrides: (
-            "-" + variant_name(list(overrides))) if variant_name(list(overrides)) else "")
+
+
+def register_variant_resolver(registry: Registry) -> None:
+    """``${pb_suffix:overrides,detector,tracker}`` → ``-<variant>`` or "" for the run directory."""
+    def suffix(overrides: list[str], detector: str, tracker: str) -> str:
+        name = variant_name(list(overrides), plugin_defaults(registry, detector, tracker))
+        return f"-{name}" if name else ""
+
+    OmegaConf.register_new_resolver("pb_suffix", suffix, replace=True)
 
 
 _register_resolvers()
