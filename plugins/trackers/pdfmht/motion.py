@@ -225,10 +225,11 @@ def update(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r
         elif dth < -math.pi + flip_tolerance:
             dth += math.pi
         d[2] = dth
-        s = p[:5, :5] + r[a]
-        gain = np.linalg.solve(s, p[:5, :]).T  # (7, 5) = P Hᵀ S⁻¹ (S symmetric)
+        top = np.ascontiguousarray(p[:5, :])  # H P
+        s = top[:, :5] + r[a]
+        gain = np.ascontiguousarray(np.linalg.solve(s, top).T)  # (7, 5) = P Hᵀ S⁻¹ (S symmetric)
         mean[k] += gain @ d
-        cov[k] = p - gain @ p[:5, :]
+        cov[k] = p - gain @ top
         cov[k] = 0.5 * (cov[k] + cov[k].T)
         for i in (3, 4):  # a negative half size: take its absolute value and flip its correlations
             if mean[k, i] < 0:

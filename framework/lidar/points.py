@@ -1,0 +1,124 @@
+"""Velodyne sweeps → BEV points and laser ring indices (SPEC §1.6 "Lidar occlusion", §1.8 step 1).
+
+Why this module: the ground fit and the occlusion image both work in the project's BEV frame
+(x forward, y left, z up, origin at the camera, see :mod:`framework.types`), and the occlusion
+image is indexed by laser ring. A KITTI ``.bin`` sweep carries no ring column, but the HDL-64E
+driver writes the points laser by laser, each laser's points in azimuth order, so the rings can
+be recovered from the ordering alone (SPEC §1.6: "KITTI-specific because it relies on laser
+ordering").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from framework.errors import InputError
+from framework.types import RECT_TO_BEV, Calibration
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Number of lasers of the KITTI Velodyne HDL-64E.
+N_RINGS = 64
+#: Fewest rings the ordering rule must find to be trusted (SPEC §1.6: "at least 56 rings").
+MIN_RINGS = 56
+#: Splits closer than this many points to the previous split are noise at y ≈ 0 (SPEC §1.6).
+MIN_SPLIT_GAP = 3
+
+
+def ring_elevations() -> FloatArray:
+    """``(64,)`` nominal elevation [rad] of every ring, ring 0 highest (SPEC §1.6).
+
+    Upper block (r < 32): 3 − r/3 degrees. Lower block (r ≥ 32): downward in 0.5° steps from
+    −7.83°.
+    """
+    r = np.arange(N_RINGS, dtype=np.float64)
+    deg = np.where(r < 32, 3.0 - r / 3.0, -7.83 - 0.5 * (r - 32.0))
+    return np.radians(deg)
+
+
+def velodyne_to_bev(points: ArrayLike, calibration: Calibration) -> FloatArray:
+    """``(M, 3)`` float64 BEV coordinates (x forward, y left, z up, origin camera) of a sweep.
+
+    The chain is velodyne → rectified camera (:attr:`Calibration.velo_to_rect`) → BEV
+    (:data:`RECT_TO_BEV`), as everywhere else in the project, so the ground lies near
+    z = −1.65 (the v2 convention of SPEC "Conventions"; the camera is 1.65 m above the road).
+
+    Parameters
+    ----------
+    points
+        ``(M, 4)`` float32 velodyne points (x, y, z, reflectance) as read by
+        :func:`framework.kitti.lidar.read_velodyne`; ``(M, 3)`` is accepted too.
+    calibration
+        The sequence's calibration.
+    """
+    pts = np.asarray(points)
+    if pts.ndim != 2 or pts.shape[1] < 3:
+        raise InputError(None, f"velodyne_to_bev expects (M, 4) points, got shape {pts.shape}")
+    m = RECT_TO_BEV @ calibration.velo_to_rect
+    xyz = pts[:, :3].astype(np.float64)
+    return xyz @ m[:3, :3].T + m[:3, 3]
+
+
+def laser_rings(points: ArrayLike) -> IntArray:
+    """``(M,)`` int64 ring index (0 = highest laser) of every point of one KITTI sweep.
+
+    Ordering rule (SPEC §1.6): a new ring starts wherever y changes sign from negative to
+    non-negative between consecutive points (in KITTI files each laser's points run
+    counter-clockwise starting straight ahead, so this happens once per laser, at azimuth 0).
+    Splits fewer than :data:`MIN_SPLIT_GAP` points after the previous kept split are dropped
+    (jitter around y = 0). Rings beyond 63 are clipped to 63.
+
+    Fallback: if the rule finds fewer than :data:`MIN_RINGS` rings (a re-ordered or cropped
+    cloud), each point gets the ring whose nominal elevation (:func:`ring_elevations`) is
+    nearest to its own, ``atan2(z, hypot(x, y))``. That is only approximate (the HDL-64E's true
+    elevations differ from the nominal ones by up to ~0.4°, about one ring spacing in the upper
+    block) but keeps the occlusion image usable.
+
+    Parameters
+    ----------
+    points
+        ``(M, ≥3)`` points in file order. Velodyne coordinates are intended: the sign rule only
+        uses y (left in both the velodyne and BEV frames), but the elevation fallback assumes the
+        origin at the sensor.
+    """
+    pts = np.asarray(points)
+    if pts.ndim != 2 or pts.shape[1] < 3:
+        raise InputError(None, f"laser_rings expects (M, ≥3) points, got shape {pts.shape}")
+    n = len(pts)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    y = pts[:, 1]
+    candidates = np.flatnonzero((y[:-1] < 0) & (y[1:] >= 0)) + 1
+    splits = _thin_splits(candidates)
+    if len(splits) + 1 >= MIN_RINGS:
+        marks = np.zeros(n, dtype=np.int64)
+        marks[splits] = 1
+        return np.minimum(np.cumsum(marks), N_RINGS - 1)
+    return rings_by_elevation(pts)
+
+
+def _thin_splits(candidates: IntArray) -> IntArray:
+    """Drop every split fewer than :data:`MIN_SPLIT_GAP` points after the previous kept one."""
+    if len(candidates) == 0:
+        return candidates
+    gaps = np.diff(candidates)
+    if (gaps >= MIN_SPLIT_GAP).all():
+        return candidates  # the usual case: no jitter, nothing to drop
+    keep = [int(candidates[0])]
+    for c in candidates[1:]:
+        if c - keep[-1] >= MIN_SPLIT_GAP:
+            keep.append(int(c))
+    return np.asarray(keep, dtype=np.int64)
+
+
+def rings_by_elevation(points: ArrayLike) -> IntArray:
+    """``(M,)`` ring of nearest nominal elevation (the fallback of :func:`laser_rings`)."""
+    pts = np.asarray(points, dtype=np.float64)
+    elev = np.arctan2(pts[:, 2], np.hypot(pts[:, 0], pts[:, 1]))
+    table = ring_elevations()[::-1]  # ascending
+    idx = np.clip(np.searchsorted(table, elev), 1, N_RINGS - 1)
+    nearer_low = (elev - table[idx - 1]) < (table[idx] - elev)
+    ascending = np.where(nearer_low, idx - 1, idx)
+    return (N_RINGS - 1 - ascending).astype(np.int64)
