@@ -48,6 +48,8 @@ class RunSettings:
     seed: int = 0
     prediction_frames: int = 10
     progress: bool = True
+    lidar: str = "none"  #: real | simulated | none (``dataset.lidar``)
+    lidar_cache: Path | None = None  #: where simulated sweeps are cached
 
 
 def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...]:
@@ -57,7 +59,7 @@ def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...
 
 
 def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,
-              horizon: int, progress: bool = False) -> tuple[list[TrackEstimates], float, int]:
+              horizon: int, progress: bool = False, lidar: Any = None) -> tuple[list[TrackEstimates], float, int]:
     """Run one scene frame by frame.
 
     Returns the estimates, the seconds spent in ``Tracker.step`` and the number of frames timed:
@@ -75,7 +77,9 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
         future_end = min(frame + horizon, n_poses - 1)
         future = motions[frame + 1 - max(first, 1): future_end + 1 - max(first, 1)] if motions is not None else None
         inputs = FrameInputs(frame=frame, ego_from_previous=ego,
-                             future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)))
+                             future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)),
+                             lidar=None if lidar is None else lidar.sweep(info.sequence, frame),
+                             lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in))
         batches = _batches(detector.detect(inputs))
         start = time.perf_counter()
         est = tracker.step(inputs, batches)
@@ -87,6 +91,29 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     return estimates, seconds, max(end - first - 1, 0)
 
 
+def _lidar_source(settings: RunSettings, root: KittiTrackingRoot) -> Any:
+    """Where ``FrameInputs.lidar`` comes from (``dataset.lidar``), or None without lidar."""
+    if settings.lidar == "none":
+        return None
+    if settings.lidar not in ("real", "simulated"):
+        raise InputError(None, f"dataset.lidar must be real, simulated or none; got {settings.lidar!r}")
+    from framework.lidar.simulator import SimulatorParams, source_for
+
+    cache = settings.lidar_cache or settings.output_dir / "lidar_cache"
+    source = source_for(settings.lidar, root.root, cache, SimulatorParams(seed=settings.seed))
+    if source.is_stand_in:
+        log.warning("lidar: SIMULATED sweeps (stand-in for KITTI tracking lidar), cached in %s", cache)
+    return source
+
+
+def _lidar_provenance(source: Any, settings: RunSettings) -> str:
+    if source is None:
+        return "none"
+    if source.is_stand_in:
+        return f"simulated [STAND-IN]: PersistBench HDL-64E simulator, seed {settings.seed}"
+    return "real: KITTI velodyne sweeps"
+
+
 def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, Any]:
     """Run the detector and tracker on every scene, write the outputs, evaluate, return the metrics."""
     registry = registry or build_registry()
@@ -96,6 +123,7 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
     tracker = trk_spec.build(settings.tracker)
     root = KittiTrackingRoot(settings.dataset_root)
     scenes = resolve_scenes(settings.scenes, root)
+    lidar = _lidar_source(settings, root)
     out = settings.output_dir
     (out / "estimates").mkdir(parents=True, exist_ok=True)
     (out / "predictions").mkdir(parents=True, exist_ok=True)
@@ -113,7 +141,7 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
         info = SequenceInfo(sequence, np.arange(first, end), calibration, poses,
                             seed=int(np.random.SeedSequence([settings.seed, sequence]).generate_state(1)[0]))
         estimates, seconds, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
-                                              settings.progress)
+                                              settings.progress, lidar)
         tracker_seconds += seconds
         frames_done += timed
         table = EstimateTable.from_estimates(estimates)
@@ -132,8 +160,9 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
         "labels": "real: KITTI tracking training label_02",
         "detections": detector.provenance + (" [STAND-IN]" if detector.is_stand_in else ""),
         "ego_motion": "real: " + ", ".join(sorted(pose_sources)),
-        "lidar": "none",
-        "stand_ins": [name for name, flag in (("detections", detector.is_stand_in),) if flag],
+        "lidar": _lidar_provenance(lidar, settings),
+        "stand_ins": [name for name, flag in (("detections", detector.is_stand_in),
+                                              ("lidar", lidar is not None and lidar.is_stand_in)) if flag],
     }
     metrics.update({
         "detector": det_spec.name,

@@ -5,3 +5,8 @@ root: ${pb_data:kitti}
 # paper = the paper's 10 scenes with its frame ranges (SPEC §2.1); all = every sequence present;
 # or a list: [0, 3] (whole sequences) or ["1:181-447"] (sequence 1, frames 181..446).
 scenes: paper
+# Lidar sweeps for detectors and trackers that use them: real reads training/velodyne/NNNN/NNNNNN.bin under root;
+# simulated uses the HDL-64E simulator (a STAND-IN: KITTI tracking lidar is not embedded), cached in lidar_cache;
+# none gives no sweeps.
+lidar: none
+lidar_cache: ${results_dir}/cache/lidar

@@ -48,7 +48,10 @@ def collect_runs(results_dir: Path) -> list[tuple[Path, dict]]:
 def _data_label(metrics: dict) -> str:
     data = metrics.get("data", {})
     stand_ins = data.get("stand_ins", [])
-    return data.get("detections", "") + (f" (stand-ins: {', '.join(stand_ins)})" if stand_ins else "")
+    label = data.get("detections", "")
+    if data.get("lidar", "none") != "none":
+        label += f"; lidar {data['lidar']}"
+    return label + (f" (stand-ins: {', '.join(stand_ins)})" if stand_ins else "")
 
 
 def build_table(runs: list[tuple[Path, dict]], results_dir: Path) -> pd.DataFrame:

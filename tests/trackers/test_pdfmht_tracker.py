@@ -150,5 +150,6 @@ def test_mht_keeps_several_hypotheses_and_reports_valid_estimates() -> None:
 def test_unknown_visibility_mode_and_lidar_without_lidar_fail_clearly() -> None:
     with pytest.raises(ConfigError, match="tracks, constant, lidar"):
         PDFMHT(PDFMHTParams(visibility="sonar"))
-    with pytest.raises(ConfigError, match="lidar"):
-        PDFMHT(PDFMHTParams(visibility="lidar"))
+    tracker = PDFMHT(PDFMHTParams(visibility="lidar"))
+    with pytest.raises(ConfigError, match=r"dataset\.lidar=real or dataset\.lidar=simulated"):
+        tracker.step(inputs(0), [])

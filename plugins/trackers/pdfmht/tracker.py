@@ -85,9 +85,6 @@ class PDFMHT(Tracker):
         if params.visibility not in VISIBILITY_MODES:
             raise ConfigError(f"tracker.visibility must be one of {', '.join(VISIBILITY_MODES)}; "
                               f"got {params.visibility!r}")
-        if params.visibility == "lidar":
-            raise ConfigError("tracker.visibility=lidar needs lidar sweeps (dataset.lidar), which arrive with the "
-                              "lidar issue; use tracks or constant")
         if params.hypotheses < 1 or params.n_objects < 1:
             raise ConfigError("tracker.hypotheses and tracker.n_objects must be at least 1")
         if len(params.process_noise) != 7:
@@ -109,6 +106,7 @@ class PDFMHT(Tracker):
         self.state = Integrator(self.params, k)
         self.label = np.zeros(k, np.int64)
         self.next_label = 1
+        self.calibration = None if info is None else info.calibration
         self.occupancy.reset()
         if self.mhts is not None:
             self.mhts.reset(k)
@@ -138,8 +136,15 @@ class PDFMHT(Tracker):
         # 3. visibility
         if p.visibility == "constant":
             tile_vis = constant_visibility(self.spec, p.constant_visibility)
+        elif p.visibility == "lidar":
+            if inputs.lidar is None or self.calibration is None:
+                raise ConfigError("tracker.visibility=lidar needs lidar sweeps: set dataset.lidar=real or "
+                                  "dataset.lidar=simulated")
+            from plugins.trackers.pdfmht.visibility import lidar_visibility  # numba-heavy: load on demand
+
+            tile_vis, _ = lidar_visibility(self.spec, inputs.lidar, self.calibration)
         else:
-            occluders = alive & ~recycle
+            occluders = alive & ~recycle & (self.state.exist > 0.01)  # fainter shadows change nothing visible
             if self.mhts is not None:
                 occluders &= self.mhts.members[self.mhts.best]
             live = np.flatnonzero(occluders)
