@@ -21,13 +21,16 @@ planes; we divide, the exact value).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from framework.errors import InputError
-from plugins.trackers.pdfmht.grid import GridSpec
+
+if TYPE_CHECKING:  # only the attributes are used: framework code does not import plugins at run time
+    from plugins.trackers.pdfmht.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
 
@@ -176,7 +179,8 @@ def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_iteratio
        refit by PCA (normal = eigenvector of the smallest covariance eigenvalue, flipped up,
        through the inlier mean); stop when the refit is steeper than normal_z < 1/(1 + 0.1²) or
        has fewer than 3 inliers. Every plane tried (the initial one and each refit) is counted,
-       and the one with the most inliers is kept.
+       and the one with the most inliers is kept (on ties the later one: a refit with as many
+       inliers fits them better, e.g. a tilted road whose points all lie within 0.15 m of level).
     3. Accept if fewer than 10 % of the points lie more than 0.15 m below it (a plane floating
        above the road, e.g. on car roofs, has many) and it has more than ``min_inliers``
        inliers. Score = inliers · (1 − below fraction).
@@ -228,7 +232,7 @@ def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_iteratio
                 syy += y * y
                 syz += y * z
                 szz += z * z
-        if count > best_in:
+        if count >= best_in:  # ties go to the later refit, the better least-squares fit
             best_in = count
             best_below = below
             best[0], best[1], best[2], best[3] = a, b_, c, d

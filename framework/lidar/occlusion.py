@@ -1,0 +1,198 @@
+"""Lidar occlusion image and per-tile visibility (SPEC §1.6 "Lidar occlusion").
+
+Why: PDFMHT's negative information (a visible tile without detections loses occupancy, a visible
+track that is missed loses existence) is only right if "visible" means the sensor could actually
+see an object there. The authors decide it from the lidar: a tile is visible when the laser beams
+that would cross an object standing on it (0.2–2 m above the road) went at least as far as the
+tile, or returned nothing at all (open sky / no obstacle). A car in front stops those beams short,
+so the tiles behind it get low visibility.
+
+Both the image and the beam model are indexed by laser ring (:func:`framework.lidar.points.laser_rings`),
+which is why this is KITTI-specific (SPEC §1.6).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+from framework.errors import InputError
+from framework.lidar.points import ring_elevations
+
+if TYPE_CHECKING:
+    from plugins.trackers.pdfmht.grid import GridSpec
+
+FloatArray = NDArray[np.float64]
+
+#: Rings used by the occlusion model (0..54: the lowest lasers mostly hit the road near the car).
+N_OCCLUSION_RINGS = 55
+#: Azimuth bins: [AZIMUTH_START, AZIMUTH_START + N_BINS·AZIMUTH_STEP) = [−1, 1) rad.
+N_BINS = 200
+AZIMUTH_START = -1.0
+AZIMUTH_STEP = 0.01
+#: Empirical correction of the beam slope (SPEC §1.6 "Beam model").
+SLOPE_CORRECTION = 0.02
+#: Beams are relevant when they pass CLEARANCE_LOW..CLEARANCE_HIGH above the ground: c_r ∈ [−2, −0.2).
+CLEARANCE_LOW = -2.0
+CLEARANCE_HIGH = -0.2
+#: Visibility of a tile whose pixels are all empty ("unclear").
+EMPTY_VISIBILITY = 0.3
+#: visibility = min(1, VIS_FLOOR + (1 − VIS_FLOOR)·visible / VIS_PIXELS).
+VIS_FLOOR = 0.05
+VIS_PIXELS = 40.0
+#: A pixel sees past the tile when its range exceeds distance − RANGE_MARGIN [m].
+RANGE_MARGIN = 3.0
+
+
+def beam_model() -> tuple[FloatArray, FloatArray]:
+    """``(slopes, intercepts)``, each ``(55,)``: beam height = intercept + slope · BEV distance.
+
+    Slope tan(elevation) − 0.02 with the nominal elevations of
+    :func:`framework.lidar.points.ring_elevations`; intercept 0.209 − 0.00036·r for r < 32 and
+    0.126 − 0.00032·(r − 32) for r ≥ 32 (SPEC §1.6), in the BEV frame (z up from the camera;
+    the v2 frame, ground near −1.65).
+    """
+    r = np.arange(N_OCCLUSION_RINGS, dtype=np.float64)
+    slopes = np.tan(ring_elevations()[:N_OCCLUSION_RINGS]) - SLOPE_CORRECTION
+    intercepts = np.where(r < 32, 0.209 - 0.00036 * r, 0.126 - 0.00032 * (r - 32.0))
+    return slopes, intercepts
+
+
+def occlusion_image(points_bev: ArrayLike, rings: ArrayLike) -> FloatArray:
+    """``(55, 200)`` max BEV range [m] per (ring, azimuth bin); 0 where no point fell (SPEC §1.6).
+
+    Azimuth = atan2(y, x) in the BEV frame, bins of 0.01 rad over [−1, 1); range = hypot(x, y).
+    Points of rings ≥ 55 or outside the azimuth window are ignored.
+    """
+    pts, rr = _check_points(points_bev, rings)
+    image = np.zeros((N_OCCLUSION_RINGS, N_BINS))
+    _image_kernel(pts, rr, image)
+    return image
+
+
+def lidar_tile_visibility(
+    points_bev: ArrayLike, rings: ArrayLike, planes: ArrayLike, spec: GridSpec, check: ArrayLike | None = None
+) -> FloatArray:
+    """``(nx, ny)`` lidar visibility of every check tile, 0 elsewhere (SPEC §1.6 "Per check tile").
+
+    Per check tile (i, j), following the authors' code:
+
+    * corner x_near = x0 + 3·i (the tile's near x edge), y_left = y0 + 3·j (its lower-y edge; the
+      code calls it "left"); distance = hypot(x_near, y_left);
+    * h = ground elevation at that corner from the tile's own plane, (d − a·x − b·y) / c;
+    * ring r is relevant when c_r = h − intercept_r − slope_r·distance ∈ [−2, −0.2), i.e. the
+      beam passes 0.2–2 m above the ground there (:func:`beam_model`);
+    * azimuth bins: from atan2(y_left, x_near + 3) to atan2(y_left + 3, x_near + 3), the span of
+      the tile's **far** x edge, for every tile. **Quirk kept:** the authors' code has a
+      left/right branch meant to pick other corners on one side of the grid, but its condition
+      (``tiley*3 < gridstart_y``) is never true, so what actually runs, and what we implement, is
+      this far-edge span on both sides. Bins are taken as a half-open slice
+      [⌊(θ_lo + 1)/0.01⌋, ⌊(θ_hi + 1)/0.01⌋) clipped to [0, 200) (our reading of the slice);
+    * if no pixel is selected or all selected pixels are empty → 0.3 ("unclear");
+    * otherwise visible = #(pixels with range > distance − 3 m) + #(empty pixels) and
+      visibility = min(1, 0.05 + 0.95·visible/40).
+
+    Tiles outside the check set get 0 (SPEC §1.6, through the detection mask).
+
+    Parameters
+    ----------
+    points_bev
+        ``(M, ≥3)`` BEV points (ground near z = −1.65).
+    rings
+        ``(M,)`` ring of every point (:func:`framework.lidar.points.laser_rings`).
+    planes
+        ``(nx, ny, 4)`` ground planes (:func:`framework.lidar.ground.fit_ground`).
+    spec
+        Tile grid.
+    check
+        ``(nx, ny)`` bool check-tile mask; default
+        :func:`plugins.trackers.pdfmht.grid.cached_check_tiles` (imported lazily, so that
+        :mod:`framework` does not depend on the plugin package at import time).
+    """
+    planes = np.ascontiguousarray(planes, dtype=np.float64)
+    if planes.shape != (*spec.shape, 4):
+        raise InputError(None, f"ground planes must have shape {(*spec.shape, 4)}, got {planes.shape}")
+    image = occlusion_image(points_bev, rings)
+    if check is None:
+        from plugins.trackers.pdfmht.grid import cached_check_tiles
+
+        check = cached_check_tiles(spec)
+    check = np.asarray(check, dtype=bool)
+    if check.shape != spec.shape:
+        raise InputError(None, f"check mask must have shape {spec.shape}, got {check.shape}")
+    ti, tj = np.nonzero(check)
+    slopes, intercepts = beam_model()
+    out = np.zeros(spec.shape)
+    settings = np.array([spec.x0, spec.y0, spec.tile])
+    _tile_kernel(image, ti.astype(np.int64), tj.astype(np.int64), planes, slopes, intercepts, settings, out)
+    return out
+
+
+def _check_points(points_bev: ArrayLike, rings: ArrayLike) -> tuple[NDArray, NDArray]:
+    pts = np.asarray(points_bev, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] < 2:
+        raise InputError(None, f"expected (M, 3) BEV points, got shape {pts.shape}")
+    rr = np.ascontiguousarray(rings, dtype=np.int64).reshape(-1)
+    if len(rr) != len(pts):
+        raise InputError(None, f"{len(pts)} points but {len(rr)} ring indices")
+    return np.ascontiguousarray(pts), rr
+
+
+@njit(cache=True, error_model="numpy")
+def _image_kernel(pts: NDArray, rings: NDArray, image: NDArray) -> None:
+    """Max BEV range per (ring, azimuth bin) into ``image``."""
+    n_rings, n_bins = image.shape
+    for k in range(pts.shape[0]):
+        r = rings[k]
+        if r < 0 or r >= n_rings:
+            continue
+        x, y = pts[k, 0], pts[k, 1]
+        if x <= 0.0 or abs(y) > 1.5575 * x:  # cheap reject: |azimuth| > 1 rad (tan 1 = 1.55741)
+            continue
+        b = int(math.floor((math.atan2(y, x) - AZIMUTH_START) / AZIMUTH_STEP))
+        if b < 0 or b >= n_bins:
+            continue
+        rng = math.hypot(x, y)
+        if rng > image[r, b]:
+            image[r, b] = rng
+
+
+@njit(cache=True, error_model="numpy")
+def _tile_kernel(image: NDArray, ti: NDArray, tj: NDArray, planes: NDArray, slopes: NDArray, intercepts: NDArray,
+                 settings: NDArray, out: NDArray) -> None:
+    """Visibility of every check tile (ti[t], tj[t]) into ``out`` (see :func:`lidar_tile_visibility`)."""
+    x0, y0, tile = settings[0], settings[1], settings[2]
+    n_rings, n_bins = image.shape
+    for t in range(ti.shape[0]):
+        i, j = ti[t], tj[t]
+        x_near = x0 + tile * i
+        y_left = y0 + tile * j
+        distance = math.hypot(x_near, y_left)
+        a, b, c, d = planes[i, j, 0], planes[i, j, 1], planes[i, j, 2], planes[i, j, 3]
+        h = (d - a * x_near - b * y_left) / c
+        lo = int(math.floor((math.atan2(y_left, x_near + tile) - AZIMUTH_START) / AZIMUTH_STEP))
+        hi = int(math.floor((math.atan2(y_left + tile, x_near + tile) - AZIMUTH_START) / AZIMUTH_STEP))
+        lo = min(max(lo, 0), n_bins)
+        hi = min(max(hi, 0), n_bins)
+        n_pixels = 0
+        n_empty = 0
+        n_far = 0
+        for r in range(n_rings):
+            clearance = h - intercepts[r] - slopes[r] * distance
+            if clearance < CLEARANCE_LOW or clearance >= CLEARANCE_HIGH:
+                continue
+            for q in range(lo, hi):
+                n_pixels += 1
+                value = image[r, q]
+                if value == 0.0:
+                    n_empty += 1
+                elif value > distance - RANGE_MARGIN:
+                    n_far += 1
+        if n_empty == n_pixels:
+            out[i, j] = EMPTY_VISIBILITY
+        else:
+            out[i, j] = min(1.0, VIS_FLOOR + (1.0 - VIS_FLOOR) * (n_far + n_empty) / VIS_PIXELS)
