@@ -7,6 +7,8 @@ Modes (``mode=``):
   ``results/runs/<detector>/<tracker>[-<variant>]/``.
 * ``report``: gather every ``metrics.json`` under ``results/`` into ``results/table.md`` / ``.csv``
   and one four-panel figure per detector.
+* ``lidar_check``: simulate the six embedded real KITTI object frames and compare the simulated
+  sweeps with the real ones (exit status 1 when a statistic is out of tolerance).
 
 Errors in the input (a malformed file, an unknown plugin, a wrong path) end the program with one
 line on stderr and exit status 2, never a traceback.
@@ -56,8 +58,15 @@ def main(cfg: DictConfig) -> None:
             table = write_report(Path(cfg.results_dir))
             print(f"{len(table)} runs -> {Path(cfg.results_dir) / 'table.md'}")
             return
+        if cfg.mode == "lidar_check":
+            from framework.lidar.validation import lidar_check
+
+            table, passed = lidar_check(Path(cfg.lidar_check.object_root), Path(cfg.lidar_check.out_dir))
+            print(table.to_string(index=False))
+            print(f"lidar check {'PASSED' if passed else 'FAILED'} -> {cfg.lidar_check.out_dir}")
+            sys.exit(0 if passed else 1)
         if cfg.mode != "run":
-            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report")
+            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report, lidar_check")
         from framework.runner import run
 
         defaults = plugin_defaults(REGISTRY, cfg.detector.name, cfg.tracker.name)

@@ -6,10 +6,13 @@ defaults:
   - eval: paper             # the paper's evaluation policy (SPEC §2)
   - _self_
 
-mode: run                   # run | report
+mode: run                   # run | report | lidar_check
 seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
 progress: true              # progress bars (tqdm); set false in logs
 results_dir: results        # where runs and reports go (relative to the working directory)
+lidar_check:                # mode=lidar_check: the real KITTI object frames the simulator is validated on
+  object_root: ${pb_data:kitti_object}
+  out_dir: ${results_dir}/lidar
 
 hydra:
   run:

@@ -9,4 +9,4 @@ scenes: paper
 # simulated uses the HDL-64E simulator (a STAND-IN: KITTI tracking lidar is not embedded), cached in lidar_cache;
 # none gives no sweeps.
 lidar: none
-lidar_cache: ${results_dir}/cache/lidar
+lidar_cache: ${results_dir}/cache/lidar   # shared by every run: a sweep is simulated once

@@ -31,12 +31,14 @@ KITTI_ELEVATIONS_DEG: tuple[float, ...] = (
 )
 
 #: The KITTI car's own body as absorbing boxes in the velodyne frame (x_min, x_max, y_min, y_max,
-#: z_min, z_max) [m]. The real sweeps have no returns from the lowest lasers within about ±25° of
-#: straight ahead (the bonnet) and thinned ones to about ±40°: the ring-count drop starts between
-#: lasers at −20.05° and −20.64°, so the bonnet's front edge at 2.5 m is ~0.93 m below the sensor.
+#: z_min, z_max) [m], a stepped bonnet → windscreen → roof. Tuned against the points per ring of the
+#: lowest lasers: in the real sweeps the return rate drops from ~89 % (laser 56, −20.05°) to ~52 %
+#: (lasers 62–63) because the bonnet hides the ground ahead, over an azimuth span that widens with
+#: depression (about ±10° for laser 57, about ±33° for laser 63).
 KITTI_EGO_BOXES: tuple[tuple[float, float, float, float, float, float], ...] = (
-    (0.3, 2.5, -0.85, 0.85, -1.73, -0.93),   # bonnet
-    (-2.4, 0.3, -0.80, 0.80, -1.73, -0.62),  # roof and pillars under the sensor rack
+    (0.3, 2.5, -0.85, 0.85, -1.73, -0.95),   # bonnet front
+    (0.3, 1.9, -0.85, 0.85, -1.73, -0.78),   # bonnet rear / windscreen base
+    (-2.4, 1.35, -0.85, 0.85, -1.73, -0.64),  # windscreen top, roof and sensor rack
 )
 
 
