@@ -153,6 +153,6 @@ def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> Run
         seed=int(cfg.seed),
         prediction_frames=int(cfg.eval.prediction_frames),
         progress=bool(cfg.progress),
-        lidar=str(cfg.dataset.get("lidar", "none")),
+        lidar=str(cfg.dataset.get("lidar", "auto")),
         lidar_cache=Path(cfg.dataset.lidar_cache) if cfg.dataset.get("lidar_cache") else None,
     )

@@ -9,6 +9,10 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
 
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
 
@@ -50,3 +54,24 @@ class Tracker(ABC):
         ``predicted[h]`` for the prediction horizon ``h`` the tracker was configured with, placed
         in frame ``inputs.frame + h`` using ``inputs.future_ego``.
         """
+
+
+@runtime_checkable
+class TileSelectingDetector(Protocol):
+    """Optional detector capability: process only chosen tiles (track-before-detect, SPEC §6).
+
+    The runner calls ``select_tiles`` before ``detect`` with the tracker's priorities (if the
+    tracker offers them) and passes the returned mask in ``FrameInputs.tile_mask`` to both the
+    detector and the tracker.
+    """
+
+    def select_tiles(self, inputs: FrameInputs, priorities: NDArray[np.float64]) -> NDArray[np.bool_] | None:
+        """The ``(20, 32)`` tiles to process this frame, or ``None`` for all."""
+
+
+@runtime_checkable
+class PrioritisingTracker(Protocol):
+    """Optional tracker capability: how much detecting each tile would be worth next frame."""
+
+    def detection_priorities(self) -> NDArray[np.float64]:
+        """``(20, 32)`` tile scores (higher = more worth detecting), in the latest frame's coordinates."""

@@ -7,6 +7,7 @@ detection and I/O, and says so), and the provenance of every input.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Sequence
@@ -20,7 +21,7 @@ from tqdm import tqdm
 from framework.errors import InputError
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.prepare import EvalParams
-from framework.interfaces import Detector, Tracker
+from framework.interfaces import Detector, PrioritisingTracker, TileSelectingDetector, Tracker
 from framework.io import atomic_write_json, atomic_write_text
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
@@ -48,7 +49,7 @@ class RunSettings:
     seed: int = 0
     prediction_frames: int = 10
     progress: bool = True
-    lidar: str = "none"  #: real | simulated | none (``dataset.lidar``)
+    lidar: str = "auto"  #: auto | real | simulated | none (``dataset.lidar``)
     lidar_cache: Path | None = None  #: where simulated sweeps are cached
 
 
@@ -80,6 +81,10 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
                              future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)),
                              lidar=None if lidar is None else lidar.sweep(info.sequence, frame),
                              lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in))
+        if isinstance(detector, TileSelectingDetector) and isinstance(tracker, PrioritisingTracker):
+            mask = detector.select_tiles(inputs, tracker.detection_priorities())
+            if mask is not None:
+                inputs = dataclasses.replace(inputs, tile_mask=mask)
         batches = _batches(detector.detect(inputs))
         start = time.perf_counter()
         est = tracker.step(inputs, batches)
@@ -91,16 +96,33 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     return estimates, seconds, max(end - first - 1, 0)
 
 
-def _lidar_source(settings: RunSettings, root: KittiTrackingRoot) -> Any:
+def _needs_lidar(det_spec: Any, tracker_values: dict[str, Any]) -> bool:
+    return "lidar" in det_spec.requires or tracker_values.get("visibility") == "lidar"
+
+
+def _resolve_lidar(setting: str, root: KittiTrackingRoot, needed: bool) -> str:
+    """``dataset.lidar=auto``: real sweeps when the tree has them, else the simulator when something needs lidar."""
+    if setting != "auto":
+        return setting
+    if (root.root / "training" / "velodyne").is_dir():
+        return "real"
+    if needed:
+        print(f"lidar: no real sweeps under {root.root / 'training' / 'velodyne'}; using the SIMULATED stand-in "
+              "(results are marked as such)")
+        return "simulated"
+    return "none"
+
+
+def _lidar_source(settings: RunSettings, root: KittiTrackingRoot, setting: str) -> Any:
     """Where ``FrameInputs.lidar`` comes from (``dataset.lidar``), or None without lidar."""
-    if settings.lidar == "none":
+    if setting == "none":
         return None
-    if settings.lidar not in ("real", "simulated"):
-        raise InputError(None, f"dataset.lidar must be real, simulated or none; got {settings.lidar!r}")
+    if setting not in ("real", "simulated"):
+        raise InputError(None, f"dataset.lidar must be auto, real, simulated or none; got {setting!r}")
     from framework.lidar.simulator import SimulatorParams, source_for
 
     cache = settings.lidar_cache or settings.output_dir / "lidar_cache"
-    source = source_for(settings.lidar, root.root, cache, SimulatorParams(seed=settings.seed))
+    source = source_for(setting, root.root, cache, SimulatorParams(seed=settings.seed))
     if source.is_stand_in:
         log.warning("lidar: SIMULATED sweeps (stand-in for KITTI tracking lidar), cached in %s", cache)
     return source
@@ -123,7 +145,8 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
     tracker = trk_spec.build(settings.tracker)
     root = KittiTrackingRoot(settings.dataset_root)
     scenes = resolve_scenes(settings.scenes, root)
-    lidar = _lidar_source(settings, root)
+    lidar = _lidar_source(settings, root, _resolve_lidar(settings.lidar, root, _needs_lidar(det_spec,
+                                                                                             settings.tracker)))
     out = settings.output_dir
     (out / "estimates").mkdir(parents=True, exist_ok=True)
     (out / "predictions").mkdir(parents=True, exist_ok=True)

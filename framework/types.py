@@ -400,6 +400,9 @@ class FrameInputs:
         ``(M, 4)`` float32 velodyne points (x, y, z, reflectance) or ``None``.
     lidar_is_stand_in
         True when ``lidar`` is simulated, so every result derived from it can say so.
+    tile_mask
+        ``(20, 32)`` bool: the 3 m tiles the detector processed this frame (track-before-detect, SPEC §6),
+        or ``None`` when it processed everything. Unprocessed tiles carry no negative information.
     """
 
     frame: int
@@ -407,3 +410,4 @@ class FrameInputs:
     future_ego: FloatArray
     lidar: NDArray[np.float32] | None = None
     lidar_is_stand_in: bool = False
+    tile_mask: NDArray[np.bool_] | None = None

@@ -7,6 +7,7 @@ root: ${pb_data:kitti}
 scenes: paper
 # Lidar sweeps for detectors and trackers that use them: real reads training/velodyne/NNNN/NNNNNN.bin under root;
 # simulated uses the HDL-64E simulator (a STAND-IN: KITTI tracking lidar is not embedded), cached in lidar_cache;
-# none gives no sweeps.
-lidar: none
+# none gives no sweeps; auto = real when root has training/velodyne, else simulated if the detector or tracker
+# needs lidar (said in one line), else none.
+lidar: auto
 lidar_cache: ${results_dir}/cache/lidar   # shared by every run: a sweep is simulated once

@@ -107,6 +107,7 @@ class PDFMHT(Tracker):
         self.label = np.zeros(k, np.int64)
         self.next_label = 1
         self.calibration = None if info is None else info.calibration
+        self._tile_visibility = constant_visibility(self.spec, self.params.constant_visibility)
         self.occupancy.reset()
         if self.mhts is not None:
             self.mhts.reset(k)
@@ -150,13 +151,17 @@ class PDFMHT(Tracker):
             live = np.flatnonzero(occluders)
             tile_vis = track_visibility(self.spec, self.mean[live, :5], self.state.exist[live],
                                         p.constant_visibility, p.min_visibility)
+        self._tile_visibility = tile_vis
+        if inputs.tile_mask is not None:  # undetected tiles give no negative information (SPEC §6)
+            tile_vis = tile_vis * inputs.tile_mask
         live = np.flatnonzero(alive)
         centre, probs = gaussian_to_subgrid(self.mean[live, :2], self.cov[live, :2, :2], self.spec)
         obj_vis = np.zeros(p.n_objects)
         obj_vis[live] = object_visibility(centre, probs, tile_vis)
 
         # 4. detections in the check tiles, tagged with predicted occupancy
-        keep = _in_check_tiles(bev, self.check, self.spec.x0, self.spec.y0, self.spec.tile)
+        tiles = self.check if inputs.tile_mask is None else self.check & inputs.tile_mask
+        keep = _in_check_tiles(bev, tiles, self.spec.x0, self.spec.y0, self.spec.tile)
         if not keep.all():
             bev, probability, noise = bev[keep], probability[keep], noise[keep]
         occupancy = self.occupancy.occupancy_at(bev[:, :2])
@@ -250,6 +255,28 @@ class PDFMHT(Tracker):
         self.label[slots] = 0
         self.state.born(slots, existence, probability)
         self.state.kill(slots[existence <= 0])
+
+    # ------------------------------------------------------------------ track-before-detect
+    def detection_priorities(self) -> NDArray:
+        """How much detecting each tile is worth next frame (SPEC §6), times its visibility.
+
+        Score = occupancy + Σ_objects tile_prob · U, with
+        U = r·(0.05/0.9)·clip(√(Var x + Var y), 0, 3) + (1 − r)·r·(0.4·3/0.9): uncertain existence
+        and uncertain position attract detection. Computed after this frame's update and used for
+        the next frame's tile choice (one frame of latency; the authors computed it after the next
+        prediction).
+        """
+        alive = np.flatnonzero(self.state.exist > 1e-3)
+        score = self.occupancy.values.copy()
+        if len(alive):
+            r = self.state.exist[alive]
+            spread = np.sqrt(self.cov[alive, 0, 0] + self.cov[alive, 1, 1])
+            value = r * (0.05 / 0.9) * np.clip(spread, 0.0, 3.0) + (1.0 - r) * r * (0.4 * 3 / 0.9)
+            centre, probs = gaussian_to_subgrid(self.mean[alive, :2], self.cov[alive, :2, :2], self.spec)
+            grid = OccupancyGrid(self.spec, OccupancyParams(initial=0.0))
+            grid.add_mass(centre, probs, value)
+            score += grid.values
+        return score * self._tile_visibility
 
     # ------------------------------------------------------------------ output
     def _report(self, inputs: FrameInputs) -> TrackEstimates:
