@@ -9,6 +9,10 @@ Modes (``mode=``):
   and one four-panel figure per detector.
 * ``lidar_check``: simulate the six embedded real KITTI object frames and compare the simulated
   sweeps with the real ones (exit status 1 when a statistic is out of tolerance).
+* ``detector_check``: run a lidar detector (``detector=voxeljones``) on the six real KITTI object
+  frames and write recall, false positives and timing to ``results/detector_check/<name>/``.
+* ``train_detector``: train VoxelJones with xgboost on simulated sweeps of scenes 10–20
+  (``train.out=<path.npz>``, ``train.frames_step=N``).
 
 Errors in the input (a malformed file, an unknown plugin, a wrong path) end the program with one
 line on stderr and exit status 2, never a traceback.
@@ -16,13 +20,14 @@ line on stderr and exit status 2, never a traceback.
 
 from __future__ import annotations
 
+import json
 import logging
 import sys
 from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from framework.config import CONF_DIR, plugin_defaults, register_configs, settings_from_config, variant_name
 from framework.errors import PersistBenchError
@@ -65,8 +70,28 @@ def main(cfg: DictConfig) -> None:
             print(table.to_string(index=False))
             print(f"lidar check {'PASSED' if passed else 'FAILED'} -> {cfg.lidar_check.out_dir}")
             sys.exit(0 if passed else 1)
+        if cfg.mode == "detector_check":
+            from plugins.detectors.voxeljones.check import detector_check
+
+            values = OmegaConf.to_container(cfg.detector, resolve=True)
+            detector = REGISTRY.get("detector", cfg.detector.name).build(values)
+            out_dir = Path(cfg.results_dir) / "detector_check" / cfg.detector.name
+            result = detector_check(detector, Path(cfg.lidar_check.object_root), out_dir)
+            print(json.dumps({k: v for k, v in result.items() if not isinstance(v, (list, dict))}, indent=1))
+            print(f"-> {out_dir / 'detector_check.json'}")
+            return
+        if cfg.mode == "train_detector":
+            from plugins.detectors.voxeljones.training import train_voxeljones
+
+            out = Path(cfg.train.out)
+            stats = train_voxeljones(Path(cfg.dataset.root), out, frames_step=int(cfg.train.frames_step),
+                                     seed=int(cfg.seed))
+            print(json.dumps(stats, indent=1, default=str))
+            print(f"model -> {out}")
+            return
         if cfg.mode != "run":
-            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report, lidar_check")
+            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report, lidar_check, "
+                                    "detector_check, train_detector")
         from framework.runner import run
 
         defaults = plugin_defaults(REGISTRY, cfg.detector.name, cfg.tracker.name)

@@ -6,7 +6,7 @@ defaults:
   - eval: paper             # the paper's evaluation policy (SPEC §2)
   - _self_
 
-mode: run                   # run | report | lidar_check
+mode: run                   # run | report | lidar_check | detector_check | train_detector
 seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
 progress: true              # progress bars (tqdm); set false in logs
 results_dir: results        # where runs and reports go (relative to the working directory)
@@ -23,3 +23,6 @@ hydra:
     subdir: ${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task},${detector.name},${tracker.name}}
   job:
     chdir: false
+train:                      # mode=train_detector (VoxelJones on simulated sweeps of scenes 10-20)
+  out: ${results_dir}/models/voxeljones_persistbench.npz
+  frames_step: 10           # use every 10th frame of each training scene
