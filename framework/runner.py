@@ -197,7 +197,8 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
         "timing_note": "tracker_fps times Tracker.step only (no detection, I/O or evaluation), first frame of "
                        "each scene excluded (JIT compilation)",
         "data": data,
-        "config": {"detector": settings.detector, "tracker": settings.tracker, "eval": settings.eval.__dict__},
+        "config": {"detector": settings.detector, "tracker": settings.tracker, "eval": settings.eval.__dict__,
+                   "dataset_root": str(settings.dataset_root), "lidar": settings.lidar, "seed": settings.seed},
     })
     atomic_write_text(out / "curves.csv", curves.to_csv(index=False))
     atomic_write_text(out / "prediction_curves.csv", pred_curves.to_csv(index=False))

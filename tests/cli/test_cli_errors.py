@@ -94,3 +94,12 @@ def test_cli_runs_one_short_scene_and_writes_every_output(tmp_path: Path) -> Non
                  "predictions/0000.txt", ".hydra/config.yaml"):
         assert (out / name).is_file(), name
     assert "MOTA" in result.stdout
+
+
+def test_rescoring_a_run_from_its_files_gives_the_stored_metrics(tmp_path: Path) -> None:
+    result = run_cli("tracker=pdfmht", 'dataset.scenes=["0:0-40"]', cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    rescore = subprocess.run([sys.executable, "-m", "framework.evaluation", str(tmp_path / "run"), "--check"],
+                             capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert rescore.returncode == 0, rescore.stderr
+    assert "mota" in rescore.stdout
