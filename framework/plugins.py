@@ -31,6 +31,7 @@ from framework.errors import ConfigError
 #: Modules registered before entry points are loaded (names equal their entry-point names).
 BUILTIN_PLUGINS = {
     "pointrcnn": "plugins.detectors.pointrcnn",
+    "voxeljones": "plugins.detectors.voxeljones.plugin",
     "ab3dmot": "plugins.trackers.ab3dmot",
     "none": "plugins.trackers.no_tracking",
     "pdfmht": "plugins.trackers.pdfmht.plugin",

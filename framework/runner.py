@@ -60,18 +60,20 @@ def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...
 
 
 def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,
-              horizon: int, progress: bool = False, lidar: Any = None) -> tuple[list[TrackEstimates], float, int]:
+              horizon: int, progress: bool = False, lidar: Any = None
+              ) -> tuple[list[TrackEstimates], float, int, float]:
     """Run one scene frame by frame.
 
-    Returns the estimates, the seconds spent in ``Tracker.step`` and the number of frames timed:
-    the first frame of a scene is not timed, because numba compiles (or loads) kernels there.
+    Returns the estimates, the seconds spent in ``Tracker.step``, the number of frames timed and
+    the seconds spent detecting (tile selection + ``Detector.detect``) on those frames: the first
+    frame of a scene is not timed, because numba compiles (or loads) kernels there.
     """
     detector.start_sequence(info)
     tracker.start_sequence(info)
     n_poses = len(info.ego_poses)
     motions = np.stack([info.bev_motion(k - 1, k) for k in range(max(first, 1), n_poses)]) if n_poses > 1 else None
     estimates = []
-    seconds = 0.0
+    seconds = detect_seconds = 0.0
     frames = range(first, end)
     for frame in tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress):
         ego = np.eye(4) if frame == first or motions is None else motions[frame - max(first, 1)]
@@ -81,11 +83,14 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
                              future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)),
                              lidar=None if lidar is None else lidar.sweep(info.sequence, frame),
                              lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in))
+        detect_start = time.perf_counter()
         if isinstance(detector, TileSelectingDetector) and isinstance(tracker, PrioritisingTracker):
             mask = detector.select_tiles(inputs, tracker.detection_priorities())
             if mask is not None:
                 inputs = dataclasses.replace(inputs, tile_mask=mask)
         batches = _batches(detector.detect(inputs))
+        if frame != first:
+            detect_seconds += time.perf_counter() - detect_start
         start = time.perf_counter()
         est = tracker.step(inputs, batches)
         if frame != first:
@@ -93,7 +98,7 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
         if est.frame != frame:
             raise InputError(None, f"tracker returned estimates for frame {est.frame} at frame {frame}")
         estimates.append(est)
-    return estimates, seconds, max(end - first - 1, 0)
+    return estimates, seconds, max(end - first - 1, 0), detect_seconds
 
 
 def _needs_lidar(det_spec: Any, tracker_values: dict[str, Any]) -> bool:
@@ -151,7 +156,7 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
     (out / "estimates").mkdir(parents=True, exist_ok=True)
     (out / "predictions").mkdir(parents=True, exist_ok=True)
 
-    scene_data, tracker_seconds, frames_done, pose_sources = [], 0.0, 0, set()
+    scene_data, tracker_seconds, detector_seconds, frames_done, pose_sources = [], 0.0, 0.0, 0, set()
     for sequence, first, end in tqdm(scenes, desc="scenes", disable=not settings.progress):
         calibration = read_calibration(root.calib_path(sequence))
         poses = load_ego_poses(root.root, sequence)
@@ -163,9 +168,10 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
                                         f"up to {end - 1}")
         info = SequenceInfo(sequence, np.arange(first, end), calibration, poses,
                             seed=int(np.random.SeedSequence([settings.seed, sequence]).generate_state(1)[0]))
-        estimates, seconds, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
-                                              settings.progress, lidar)
+        estimates, seconds, timed, detect_seconds = run_scene(
+            detector, tracker, info, first, end, settings.prediction_frames, settings.progress, lidar)
         tracker_seconds += seconds
+        detector_seconds += detect_seconds
         frames_done += timed
         table = EstimateTable.from_estimates(estimates)
         pred = EstimateTable.from_estimates(estimates, horizon=settings.prediction_frames)
@@ -194,6 +200,7 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
         "scenes": [[s, a, b] for s, a, b in scenes],
         "tracker_seconds": tracker_seconds,
         "tracker_fps": frames_done / tracker_seconds if tracker_seconds > 0 else float("inf"),
+        "detector_ms_per_frame": 1000.0 * detector_seconds / max(frames_done, 1),
         "timing_note": "tracker_fps times Tracker.step only (no detection, I/O or evaluation), first frame of "
                        "each scene excluded (JIT compilation)",
         "data": data,

@@ -27,8 +27,7 @@ from framework.errors import InputError
 ANCHOR_U, ANCHOR_V, ANCHOR_Z = 48, 32, 20
 #: Local grid around a tile centre (9 m at 0.125 m) and its integral volume.
 GRID_XY, GRID_Z = 72, 20
-G_X, G_Y, G_Z = GRID_XY + 1, GRID_XY + 1, GRID_Z + 1
-STRIDE_X, STRIDE_Y = G_Y * G_Z, G_Z
+G_XY, G_Z = GRID_XY + 1, GRID_Z + 1
 #: Coarse stage length of BT630 (SPEC §4.2: trees 0–9 coarse, 10–29 fine).
 DEFAULT_N_COARSE = 10
 #: Internal nodes of a depth-3 tree.
@@ -55,10 +54,12 @@ class Cascade:
         ``(T,)`` float64: reject after tree t when the cumulative score is below ``thresholds[t]``.
     n_coarse
         Number of coarse-stage trees.
-    offsets
-        ``(4, T, 7, 4)`` int64 per direction, tree and node: flat start offset of the remapped box
-        into a (73, 73, 21) integral volume relative to the anchor origin, then the x, y and z
-        extents as flat strides — the 8 corners of the inclusion–exclusion are start + any subset.
+    grid_boxes
+        ``(4, T, 7, 6)`` int64 per direction, tree and node: the remapped box
+        ``(x_lo, y_lo, z_lo, x_hi, y_hi, z_hi)`` in local-grid voxels relative to the anchor
+        origin (:func:`remap_boxes`). The authors precompute flat offsets into a full integral
+        volume instead; our volume has compressed axes (:mod:`.voxels`), so the bounds are ranked
+        at query time.
     """
 
     path: Path
@@ -66,7 +67,7 @@ class Cascade:
     leaves: NDArray[np.float64]
     thresholds: NDArray[np.float64]
     n_coarse: int
-    offsets: NDArray[np.int64]
+    grid_boxes: NDArray[np.int64]
 
     @property
     def n_trees(self) -> int:
@@ -106,13 +107,6 @@ def remap_boxes(boxes: NDArray[np.int64]) -> NDArray[np.int64]:
     return out
 
 
-def box_offsets(grid_boxes: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Flat (start, dx, dy, dz) of grid-frame boxes in the (73, 73, 21) integral volume."""
-    x0, y0, z0, x1, y1, z1 = (grid_boxes[..., i] for i in range(6))
-    return np.stack([x0 * STRIDE_X + y0 * STRIDE_Y + z0, (x1 - x0) * STRIDE_X, (y1 - y0) * STRIDE_Y, z1 - z0],
-                    axis=-1).astype(np.int64)
-
-
 def load_model(model: str | Path) -> Cascade:
     """Read and validate a VoxelJones npz (a name such as ``bt630`` or a path).
 
@@ -128,7 +122,7 @@ def load_model(model: str | Path) -> Cascade:
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: np.asarray(data[k]) for k in data.files}
-    except Exception as exc:  # noqa: BLE001 - any unreadable file becomes one line naming it
+    except Exception as exc:
         raise InputError(path, f"not a readable npz model ({type(exc).__name__}: {exc})") from None
     for key in ("splits", "leaves"):
         if key not in arrays:
@@ -157,6 +151,6 @@ def load_model(model: str | Path) -> Cascade:
         raise InputError(path, f"split box of tree {t} node {n} is {boxes[t, n].tolist()}: expected "
                                f"0 <= lo <= hi <= ({ANCHOR_U}, {ANCHOR_V}, {ANCHOR_Z}) in (u, v, z) voxels")
     leaves = leaves.astype(np.float64)
-    offsets = np.ascontiguousarray(box_offsets(remap_boxes(boxes)))
     return Cascade(path=path, boxes=boxes, leaves=np.ascontiguousarray(leaves[:, :8]),
-                   thresholds=np.ascontiguousarray(leaves[:, 8]), n_coarse=n_coarse, offsets=offsets)
+                   thresholds=np.ascontiguousarray(leaves[:, 8]), n_coarse=n_coarse,
+                   grid_boxes=np.ascontiguousarray(remap_boxes(boxes)))

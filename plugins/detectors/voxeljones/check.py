@@ -1,0 +1,207 @@
+"""The detector check on the embedded real KITTI object frames (``mode=detector_check``).
+
+Why this check: the six object frames under ``data/kitti_object`` are the only real lidar sweeps
+with labels the repository holds, so they are the one fully real test of a lidar detector. It
+reports, for any detector that takes ``FrameInputs.lidar``:
+
+* ``recall_iou50`` / ``recall_iou70``: BEV IoU recall of labelled Cars that KITTI scores as
+  "hard" (truncation ≤ 0.5, occlusion ≤ 2, image box height ≥ 25 px) and whose centre lies in the
+  detector's region (its check tiles when it exposes ``check_tiles``, else the tracker's), with
+  one-to-one greedy matching in descending detection score;
+* ``false_positives``: detections with probability above the tracker's reporting threshold
+  (0.1) matching no labelled Car or Van (any difficulty, anywhere) at BEV IoU ≥ 0.3, per frame
+  and in total;
+* heading agreement of the IoU ≥ 0.5 matches, modulo 2π and modulo π (within 0.5 rad);
+* ``ms_per_frame``: wall time of ``detect`` after one warm-up call (numba compilation excluded),
+  with the numba thread count it ran on;
+* which frames lie in BT630's training split (``data/voxeljones/trainvalsplit.npz``): a detector
+  trained on a frame is not tested by it, and the check says so instead of hiding it.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from framework.errors import InputError
+from framework.geometry.bev import camera_to_bev
+from framework.geometry.iou import bev_iou_matrix
+from framework.interfaces import Detector
+from framework.io import atomic_write_json
+from framework.kitti.lidar import read_velodyne
+from framework.kitti.parsing import read_text, split_lines
+from framework.lidar.objects import OBJECT_COLUMNS, object_paths, read_object_calibration
+from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, wrap_angle
+from plugins.detectors.voxeljones.model import MODEL_DIR
+from plugins.trackers.pdfmht.grid import GridSpec, check_tiles
+
+#: The tracker's reporting threshold on detection probability (false positives count above it).
+REPORT_PROBABILITY = 0.1
+#: IoU at which a detection explains a labelled Car or Van (not a false positive).
+FP_IOU = 0.3
+#: Heading agreement tolerance [rad].
+HEADING_TOLERANCE = 0.5
+#: KITTI "hard" limits (object benchmark): truncation, occlusion level, image box height [px].
+HARD_TRUNCATION, HARD_OCCLUSION, HARD_HEIGHT = 0.5, 2, 25.0
+TRAINVAL_SPLIT = MODEL_DIR / "trainvalsplit.npz"
+
+
+def read_object_frame_labels(path: Path) -> dict[str, NDArray]:
+    """All non-DontCare rows of a ``label_2`` file: type, truncation, occlusion, bbox height, BEV boxes."""
+    lines = split_lines(path, read_text(path), (15, 16), OBJECT_COLUMNS,
+                        "15 space-separated label_2 columns", allow_empty=True)
+    names = np.asarray(lines.strings(0), dtype=str)
+    numbers = lines.floats(range(1, 15))
+    keep = names != "DontCare"
+    names, numbers = names[keep], numbers[keep]
+    boxes = camera_to_bev(numbers[:, 7:10], numbers[:, 10:13], numbers[:, 13])
+    return {"type": names, "truncated": numbers[:, 0], "occluded": numbers[:, 1].astype(np.int64),
+            "height_px": numbers[:, 6] - numbers[:, 4], "bev": boxes.bev}
+
+
+def _greedy_match(iou: NDArray, threshold: float) -> list[tuple[int, int]]:
+    """One-to-one (detection, label) pairs with IoU ≥ threshold; rows (detections) in descending score order."""
+    used: set[int] = set()
+    pairs = []
+    for d in range(iou.shape[0]):
+        best, best_iou = -1, threshold
+        for g in range(iou.shape[1]):
+            if g not in used and iou[d, g] >= best_iou:
+                best, best_iou = g, iou[d, g]
+        if best >= 0:
+            used.add(best)
+            pairs.append((d, best))
+    return pairs
+
+
+def _merge(batches: list[Detections], frame: int) -> Detections:
+    """One batch from a multi-sensor detector's batches (the check scores them together)."""
+    if not batches:
+        return Detections.empty(frame)
+    return Detections(frame, Boxes(np.concatenate([b.boxes.bev for b in batches])),
+                      np.concatenate([b.score for b in batches]), np.concatenate([b.probability for b in batches]),
+                      np.concatenate([b.covariance for b in batches]), batches[0].sensor)
+
+
+def _build(detector: str | Detector) -> tuple[Detector, str]:
+    if isinstance(detector, Detector):
+        return detector, type(detector).__name__.lower()
+    from framework.plugins import build_registry  # lazily: the registry imports every plugin
+
+    return build_registry().get("detector", detector).build({}), detector
+
+
+def _frames(object_root: Path) -> list[int]:
+    folder = object_root / "training" / "velodyne"
+    frames = sorted(int(p.stem) for p in folder.glob("*.bin") if p.stem.isdigit())
+    if not frames:
+        raise InputError(folder, "no velodyne .bin frames found (expected a KITTI object tree)")
+    return frames
+
+
+def _train_split() -> set[int]:
+    try:
+        with np.load(TRAINVAL_SPLIT) as split:
+            return {int(i) for i in split["train"]}
+    except (OSError, KeyError):
+        return set()
+
+
+def detector_check(detector: str | Detector, object_root: str | Path, out_dir: str | Path) -> dict[str, Any]:
+    """Run ``detector`` on every frame of the KITTI object tree ``object_root``; write ``detector_check.json``.
+
+    Returns the written dictionary.
+    """
+    det, name = _build(detector)
+    root = Path(object_root)
+    frames = _frames(root)
+    region = getattr(det, "check_tiles", None)
+    grid = getattr(det, "grid", GridSpec())
+    if region is None:
+        region = check_tiles(grid)
+    train = _train_split()
+    per_frame = []
+    totals = {"hard": 0, "m50": 0, "m70": 0, "fp": 0, "heading2pi": 0, "headingpi": 0, "matched": 0}
+    times = []
+    warm = False
+    for index in frames:
+        paths = object_paths(root, index)
+        calibration = read_object_calibration(root, index)
+        det.start_sequence(SequenceInfo(sequence=index, frames=np.array([index]), calibration=calibration,
+                                        ego_poses=np.tile(np.eye(4), (index + 1, 1, 1))))
+        inputs = FrameInputs(frame=index, ego_from_previous=np.eye(4), future_ego=np.zeros((0, 4, 4)),
+                             lidar=read_velodyne(paths["velodyne"]))
+        if not warm:
+            det.detect(inputs)  # compile / load once, outside the timing
+            warm = True
+        t0 = time.perf_counter()
+        result = det.detect(inputs)
+        times.append(time.perf_counter() - t0)
+        batch = result if isinstance(result, Detections) else _merge(list(result), index)
+        labels = read_object_frame_labels(paths["label"])
+        bev = labels["bev"]
+        tiles = grid.tile_of(bev[:, :2])
+        inside = grid.inside(tiles)
+        in_region = np.zeros(len(bev), dtype=bool)
+        in_region[inside] = region[tiles[inside, 0], tiles[inside, 1]]
+        hard = ((labels["type"] == "Car") & (labels["truncated"] <= HARD_TRUNCATION)
+                & (labels["occluded"] <= HARD_OCCLUSION) & (labels["height_px"] >= HARD_HEIGHT) & in_region)
+        order = np.argsort(-batch.score, kind="stable")
+        dets = batch.boxes.bev[order]
+        prob = batch.probability[order]
+        gt = bev[hard]
+        iou = bev_iou_matrix(dets, gt) if len(dets) and len(gt) else np.zeros((len(dets), len(gt)))
+        m50, m70 = _greedy_match(iou, 0.5), _greedy_match(iou, 0.7)
+        vehicles = bev[np.isin(labels["type"], ["Car", "Van"])]
+        iou_v = bev_iou_matrix(dets, vehicles) if len(dets) and len(vehicles) else np.zeros((len(dets), 0))
+        explained = iou_v.max(axis=1) >= FP_IOU if iou_v.shape[1] else np.zeros(len(dets), dtype=bool)
+        fp = int(((prob > REPORT_PROBABILITY) & ~explained).sum())
+        headings = []
+        for d, g in m50:
+            diff = float(wrap_angle(dets[d, 2] - gt[g, 2]))
+            headings.append(diff)
+            totals["heading2pi"] += abs(diff) < HEADING_TOLERANCE
+            totals["headingpi"] += abs(float(wrap_angle(2 * diff)) / 2) < HEADING_TOLERANCE
+        totals["matched"] += len(m50)
+        totals["hard"] += int(hard.sum())
+        totals["m50"] += len(m50)
+        totals["m70"] += len(m70)
+        totals["fp"] += fp
+        per_frame.append({
+            "frame": index, "in_bt630_train_split": index in train, "hard_cars": int(hard.sum()),
+            "matched_iou50": len(m50), "matched_iou70": len(m70), "false_positives": fp,
+            "detections": len(dets), "ms": 1000 * times[-1],
+            "heading_errors_rad": headings,
+            "matches": [{"detection": dets[d].tolist(), "label": gt[g].tolist(), "iou": float(iou[d, g]),
+                         "probability": float(prob[d])} for d, g in m50],
+        })
+    matched = max(totals["matched"], 1)
+    report = {
+        "detector": name,
+        "provenance": getattr(det, "provenance", ""),
+        "object_root": str(root),
+        "frames": frames,
+        "hard_cars": totals["hard"],
+        "recall_iou50": totals["m50"] / totals["hard"] if totals["hard"] else None,
+        "recall_iou70": totals["m70"] / totals["hard"] if totals["hard"] else None,
+        "false_positives": totals["fp"],
+        "false_positives_per_frame": [f["false_positives"] for f in per_frame],
+        "false_positive_rule": f"probability > {REPORT_PROBABILITY}, BEV IoU < {FP_IOU} with every Car/Van",
+        "heading_agree_mod_2pi": totals["heading2pi"] / matched if totals["matched"] else None,
+        "heading_agree_mod_pi": totals["headingpi"] / matched if totals["matched"] else None,
+        "heading_tolerance_rad": HEADING_TOLERANCE,
+        "ms_per_frame": 1000 * float(np.mean(times)),
+        "ms_per_frame_max": 1000 * float(np.max(times)),
+        "numba_threads": numba.get_num_threads(),
+        "frames_in_bt630_train_split": [f for f in frames if f in train],
+        "hard_rule": f"Car, truncation <= {HARD_TRUNCATION}, occlusion <= {HARD_OCCLUSION}, "
+                     f"bbox height >= {HARD_HEIGHT} px, centre in the detector's check tiles",
+        "per_frame": per_frame,
+    }
+    atomic_write_json(Path(out_dir) / "detector_check.json", report)
+    return report

@@ -1,0 +1,254 @@
+"""The ``voxeljones`` detector: one lidar sweep in, calibrated car detections out (SPEC §4, §1.4).
+
+Pipeline per frame: velodyne → BEV (:func:`framework.lidar.points.velodyne_to_bev`), per-tile
+ground planes (:func:`framework.lidar.ground.fit_ground`), ground-relative voxel layers
+(:mod:`.voxels`), the cascade over the VoxelJones check tiles (:mod:`.cascade`), the global top
+32 windows, global NMS (:mod:`.nms`), and the authors' score → probability mapping.
+
+Choices and why:
+
+* **Check tiles** are VoxelJones's own (0.87·x_far > |y|_near + 1, x_far > 3, index x 2..17,
+  y 2..29: 268 tiles), not the tracker's 266; the detector covers what it was run on.
+* **Boxes** are fixed (half length 2.0, half width 0.88; 1.7 m tall standing on the tile's
+  ground), as in the authors' output; the trees never estimate size.
+* **Probability** (BT630 "post 8/14/19" mapping of SPEC §1.4): s < −3 → 0.0025·s + 0.07, else
+  sigmoid(0.82·s − 1), clipped to [0.01, 0.99]; keep p > ``min_probability`` (0.03).
+* **Noise**: diagonal with standard deviations (0.6, 0.6, 0.3, 0.6, 0.3) for x, y, heading,
+  half length, half width (the authors' VoxelJones sensor values).
+* **Tile mask** (track-before-detect, SPEC §6): :meth:`VoxelJones.detect` takes an optional
+  ``(20, 32)`` boolean mask; only check tiles inside it are voxelised and scored, so the saving is
+  real, and :attr:`VoxelJones.tiles_processed` says how many were.
+
+**Heading (the π flip of SPEC §4.2), settled on the real frames.** The remap of direction 2
+(x' = 8 + v, y' = 40 − u) turns the car's +u axis onto grid −y, i.e. heading θ_a − π/2, and
+direction 3 onto grid +y, θ_a + π/2; the authors' code reports θ_a + π/2 and θ_a + 3π/2, the
+opposite. We use the derived mapping (``cascade.DIRECTION_HEADING``). Evidence from the six
+embedded KITTI object frames (``python -m plugins.detectors.voxeljones.heading_study``):
+
+* unmodified frames: every labelled car heads ≈ 0 or ≈ π, so only directions 0/1 fire and both
+  mappings agree; the 3 matched "hard" cars agree with their labels modulo 2π (errors −0.01,
+  0.05, −0.00 rad);
+* each labelled car (x < 50 m; 3 cars) with its surroundings (points within 4.5 m of its centre)
+  rotated about its centre by ±π/2, ±3π/8, ±π/4 and 0, so directions 2/3 must fire: of the 11
+  matched windows of directions 2/3, the derived mapping is within 0.5 rad of the rotated label
+  modulo 2π in **10**, the code's mapping in **1** (it is off by π in the other 10). The
+  remaining disagreements (1 of 11 windows in directions 2/3, 2 of 10 in directions 0/1) are
+  front/back confusions of the trees themselves, which hit both mappings alike.
+
+The flip only changed the motion sign for the tracker (boxes are symmetric), which is why it went
+unnoticed.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from framework.errors import ConfigError, InputError
+from framework.interfaces import Detector
+from framework.lidar.ground import fit_ground, ground_height
+from framework.lidar.points import velodyne_to_bev
+from framework.types import Boxes, Calibration, Detections, FrameInputs, SequenceInfo
+from plugins.detectors.voxeljones.cascade import DIRECTION_HEADING, OUT_SCORE, run_tiles, windows_to_bev
+from plugins.detectors.voxeljones.model import Cascade, load_model, resolve_model_path
+from plugins.detectors.voxeljones.nms import EMPTY, GLOBAL_BUFFER, global_nms
+from plugins.detectors.voxeljones.voxels import prepare_points
+from plugins.trackers.pdfmht.grid import GridSpec
+
+#: Fixed output box (SPEC §4.3).
+HALF_LENGTH, HALF_WIDTH, HEIGHT = 2.0, 0.88, 1.7
+#: Windows kept before global NMS, and the score at or below which a window is "rejected".
+TOP_WINDOWS = 32
+REJECTED = -20.0
+SENSOR = "voxeljones"
+
+
+@dataclass
+class VoxelJonesParams:
+    """Config keys ``detector.*`` of ``voxeljones``."""
+
+    model: str = "bt630"  #: model name (bt630 → data/voxeljones/BT630.npz) or path to an npz
+    subselect: float = 0.0  #: fraction of check tiles to process (0 = all); the tracker supplies the mask
+    min_probability: float = 0.03  #: keep p > this (SPEC §1.4)
+    noise_std: list[float] = field(default_factory=lambda: [0.6, 0.6, 0.3, 0.6, 0.3])  #: x, y, θ, l/2, w/2
+
+
+def voxeljones_check_tiles(spec: GridSpec, border: int = 2) -> NDArray[np.bool_]:
+    """``(nx, ny)`` VoxelJones's check tiles: 0.87·x_far > |y|_near + 1 and x_far > 3, 2-tile border.
+
+    SPEC §4.1 writes the rule with the tile's *far* |y| edge but gives 268 tiles; the far edge
+    yields 238 on the default grid, the near edge (the tile's |y| closest to the x axis) exactly
+    268, so the count decides: a tile is checked when any part of it lies inside the ~41° cone.
+    """
+    i = np.arange(spec.nx)
+    j = np.arange(spec.ny)
+    far_x = spec.x0 + spec.tile * (i + 1.0)
+    y_lo = spec.y0 + spec.tile * j
+    y_hi = y_lo + spec.tile
+    near_y = np.where((y_lo < 0) & (y_hi > 0), 0.0, np.minimum(np.abs(y_lo), np.abs(y_hi)))
+    keep = (0.87 * far_x[:, None] > near_y[None, :] + 1.0) & (far_x[:, None] > 3.0)
+    inner = np.zeros(spec.shape, dtype=bool)
+    inner[border:spec.nx - border, border:spec.ny - border] = True
+    return keep & inner
+
+
+def score_to_probability(score: NDArray) -> NDArray:
+    """BT630's calibration (SPEC §1.4, "post 8/14/19"), fitted by the authors on matched/unmatched scores."""
+    s = np.asarray(score, dtype=np.float64)
+    p = np.where(s < -3.0, 0.0025 * s + 0.07, 1.0 / (1.0 + np.exp(-(0.82 * s - 1.0))))
+    return np.clip(p, 0.01, 0.99)
+
+
+class VoxelJones(Detector):
+    """VoxelJones lidar car detector running a BT630-format cascade."""
+
+    is_stand_in = False
+
+    def __init__(self, params: VoxelJonesParams, grid: GridSpec | None = None) -> None:
+        self.params = params
+        if len(params.noise_std) != 5 or min(params.noise_std) <= 0:
+            raise InputError(None, f"detector.noise_std must be 5 positive numbers, got {params.noise_std}")
+        if not 0.0 <= params.subselect <= 1.0:
+            raise ConfigError(f"detector.subselect must lie in [0, 1] (0 = off), got {params.subselect}")
+        self.model: Cascade = load_model(resolve_model_path(params.model))
+        self.grid = grid or GridSpec()
+        self.check_tiles = voxeljones_check_tiles(self.grid)
+        self._covariance = np.diag(np.square(np.asarray(params.noise_std, np.float64)))
+        self._calibration: Calibration | None = None
+        self._prepared: tuple[int, NDArray, NDArray, NDArray] | None = None
+        self.provenance = f"VoxelJones lidar detector, model {self.model.path.name}"
+        #: Tiles scored in the last call (check tiles ∩ mask).
+        self.tiles_processed = 0
+        #: Seconds spent in the last call: ground fit, cascade, total.
+        self.timings: dict[str, float] = {}
+
+    def start_sequence(self, info: SequenceInfo) -> None:
+        """Keep the sequence's calibration (velodyne → BEV)."""
+        self._calibration = info.calibration
+
+    def set_calibration(self, calibration: Calibration) -> None:
+        """Use ``calibration`` without a :class:`SequenceInfo` (object frames have one per frame)."""
+        self._calibration = calibration
+
+    def detect(self, inputs: FrameInputs, tile_mask: NDArray[np.bool_] | None = None) -> Detections:
+        """Detections of one sweep; with ``tile_mask (nx, ny)``, only the masked check tiles are processed.
+
+        Raises
+        ------
+        ConfigError
+            No lidar in ``inputs``, or no calibration (call ``start_sequence`` first).
+        """
+        if inputs.lidar is None:
+            raise ConfigError("detector voxeljones needs lidar: set dataset.lidar=real or simulated")
+        if self._calibration is None:
+            raise ConfigError("detector voxeljones: no calibration (start_sequence was not called)")
+        t0 = time.perf_counter()
+        if tile_mask is None:
+            tile_mask = inputs.tile_mask
+        prepared = self._prepared
+        if prepared is not None and prepared[0] == inputs.frame:
+            _, points, planes, empty = prepared
+            if tile_mask is not None:
+                # Empty tiles are in the mask for their negative information, but the cascade cannot
+                # fire without points, so they cost nothing: skipping them is the point of SPEC §6.
+                tile_mask = tile_mask & ~empty
+        else:
+            points = velodyne_to_bev(inputs.lidar, self._calibration)
+            planes = None
+        self._prepared = None
+        detections = self.detect_bev(points, inputs.frame, tile_mask, planes)
+        self.timings["total"] = time.perf_counter() - t0
+        return detections
+
+    def select_tiles(self, inputs: FrameInputs, priorities: NDArray[np.float64]) -> NDArray[np.bool_] | None:
+        """Track-before-detect (SPEC §6): the check tiles worth detecting, plus every empty one.
+
+        With ``subselect`` = f > 0, the top ``round(f · #check tiles)`` tiles by the tracker's
+        priority (already multiplied by visibility) are chosen, plus every *empty* check tile:
+        detecting there is nearly free and gives negative information. A tile is empty when fewer
+        than 2 points lie 0.25 m above the ground in it, its two lateral neighbours and the three
+        tiles nearer the sensor (outside the grid counts 10). ``subselect = 0`` returns ``None``
+        (every tile). The ground fit and BEV points are kept for the ``detect`` call that follows.
+        """
+        if self.params.subselect <= 0 or inputs.lidar is None or self._calibration is None:
+            return None
+        points = velodyne_to_bev(inputs.lidar, self._calibration)
+        planes = fit_ground(np.ascontiguousarray(points[:, :3]), self.grid)
+        empty = self._empty_tiles(points, planes)
+        self._prepared = (inputs.frame, points, planes, empty)
+        check = self.check_tiles
+        score = np.where(check & ~empty, np.asarray(priorities, np.float64), 0.0)
+        n = min(round(self.params.subselect * int(check.sum())), int((score > 0).sum()))
+        mask = check & empty
+        mask.flat[np.argsort(-score, axis=None, kind="stable")[:n]] = True
+        return mask
+
+    def _empty_tiles(self, points: NDArray, planes: NDArray) -> NDArray[np.bool_]:
+        g = self.grid
+        i = np.floor((points[:, 0] - g.x0) / g.tile).astype(np.int64)
+        j = np.floor((points[:, 1] - g.y0) / g.tile).astype(np.int64)
+        inside = (i >= 0) & (i < g.nx) & (j >= 0) & (j < g.ny)
+        i, j, p = i[inside], j[inside], points[inside]
+        plane = planes[i, j]
+        height = plane[:, 0] * p[:, 0] + plane[:, 1] * p[:, 1] + plane[:, 2] * p[:, 2] - plane[:, 3]
+        tall = height > 0.25
+        counts = np.bincount(i[tall] * g.ny + j[tall], minlength=g.nx * g.ny).reshape(g.nx, g.ny).astype(float)
+        padded = np.pad(counts, 1, constant_values=10.0)
+        window = sum(padded[1 + dx: 1 + dx + g.nx, 1 + dy: 1 + dy + g.ny] for dx in (-1, 0) for dy in (-1, 0, 1))
+        return window < 2
+
+    def detect_bev(self, points: NDArray, frame: int = 0, tile_mask: NDArray[np.bool_] | None = None,
+                   planes: NDArray | None = None) -> Detections:
+        """Detections from BEV points ``(M, ≥3)`` (ground near z = −1.65); ``planes`` defaults to a fresh fit."""
+        t0 = time.perf_counter()
+        points = np.ascontiguousarray(np.asarray(points, dtype=np.float64)[:, :3])
+        if planes is None:
+            planes = fit_ground(points, self.grid)
+        t1 = time.perf_counter()
+        tiles = self.check_tiles
+        if tile_mask is not None:
+            tile_mask = np.asarray(tile_mask, dtype=bool)
+            if tile_mask.shape != self.grid.shape:
+                raise InputError(None, f"tile mask must have shape {self.grid.shape}, got {tile_mask.shape}")
+            tiles = tiles & tile_mask
+        index = np.argwhere(tiles).astype(np.int64)
+        self.tiles_processed = len(index)
+        g = self.grid
+        centres = np.column_stack([g.x0 + g.tile * (index[:, 0] + 0.5), g.y0 + g.tile * (index[:, 1] + 0.5)])
+        xs, ys, ks, start = prepare_points(points, np.ascontiguousarray(planes), g.x0, g.y0, g.tile)
+        m = self.model
+        out = run_tiles(xs, ys, ks, start, g.nx, g.ny, index, centres, m.grid_boxes, m.leaves, m.thresholds,
+                        m.n_coarse, DIRECTION_HEADING, numba.get_num_threads())
+        t2 = time.perf_counter()
+        windows = out.reshape(-1, out.shape[-1])
+        tile_of = np.repeat(index, out.shape[1], axis=0)
+        live = windows[:, OUT_SCORE] > EMPTY
+        windows, tile_of = windows[live], tile_of[live]
+        top = np.argsort(-windows[:, OUT_SCORE], kind="stable")[:TOP_WINDOWS]
+        windows, tile_of = windows[top], tile_of[top]
+        tile_centres = np.column_stack([g.x0 + g.tile * (tile_of[:, 0] + 0.5), g.y0 + g.tile * (tile_of[:, 1] + 0.5)])
+        xyh = windows_to_bev(windows, tile_centres)
+        bev = np.column_stack([xyh, np.full(len(xyh), HALF_LENGTH), np.full(len(xyh), HALF_WIDTH)])
+        keep = global_nms(np.ascontiguousarray(bev), np.ascontiguousarray(windows[:, OUT_SCORE]), GLOBAL_BUFFER)
+        keep = keep[windows[keep, OUT_SCORE] > REJECTED]
+        score = windows[keep, OUT_SCORE]
+        prob = score_to_probability(score)
+        keep, score, prob = keep[prob > self.params.min_probability], score[prob > self.params.min_probability], \
+            prob[prob > self.params.min_probability]
+        bev = bev[keep]
+        ground = ground_height(planes, g, bev[:, :2]) if len(bev) else np.zeros(0)
+        n = len(keep)
+        self.timings.update(ground=t1 - t0, cascade=t2 - t1, detect=time.perf_counter() - t0)
+        return Detections(
+            frame=frame,
+            boxes=Boxes(bev, ground + HEIGHT / 2, np.full(n, HEIGHT / 2)),
+            score=score,
+            probability=prob,
+            covariance=np.broadcast_to(self._covariance, (n, 5, 5)),
+            sensor=SENSOR,
+            extras={"tile": tile_of[keep], "window": windows[keep]},
+        )

@@ -1,0 +1,217 @@
+"""Ground-relative voxelisation and the integral volume of one check tile (SPEC §4.1).
+
+Why per tile and per base angle: the trees test axis-aligned boxes in the car's own frame, so for
+each of the 8 base angles a·π/16 the points around a tile are rotated into a 72 × 72 × 20 voxel
+grid (9 m × 9 m around the tile centre, 0.125 m cubes, heights 0.125–2.625 m above the local
+ground) and every box query becomes 8 lookups in that grid's integral volume.
+
+Representation choices (ours, for speed; results are identical to a dense 0/1 voxel grid):
+
+* a voxel column is a 20-bit mask (``int32`` per (x, y)), so filling the grid is one OR per point
+  and the z prefix sums are only computed for occupied columns;
+* the integral volume is built over *compressed* axes — only grid rows (x) and columns (y) that
+  hold a point get a slice — and box bounds are ranked through two 73-entry maps
+  (:func:`compress_axes`); counts are exactly those of the full 73 × 73 × 21 volume.
+
+Points are prepared once per frame (:func:`prepare_points`): each is assigned to its 3 m tile,
+its height above that tile's ground plane gives the voxel layer k = floor(8·height) − 1, and only
+0 ≤ k < 20 is kept, so ground and overhead points never reach the per-tile loops.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from plugins.detectors.voxeljones.model import G_Z, GRID_XY, GRID_Z
+
+#: Voxels per metre.
+VOXELS_PER_M = 8.0
+#: Grid index of the tile centre.
+GRID_CENTRE = GRID_XY // 2
+#: Neighbour tiles each side whose points can land in a tile's grid (the grid's corners lie
+#: 4.5·√2 ≈ 6.4 m from the centre, inside the 5 × 5 block of 3 m tiles).
+NEIGHBOURS = 2
+
+
+@njit(cache=True)
+def prepare_points(points: NDArray, planes: NDArray, x0: float, y0: float, tile: float
+                   ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Keep points in the height band and sort them by tile.
+
+    Parameters
+    ----------
+    points
+        ``(M, ≥3)`` float64 BEV points (x forward, y left, z up).
+    planes
+        ``(nx, ny, 4)`` per-tile ground planes; height above ground = a·x + b·y + c·z − d.
+    x0, y0, tile
+        Grid origin and tile size [m].
+
+    Returns
+    -------
+    xs, ys, ks
+        Kept points' x, y [m] and voxel layer (0..19), grouped by tile in row-major tile order.
+    start
+        ``(nx·ny + 1,)`` int64: the points of tile (i, j) are ``start[i·ny + j] : start[i·ny + j + 1]``.
+    """
+    nx, ny = planes.shape[0], planes.shape[1]
+    m = points.shape[0]
+    tile_of = np.full(m, -1, dtype=np.int64)
+    layer = np.empty(m, dtype=np.int64)
+    counts = np.zeros(nx * ny + 1, dtype=np.int64)
+    for p in range(m):
+        x, y, z = points[p, 0], points[p, 1], points[p, 2]
+        fi = math.floor((x - x0) / tile)
+        fj = math.floor((y - y0) / tile)
+        if fi < 0 or fi >= nx or fj < 0 or fj >= ny:
+            continue
+        i, j = int(fi), int(fj)
+        h = planes[i, j, 0] * x + planes[i, j, 1] * y + planes[i, j, 2] * z - planes[i, j, 3]
+        k = math.floor(VOXELS_PER_M * h) - 1
+        if k < 0 or k >= GRID_Z:
+            continue
+        tile_of[p] = i * ny + j
+        layer[p] = int(k)
+        counts[i * ny + j + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    n = start[-1]
+    xs = np.empty(n)
+    ys = np.empty(n)
+    ks = np.empty(n, dtype=np.int64)
+    for p in range(m):
+        t = tile_of[p]
+        if t < 0:
+            continue
+        q = fill[t]
+        xs[q], ys[q], ks[q] = points[p, 0], points[p, 1], layer[p]
+        fill[t] = q + 1
+    return xs, ys, ks, start
+
+
+#: Largest distance [m] from the tile centre at which a point can land in the grid (corner 4.5·√2).
+REACH2 = (4.5 * math.sqrt(2.0) + 1e-6) ** 2
+
+
+@njit(cache=True)
+def gather_points(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: int, ti: int, tj: int,
+                  cx: float, cy: float, px: NDArray, py: NDArray, bits: NDArray) -> int:
+    """Points of the 5 × 5 tiles around (ti, tj) that can reach its grid, relative to the tile centre.
+
+    Done once per tile (not per angle): the disc of radius 4.5·√2 m holds about half the points of
+    the 15 m × 15 m block, and the per-angle loop then touches only those. Writes ``px, py`` [m]
+    and ``bits`` (1 << layer); returns their number.
+    """
+    n = 0
+    for i in range(max(ti - NEIGHBOURS, 0), min(ti + NEIGHBOURS + 1, nx)):
+        for j in range(max(tj - NEIGHBOURS, 0), min(tj + NEIGHBOURS + 1, ny)):
+            t = i * ny + j
+            for p in range(start[t], start[t + 1]):
+                dx = xs[p] - cx
+                dy = ys[p] - cy
+                if dx * dx + dy * dy > REACH2:
+                    continue
+                px[n] = dx
+                py[n] = dy
+                bits[n] = np.int32(1) << np.int32(ks[p])
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def fill_grid(px: NDArray, py: NDArray, bits: NDArray, n: int, cos_a: float, sin_a: float, masks: NDArray) -> int:
+    """Fill ``masks (72, 72)`` int32 with the voxel columns of one tile at one base angle.
+
+    A point p (relative to the tile centre) lands in grid x = floor(8·(cos·px + sin·py)) + 36,
+    grid y = floor(8·(cos·py − sin·px)) + 36 (the grid's x axis points along the base angle);
+    bit k of the column is set for its layer. Returns how many points landed (0 = empty grid).
+    """
+    masks[:, :] = 0
+    landed = 0
+    c8, s8 = VOXELS_PER_M * cos_a, VOXELS_PER_M * sin_a
+    for q in range(n):
+        gx = math.floor(c8 * px[q] + s8 * py[q]) + GRID_CENTRE
+        gy = math.floor(c8 * py[q] - s8 * px[q]) + GRID_CENTRE
+        if gx < 0 or gx >= GRID_XY or gy < 0 or gy >= GRID_XY:
+            continue
+        masks[int(gx), int(gy)] |= bits[q]
+        landed += 1
+    return landed
+
+
+@njit(cache=True)
+def compress_axes(masks: NDArray, cx: NDArray, cy: NDArray) -> None:
+    """Rank maps of the occupied grid rows and columns: ``cx[x]`` = occupied x values below x (73 entries).
+
+    With them a grid box [x0, x1) maps to the compressed range [cx[x0], cx[x1]) and holds the
+    same voxels, so the integral volume only needs one slice per occupied x and one row per
+    occupied y.
+    """
+    cx[0] = 0
+    for x in range(GRID_XY):
+        used = False
+        for y in range(GRID_XY):
+            if masks[x, y] != 0:
+                used = True
+                break
+        cx[x + 1] = cx[x] + (1 if used else 0)
+    cy[0] = 0
+    for y in range(GRID_XY):
+        used = False
+        for x in range(GRID_XY):
+            if masks[x, y] != 0:
+                used = True
+                break
+        cy[y + 1] = cy[y] + (1 if used else 0)
+
+
+@njit(cache=True)
+def build_integral(masks: NDArray, cx: NDArray, cy: NDArray, volume: NDArray, run: NDArray) -> int:
+    """Integral volume of the voxel grid over compressed axes; returns its x stride.
+
+    ``volume[X·sx + Y·21 + z]`` = occupied voxels in occupied grid rows of rank < X, occupied
+    columns of rank < Y and layers < z, for X ≤ nX = cx[72], Y ≤ nY = cy[72], sx = (nY + 1)·21.
+    ``volume`` is a flat int32 buffer of at least 73·73·21 cells; ``run`` is (21,) int32 scratch.
+
+    Why compressed: a typical grid has ~50 occupied columns (median on the real frames), so the
+    compressed volume has ~10× fewer cells than the full 73 × 73 × 21 one. Counts are exact: a
+    box query ranks its bounds through ``cx``/``cy``
+    (:func:`plugins.detectors.voxeljones.cascade.box_count`).
+
+    Per occupied row x: ``run`` accumulates the column prefix counts along y, and each row of the
+    slice is the previous slice's row plus ``run`` (a short vectorisable add).
+    """
+    ny = cy[GRID_XY]
+    sx = (ny + 1) * G_Z
+    for q in range(sx):
+        volume[q] = 0
+    xr = 0
+    for x in range(GRID_XY):
+        if cx[x + 1] == cx[x]:
+            continue
+        xr += 1
+        base = xr * sx
+        prev = base - sx
+        for z in range(G_Z):
+            run[z] = 0
+            volume[base + z] = 0
+        yr = 0
+        for y in range(GRID_XY):
+            if cy[y + 1] == cy[y]:
+                continue
+            yr += 1
+            m = masks[x, y]
+            if m != 0:
+                c = 0
+                for z in range(1, G_Z):
+                    c += (m >> (z - 1)) & 1
+                    run[z] += c
+            r = base + yr * G_Z
+            pr = prev + yr * G_Z
+            for z in range(G_Z):
+                volume[r + z] = volume[pr + z] + run[z]
+    return sx

@@ -1,0 +1,149 @@
+"""VoxelJones detector: model validation, the real-frame check, determinism, tile masks, no lidar."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from framework.errors import ConfigError, InputError
+from framework.kitti.lidar import read_velodyne
+from framework.lidar.objects import object_paths, read_object_calibration
+from framework.lidar.points import velodyne_to_bev
+from framework.plugins import build_registry
+from framework.types import FrameInputs
+from plugins.detectors.voxeljones.check import detector_check
+from plugins.detectors.voxeljones.detector import VoxelJones, VoxelJonesParams, score_to_probability
+from plugins.detectors.voxeljones.model import MODEL_DIR, load_model
+from plugins.detectors.voxeljones.voxels import build_integral, compress_axes
+
+ROOT = Path(__file__).resolve().parents[2]
+OBJECT_ROOT = ROOT / "data" / "kitti_object"
+BT630 = MODEL_DIR / "BT630.npz"
+
+
+@pytest.fixture(scope="module")
+def detector() -> VoxelJones:
+    return VoxelJones(VoxelJonesParams())
+
+
+@pytest.fixture(scope="module")
+def frame4() -> tuple[np.ndarray, FrameInputs, object]:
+    paths = object_paths(OBJECT_ROOT, 4)
+    calib = read_object_calibration(OBJECT_ROOT, 4)
+    lidar = read_velodyne(paths["velodyne"])
+    return velodyne_to_bev(lidar, calib), FrameInputs(4, np.eye(4), np.zeros((0, 4, 4)), lidar), calib
+
+
+def test_bt630_loads_with_spec_facts() -> None:
+    model = load_model("bt630")
+    assert model.n_trees == 30 and model.n_coarse == 10
+    assert model.thresholds[0] == pytest.approx(0.45, abs=1e-3)
+    assert model.thresholds[29] == pytest.approx(-2.764, abs=1e-3)
+    # remaps of SPEC §4.2: backward x' = 48 − u (lo/hi swap), left y' = 40 − u
+    g = model.grid_boxes
+    assert (g[1][..., 0] == 48 - model.boxes[..., 3]).all() and (g[2][..., 1] == 40 - model.boxes[..., 3]).all()
+
+
+def _write(path: Path, **arrays: np.ndarray) -> Path:
+    np.savez(path, **arrays)
+    return path
+
+
+def test_malformed_models_raise_input_error_naming_the_file(tmp_path: Path) -> None:
+    with np.load(BT630) as m:
+        splits, leaves = m["splits"], m["leaves"]
+    bad_leaves = leaves.copy()
+    bad_leaves[3, 2] = np.nan
+    bad_box = splits.copy()
+    bad_box[0, 0, 3] = 49  # u_hi beyond the 48-voxel anchor box
+    cases = {
+        "missing.npz": {"splits": splits},
+        "shape.npz": {"splits": splits[:, :7], "leaves": leaves},
+        "dtype.npz": {"splits": splits.astype(np.float64), "leaves": leaves},
+        "nan.npz": {"splits": splits, "leaves": bad_leaves},
+        "range.npz": {"splits": bad_box, "leaves": leaves},
+    }
+    for name, arrays in cases.items():
+        path = _write(tmp_path / name, **arrays)
+        with pytest.raises(InputError, match=name):
+            load_model(path)
+    with pytest.raises(InputError, match="not found"):
+        VoxelJones(VoxelJonesParams(model=str(tmp_path / "absent.npz")))
+
+
+def test_compressed_integral_matches_dense_counts() -> None:
+    rng = np.random.default_rng(3)
+    masks = np.zeros((72, 72), np.int32)
+    idx = rng.integers(0, 72, (60, 2))
+    masks[idx[:, 0], idx[:, 1]] = rng.integers(1, 1 << 20, 60)
+    cx, cy = np.zeros(73, np.int64), np.zeros(73, np.int64)
+    volume = np.empty(73 * 73 * 21, np.int32)
+    compress_axes(masks, cx, cy)
+    sx = build_integral(masks, cx, cy, volume, np.zeros(21, np.int32))
+    occupancy = ((masks[..., None] >> np.arange(20)) & 1).astype(bool)
+    for _ in range(200):
+        lo = rng.integers(0, [72, 72, 20])
+        hi = lo + rng.integers(0, [72, 72, 20] - lo + 1)
+        x0, x1, y0, y1 = cx[lo[0]], cx[hi[0]], cy[lo[1]], cy[hi[1]]
+        v = volume.reshape(-1)
+        count = sum(s * v[a * sx + b * 21 + z] for a, sa in ((x1, 1), (x0, -1)) for b, sb in ((y1, 1), (y0, -1))
+                    for z, sz in ((hi[2], 1), (lo[2], -1)) for s in [sa * sb * sz])
+        assert count == occupancy[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]].sum()
+
+
+def test_probability_mapping() -> None:
+    p = score_to_probability(np.array([-40.0, -3.5, -2.8, 0.0, 10.0]))
+    np.testing.assert_allclose(p, [0.01, 0.06125, 1 / (1 + np.exp(3.296)), 1 / (1 + np.e), 0.99])
+
+
+def test_real_frames_recall_and_check_json(tmp_path: Path) -> None:
+    report = detector_check("voxeljones", OBJECT_ROOT, tmp_path)
+    assert (tmp_path / "detector_check.json").is_file()
+    # Measured (BT630, six embedded frames): 3 hard cars in the check tiles, recall 1.0 at IoU 0.5 and
+    # 2/3 at IoU 0.7, 2 false positives above p = 0.1. With 3 cars one miss moves recall by 1/3, so the
+    # bound allows none at IoU 0.5 and one at 0.7; all six frames are in BT630's training split, so
+    # this checks the port (a faithful cascade must find what the model was trained on), not generalisation.
+    assert report["hard_cars"] == 3
+    assert report["recall_iou50"] >= 1.0 - 1e-9
+    assert report["recall_iou70"] >= 1 / 3 - 1e-9
+    assert report["false_positives"] <= 4
+    assert report["heading_agree_mod_2pi"] == 1.0
+    assert report["frames_in_bt630_train_split"] == [0, 1, 2, 3, 4, 5]
+
+
+def test_same_sweep_same_detections(detector: VoxelJones, frame4: tuple) -> None:
+    _, inputs, calib = frame4
+    detector.set_calibration(calib)
+    a, b = detector.detect(inputs), detector.detect(inputs)
+    np.testing.assert_array_equal(a.boxes.bev, b.boxes.bev)
+    np.testing.assert_array_equal(a.score, b.score)
+    assert len(a) >= 2
+
+
+def test_tile_mask_processes_fewer_tiles_and_only_masked_detections(detector: VoxelJones, frame4: tuple) -> None:
+    points, _, _ = frame4
+    full = detector.detect_bev(points, 4)
+    n_full = detector.tiles_processed
+    assert n_full == 268
+    # mask the tile of the strongest detection and a band of tiles around it
+    tile = full.extras["tile"][int(np.argmax(full.score))]
+    mask = np.zeros((20, 32), dtype=bool)
+    mask[tile[0] - 1:tile[0] + 2, tile[1] - 1:tile[1] + 2] = True
+    part = detector.detect_bev(points, 4, tile_mask=mask)
+    assert detector.tiles_processed < n_full and detector.tiles_processed == int((mask & detector.check_tiles).sum())
+    assert len(part) >= 1 and mask[part.extras["tile"][:, 0], part.extras["tile"][:, 1]].all()
+    assert part.score.max() == full.score.max()
+    empty = detector.detect_bev(points, 4, tile_mask=np.zeros((20, 32), dtype=bool))
+    assert detector.tiles_processed == 0 and len(empty) == 0
+
+
+def test_no_lidar_is_a_config_error(detector: VoxelJones) -> None:
+    with pytest.raises(ConfigError, match="needs lidar"):
+        detector.detect(FrameInputs(0, np.eye(4), np.zeros((0, 4, 4))))
+
+
+def test_registered_plugin_requires_lidar() -> None:
+    spec = build_registry().get("detector", "voxeljones")
+    assert spec.requires == frozenset({"lidar"})
