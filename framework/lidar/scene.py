@@ -27,6 +27,8 @@ from framework.lidar.raycast import ABSORBER, BOX, CYLINDER, GROUND_COLUMNS, PRI
 from framework.lidar.sensor import SensorParams
 from framework.types import CATEGORY_CODES, RECT_TO_BEV, Boxes, Calibration
 
+DONTCARE_CODE = CATEGORY_CODES["DontCare"]
+
 FloatArray = NDArray[np.float64]
 
 #: Primitive groups (last column): labelled object, static clutter, the recording car.
@@ -210,6 +212,38 @@ def ground_row(seed: int, sequence: int, sensor: SensorParams, params: ScenePara
     waves = np.column_stack([np.full(4, params.ground_roughness), k * np.cos(angles), k * np.sin(angles), phases])
     out = np.array(head + waves.ravel().tolist(), dtype=np.float64)
     assert len(out) == GROUND_COLUMNS + 16
+    return out
+
+
+def ground_on_labels(ground: FloatArray, category: NDArray, boxes: Boxes, calibration: Calibration,
+                     max_range: float = 45.0, max_slope: float = 0.05) -> FloatArray:
+    """The ground row with its plane moved under the labelled objects' bottoms.
+
+    The labels come from real drives whose roads are not the simulator's plane: without this,
+    labelled cars float up to a metre above (or sink into) the simulated road, so a detector
+    trained on real data, and any ground fit, sees them at the wrong height. With one or two
+    objects in range only the height is fitted; with three or more, height and slopes (least
+    squares, slopes clipped to ±``max_slope``). DontCare rows and objects beyond ``max_range`` are
+    ignored; without any, the row is unchanged.
+    """
+    real = category != DONTCARE_CODE
+    if boxes.z is None or boxes.half_height is None or not real.any():
+        return ground
+    bottom_bev = np.column_stack([boxes.bev[real, 0], boxes.bev[real, 1],
+                                  boxes.z[real] - boxes.half_height[real], np.ones(int(real.sum()))])
+    bottom = bottom_bev @ bev_to_velo(calibration).T
+    near = np.hypot(bottom[:, 0], bottom[:, 1]) < max_range
+    if not near.any():
+        return ground
+    x, y, z = bottom[near, 0], bottom[near, 1], bottom[near, 2]
+    out = ground.copy()
+    a, b = ground[1], ground[2]
+    if len(z) >= 3:
+        design = np.column_stack([np.ones_like(x), x, y])
+        (_, a, b), *_ = np.linalg.lstsq(design, z, rcond=None)
+        a, b = np.clip(a, -max_slope, max_slope), np.clip(b, -max_slope, max_slope)
+    out[0] = float(np.median(z - a * x - b * y))
+    out[1], out[2] = a, b
     return out
 
 

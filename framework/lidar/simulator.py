@@ -88,7 +88,7 @@ class SimulatorParams:
     ground_reflectivity: float = 0.15
     ground_roughness: float = 0.02
     ground_slope: float = 0.005
-    version: str = "lidar-sim-1"
+    version: str = "lidar-sim-2"  # 2: the road plane follows the labelled objects' bottoms
 
     def scene_params(self) -> sc.SceneParams:
         """The scene part of these settings."""
@@ -152,6 +152,8 @@ class TrackingDrive:
                                              self.sequence, p.scene_params()))
         ground = sc.ground_row(p.seed, self.sequence, p.sensor, p.scene_params(),
                                np.linalg.inv(self.world_to_velo[frame]))
+        if gt is not None and len(gt):
+            ground = sc.ground_on_labels(ground, gt.category, gt.boxes, self.calibration)
         return sc.Scene(np.vstack(parts), ground)
 
 
@@ -208,7 +210,8 @@ def object_scene(object_root: str | Path, index: int, params: SimulatorParams) -
                                   sight)
     labelled = sc.label_primitives(category, boxes, calib, np.arange(len(boxes)), params.seed, key,
                                    params.scene_params())
-    ground = sc.ground_row(params.seed, key, params.sensor, params.scene_params(), np.eye(4))
+    ground = sc.ground_on_labels(sc.ground_row(params.seed, key, params.sensor, params.scene_params(), np.eye(4)),
+                                 category, boxes, calib)
     return sc.Scene(np.vstack([sc.ego_primitives(params.sensor), world, labelled]), ground)
 
 
