@@ -80,6 +80,17 @@ def main(cfg: DictConfig) -> None:
             print(json.dumps({k: v for k, v in result.items() if not isinstance(v, (list, dict))}, indent=1))
             print(f"-> {out_dir / 'detector_check.json'}")
             return
+        if cfg.mode == "detector_table":
+            from plugins.detectors.voxeljones.table import write_detector_table
+
+            models = {"VoxelJones BT630 (authors')": "bt630"}
+            ours = Path(cfg.train.out)
+            if ours.is_file():
+                models["VoxelJones, ours (xgboost, simulated scenes 10-20)"] = str(ours)
+            table = write_detector_table(Path(cfg.results_dir), Path(cfg.lidar_check.object_root),
+                                         Path(cfg.dataset.root), models, cache_dir=Path(cfg.dataset.lidar_cache))
+            print(table.to_string(index=False))
+            return
         if cfg.mode == "train_detector":
             from plugins.detectors.voxeljones.training import train_voxeljones
 
@@ -91,7 +102,7 @@ def main(cfg: DictConfig) -> None:
             return
         if cfg.mode != "run":
             raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report, lidar_check, "
-                                    "detector_check, train_detector")
+                                    "detector_check, detector_table, train_detector")
         from framework.runner import run
 
         defaults = plugin_defaults(REGISTRY, cfg.detector.name, cfg.tracker.name)

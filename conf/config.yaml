@@ -6,7 +6,7 @@ defaults:
   - eval: paper             # the paper's evaluation policy (SPEC §2)
   - _self_
 
-mode: run                   # run | report | lidar_check | detector_check | train_detector
+mode: run                   # run | report | lidar_check | detector_check | detector_table | train_detector
 seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
 progress: true              # progress bars (tqdm); set false in logs
 results_dir: results        # where runs and reports go (relative to the working directory)
@@ -24,5 +24,5 @@ hydra:
   job:
     chdir: false
 train:                      # mode=train_detector (VoxelJones on simulated sweeps of scenes 10-20)
-  out: ${results_dir}/models/voxeljones_persistbench.npz
+  out: ${pb_data:voxeljones}/persistbench_vj.npz   # our trained model (embedded)
   frames_step: 10           # use every 10th frame of each training scene
