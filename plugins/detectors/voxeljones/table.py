@@ -78,7 +78,7 @@ def write_detector_table(results_dir: Path, object_root: Path, tracking_root: Pa
             det = detector.detect(inputs)
             real.append((frame_from_labels(gt, det.boxes.bev, det.score, VIEW), time.perf_counter() - start))
         ap = bev_average_precision([f for f, _ in real])
-        rows.append({"model": label, "data": "6 real KITTI object frames (BT630 trained on all six)",
+        rows.append({"model": label, "data": "6 real KITTI object frames (all six in BT630's training split)",
                      "frames": len(real), "ap_easy": 100 * ap["easy"], "ap_moderate": 100 * ap["moderate"],
                      "ap_hard": 100 * ap["hard"], "fps": len(real) / sum(t for _, t in real[1:] or real),
                      "gpu": "N"})
