@@ -151,22 +151,18 @@ def compress_axes(masks: NDArray, cx: NDArray, cy: NDArray) -> None:
     same voxels, so the integral volume only needs one slice per occupied x and one row per
     occupied y.
     """
-    cx[0] = 0
-    for x in range(GRID_XY):
-        used = False
+    row_used = np.zeros(GRID_XY, np.bool_)
+    col_used = np.zeros(GRID_XY, np.bool_)
+    for x in range(GRID_XY):  # one pass marks both the occupied x rows and the occupied y columns
         for y in range(GRID_XY):
             if masks[x, y] != 0:
-                used = True
-                break
-        cx[x + 1] = cx[x] + (1 if used else 0)
+                row_used[x] = True
+                col_used[y] = True
+    cx[0] = 0
     cy[0] = 0
-    for y in range(GRID_XY):
-        used = False
-        for x in range(GRID_XY):
-            if masks[x, y] != 0:
-                used = True
-                break
-        cy[y + 1] = cy[y] + (1 if used else 0)
+    for i in range(GRID_XY):
+        cx[i + 1] = cx[i] + (1 if row_used[i] else 0)
+        cy[i + 1] = cy[i] + (1 if col_used[i] else 0)
 
 
 @njit(cache=True)
