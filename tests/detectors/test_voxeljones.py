@@ -16,7 +16,7 @@ from framework.types import FrameInputs
 from plugins.detectors.voxeljones.check import detector_check
 from plugins.detectors.voxeljones.detector import VoxelJones, VoxelJonesParams, score_to_probability
 from plugins.detectors.voxeljones.model import MODEL_DIR, load_model
-from plugins.detectors.voxeljones.voxels import build_integral, compress_axes
+from plugins.detectors.voxeljones.voxels import build_integral, clear_grid, compress_axes, fill_grid
 
 ROOT = Path(__file__).resolve().parents[2]
 OBJECT_ROOT = ROOT / "data" / "kitti_object"
@@ -81,7 +81,7 @@ def test_compressed_integral_matches_dense_counts() -> None:
     cx, cy = np.zeros(73, np.int64), np.zeros(73, np.int64)
     volume = np.empty(73 * 73 * 21, np.int32)
     compress_axes(masks, cx, cy)
-    sx = build_integral(masks, cx, cy, volume, np.zeros(21, np.int32))
+    sx = build_integral(masks, cx, cy, volume, np.zeros(21, np.int32), np.zeros(72, np.int64))
     occupancy = ((masks[..., None] >> np.arange(20)) & 1).astype(bool)
     for _ in range(200):
         lo = rng.integers(0, [72, 72, 20])
@@ -91,6 +91,32 @@ def test_compressed_integral_matches_dense_counts() -> None:
         count = sum(s * v[a * sx + b * 21 + z] for a, sa in ((x1, 1), (x0, -1)) for b, sb in ((y1, 1), (y0, -1))
                     for z, sz in ((hi[2], 1), (lo[2], -1)) for s in [sa * sb * sz])
         assert count == occupancy[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]].sum()
+
+
+def test_fill_grid_ranks_match_compress_axes_and_clear_restores_zero() -> None:
+    """The rank maps written while filling equal a full pass over the grid; clearing undoes the fill."""
+    rng = np.random.default_rng(4)
+    n = 400
+    px, py = rng.uniform(-6, 6, n), rng.uniform(-6, 6, n)
+    bits = (np.int32(1) << rng.integers(0, 20, n)).astype(np.int32)
+    masks = np.zeros((72, 72), np.int32)
+    cx, cy, cell = np.zeros(73, np.int64), np.zeros(73, np.int64), np.zeros(n, np.int64)
+    landed = fill_grid(px, py, bits, n, np.cos(0.3), np.sin(0.3), masks, cx, cy, cell)
+    assert 0 < landed < n  # the ±6 m square reaches beyond the 9 m grid
+    # the same fill written point by point
+    gx = np.floor(8 * (np.cos(0.3) * px + np.sin(0.3) * py)).astype(int) + 36
+    gy = np.floor(8 * (np.cos(0.3) * py - np.sin(0.3) * px)).astype(int) + 36
+    inside = (gx >= 0) & (gx < 72) & (gy >= 0) & (gy < 72)
+    expected = np.zeros((72, 72), np.int32)
+    np.bitwise_or.at(expected, (gx[inside], gy[inside]), bits[inside])
+    np.testing.assert_array_equal(masks, expected)
+    assert landed == inside.sum()
+    ref_x, ref_y = np.zeros(73, np.int64), np.zeros(73, np.int64)
+    compress_axes(masks, ref_x, ref_y)
+    np.testing.assert_array_equal(cx, ref_x)
+    np.testing.assert_array_equal(cy, ref_y)
+    clear_grid(masks, cx)
+    assert not masks.any()
 
 
 def test_probability_mapping() -> None:

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from plugins.detectors.voxeljones.model import G_XY, G_Z, GRID_XY
 from plugins.detectors.voxeljones.nms import EMPTY, TILE_SLOTS, tile_nms
-from plugins.detectors.voxeljones.voxels import build_integral, compress_axes, fill_grid, gather_points
+from plugins.detectors.voxeljones.voxels import build_integral, clear_grid, fill_grid, gather_points
 
 #: Base angles per tile: a·π/16, a = 0..7; the 4 directions complete the circle.
 N_ANGLES = 8
@@ -98,14 +98,16 @@ def _tile(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: in
           out: NDArray) -> None:
     """All angles, anchors and directions of one tile; writes ``out (4, 5)`` rows (score −30 = empty).
 
-    ``masks``, ``volume``, ``px``, ``py``, ``bits`` are scratch reused across the tiles of one
-    thread (a fresh 450 kB volume per tile costs page faults comparable to the tile's work).
+    ``masks`` (all zero on entry and exit), ``volume``, ``px``, ``py``, ``bits`` are scratch reused
+    across the tiles of one thread (a fresh 450 kB volume per tile costs page faults comparable to the tile's work).
     """
     n_trees = leaves.shape[0]
     boxes = grid_boxes.reshape(-1, 6)
     run = np.zeros(G_Z, dtype=np.int32)
     cxr = np.zeros(G_XY, dtype=np.int64)
     cyr = np.zeros(G_XY, dtype=np.int64)
+    cols = np.zeros(GRID_XY, dtype=np.int64)
+    cell = np.empty(px.shape[0], dtype=np.int64)
     n_points = gather_points(xs, ys, ks, start, nx, ny, ti, tj, cx, cy, px, py, bits)
     # coarse windows: anchor c = 6·i + j at grid (COARSE[i], COARSE[j] + 8), 4 directions each
     n_cw = N_COARSE_ANCHORS * 4
@@ -140,9 +142,10 @@ def _tile(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: in
                     n_fine += 1
             if n_fine == 0:
                 continue
-        if n_points > 0 and fill_grid(px, py, bits, n_points, ca, sa, masks) > 0:
-            compress_axes(masks, cxr, cyr)
-            sx = build_integral(masks, cxr, cyr, volume, run)
+        landed = fill_grid(px, py, bits, n_points, ca, sa, masks, cxr, cyr, cell) if n_points > 0 else 0
+        if landed > 0:
+            sx = build_integral(masks, cxr, cyr, volume, run, cols)
+            clear_grid(masks, cxr)
         else:
             cxr[:] = 0  # empty grid: every rank range is empty, no box holds a voxel
             cyr[:] = 0
@@ -198,7 +201,7 @@ def run_tiles(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny
     n_chunks = max(1, min(n_chunks, k))
     n_pts = xs.shape[0]
     for chunk in prange(n_chunks):
-        masks = np.empty((GRID_XY, GRID_XY), dtype=np.int32)
+        masks = np.zeros((GRID_XY, GRID_XY), dtype=np.int32)
         volume = np.empty(G_XY * G_XY * G_Z, dtype=np.int32)
         px = np.empty(n_pts)
         py = np.empty(n_pts)

@@ -56,7 +56,7 @@ from framework.types import Boxes, Calibration, Detections, FrameInputs, Sequenc
 from plugins.detectors.voxeljones.cascade import DIRECTION_HEADING, OUT_SCORE, run_tiles, windows_to_bev
 from plugins.detectors.voxeljones.model import Cascade, load_model, resolve_model_path
 from plugins.detectors.voxeljones.nms import EMPTY, GLOBAL_BUFFER, global_nms
-from plugins.detectors.voxeljones.voxels import prepare_points
+from plugins.detectors.voxeljones.voxels import prepare_points, tall_point_counts
 from plugins.trackers.pdfmht.grid import GridSpec
 
 #: Fixed output box (SPEC §4.3).
@@ -176,8 +176,8 @@ class VoxelJones(Detector):
         """
         if self.params.subselect <= 0 or inputs.lidar is None or self._calibration is None:
             return None
-        points = velodyne_to_bev(inputs.lidar, self._calibration)
-        planes = fit_ground(np.ascontiguousarray(points[:, :3]), self.grid)
+        points = np.ascontiguousarray(velodyne_to_bev(inputs.lidar, self._calibration)[:, :3], dtype=np.float64)
+        planes = fit_ground(points, self.grid)
         empty = self._empty_tiles(points, planes)
         self._prepared = (inputs.frame, points, planes, empty)
         check = self.check_tiles
@@ -189,14 +189,8 @@ class VoxelJones(Detector):
 
     def _empty_tiles(self, points: NDArray, planes: NDArray) -> NDArray[np.bool_]:
         g = self.grid
-        i = np.floor((points[:, 0] - g.x0) / g.tile).astype(np.int64)
-        j = np.floor((points[:, 1] - g.y0) / g.tile).astype(np.int64)
-        inside = (i >= 0) & (i < g.nx) & (j >= 0) & (j < g.ny)
-        i, j, p = i[inside], j[inside], points[inside]
-        plane = planes[i, j]
-        height = plane[:, 0] * p[:, 0] + plane[:, 1] * p[:, 1] + plane[:, 2] * p[:, 2] - plane[:, 3]
-        tall = height > 0.25
-        counts = np.bincount(i[tall] * g.ny + j[tall], minlength=g.nx * g.ny).reshape(g.nx, g.ny).astype(float)
+        counts = tall_point_counts(np.ascontiguousarray(points[:, :3], dtype=np.float64), np.ascontiguousarray(planes),
+                                   g.x0, g.y0, g.tile, 0.25)
         padded = np.pad(counts, 1, constant_values=10.0)
         window = sum(padded[1 + dx: 1 + dx + g.nx, 1 + dy: 1 + dy + g.ny] for dx in (-1, 0) for dy in (-1, 0, 1))
         return window < 2
