@@ -144,18 +144,26 @@ class Integrator:
                         np.asarray(p.roi_outer, np.float64), p.stationary_speed, p.min_stationaryness, a,
                         p.detectability_steady_state)
 
-    def miss_odds(self, slots: NDArray, visibility: NDArray) -> NDArray:
-        """A_i of the association cost for ``slots``: −log[r·d / (1 − r·d·v)], clipped to ±25 (SPEC §1.7)."""
-        return _miss_odds_kernel(self.exist, self.detectability, slots, visibility)
+    def miss_odds(self, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None) -> NDArray:
+        """A_i of the association cost for ``slots``: −log[r·d / (1 − r·d·v)], clipped to ±25 (SPEC §1.7).
+
+        ``detectability`` replaces the (camera or single-sensor) chain, e.g. a laser's in fusion.
+        """
+        d = self.detectability if detectability is None else detectability
+        return _miss_odds_kernel(self.exist, d, slots, visibility)
 
     def matched(self, slots: NDArray, probability: NDArray) -> None:
         """Objects ``slots`` were associated with detections of ``probability`` (SPEC §1.5)."""
         _matched_kernel(self.exist, self.genuity, self.detectability, self.count, self.score_rms, self.stationary,
                         slots, probability, self.params.genuity, self.params.rms_window)
 
-    def missed(self, slots: NDArray, visibility: NDArray) -> None:
-        """Objects ``slots`` were not detected; ``visibility`` is their probability of being in view."""
-        _missed_kernel(self.exist, self.detectability, slots, visibility)
+    def missed(self, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None) -> None:
+        """Objects ``slots`` were not detected; ``visibility`` is their probability of being in view.
+
+        ``detectability`` (updated in place) replaces the default chain, e.g. a laser's in fusion.
+        """
+        d = self.detectability if detectability is None else detectability
+        _missed_kernel(self.exist, d, slots, visibility)
 
     def new_existence(self, occupancy: NDArray, probability: NDArray) -> NDArray:
         """Existence of objects born from detections in tiles of expected occupancy ``occupancy``."""

@@ -257,3 +257,34 @@ def kill_invalid(mean: FloatArray, cov: FloatArray, exist: FloatArray) -> None:
                 bad = True
         if bad:
             exist[k] = 0.0
+
+
+def scale_position(mean: FloatArray, cov: FloatArray, scale: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Copies of ``mean (K, 7)``, ``cov (K, 7, 7)`` with the position multiplied by ``scale (K,)``.
+
+    The camera's range bias b (fusion, SPEC §5.1) makes a detection of an object at p appear at
+    b·p: comparing detections with b·p (covariance J P Jᵀ, J = diag(b, b, 1, …)) is the linear
+    measurement model z = b·p + noise.
+    """
+    b = np.asarray(scale, np.float64)
+    mean = mean.copy()
+    cov = cov.copy()
+    mean[:, :2] *= b[:, None]
+    cov[:, :2, :] *= b[:, None, None]
+    cov[:, :, :2] *= b[:, None, None]
+    return mean, cov
+
+
+def unscale_measurement(z: FloatArray, r: FloatArray, scale: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Measurements ``z (N, 5)`` and noise ``r (N, 5, 5)`` with their position divided by ``scale (N,)``.
+
+    z = b·p + w is the same update as z/b = p + w/b, so a biased camera detection updates its
+    object through the ordinary H = [I5 0] filter.
+    """
+    b = np.asarray(scale, np.float64)
+    z = z.copy()
+    r = r.copy()
+    z[:, :2] /= b[:, None]
+    r[:, :2, :] /= b[:, None, None]
+    r[:, :, :2] /= b[:, None, None]
+    return z, r

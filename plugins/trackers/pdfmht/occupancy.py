@@ -309,6 +309,13 @@ class OccupancyGrid:
             raise InputError(None, f"tile visibility must have shape {self._occ.shape}; got {v.shape}")
         self._occ *= 1.0 - v
 
+    def assign(self, values: ArrayLike) -> None:
+        """Overwrite every tile (the fused tracker's laser grid applies its own evidence rule, SPEC §5.3)."""
+        v = np.asarray(values, dtype=np.float64)
+        if v.shape != self._occ.shape or not np.isfinite(v).all() or (v < 0).any():
+            raise InputError(None, f"occupancy values must be finite, non-negative, shape {self._occ.shape}")
+        self._occ[:, :] = v
+
     def add_mass(self, tile_idx: ArrayLike, probs: ArrayLike, mass: ArrayLike) -> None:
         """Return recycled objects to the grid (SPEC §1.2 "Recycling", §1.6 step 7).
 

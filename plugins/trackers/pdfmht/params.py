@@ -56,3 +56,18 @@ class PDFMHTParams:
     # --- output ---
     predict_frames: int = 10  #: 1-second prediction horizon (frames)
     prediction_heading_variance_scale: float = 0.25  #: θ variance ÷ 4 before predicting ahead (authors')
+    # --- camera + sparse lidar fusion (SPEC §5.3–5.6; used when laser batches arrive) ---
+    fusion_laser_detectability: float = 0.98  #: each laser's steady-state detectability
+    fusion_box_log_rate: float = -2.0  #: + log laser occupancy: a lidar box is clutter
+    fusion_fragment_log_rate: float = 0.5  #: the same for a position-only fragment
+    fusion_laser_evidence: float = 0.5  #: laser grid += this per lidar return, then × decay
+    fusion_laser_decay: float = 0.5
+    fusion_laser_occupancy_range: list[float] = field(default_factory=lambda: [0.05, 1.0])  #: clip of the laser grid
+    fusion_bias_gain: float = 0.2  #: steady-state gain of the camera range-bias feature
+    fusion_bias_range: list[float] = field(default_factory=lambda: [0.45, 2.1])  #: bounds of the bias (authors' check)
+    fusion_lidar_height: float = 1.73  #: m, velodyne above the road (KITTI)
+    fusion_beam_heights: list[float] = field(default_factory=lambda: [0.2, 1.1, 1.5, 2.0])
+    #: ^ beam height above the road at the object's near edge: below the first or above the last → factor 0.1
+    fusion_beam_factors: list[float] = field(default_factory=lambda: [1.0, 0.7, 0.3, 0.1])
+    #: ^ laser visibility factor for heights in [h0, h1), [h1, h2), [h2, h3), else the last
+

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -44,6 +45,7 @@ from framework.errors import ConfigError
 from framework.interfaces import Tracker
 from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates
 from plugins.trackers.pdfmht import mht, motion
+from plugins.trackers.pdfmht.fusion import LASER_PREFIX
 from plugins.trackers.pdfmht.grid import GridSpec, check_tiles
 from plugins.trackers.pdfmht.integrator import Integrator
 from plugins.trackers.pdfmht.mht import HypothesisSet
@@ -53,6 +55,23 @@ from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, object_visibili
 from plugins.trackers.pdfmht.visibility import constant_visibility, track_visibility
 
 VISIBILITY_MODES = ("tracks", "constant", "lidar")
+
+
+@dataclass(frozen=True)
+class FrameView:
+    """What :meth:`PDFMHT.predict_and_view` learnt about this frame before any detection is used.
+
+    ``live`` are the live slots, ``recycle`` the slots too uncertain to keep, ``tile_visibility``
+    the (masked) tile visibility, ``centre``/``probs`` each live object's position over the tiles
+    and ``object_visibility`` the ``(n_objects,)`` probability each object is in view.
+    """
+
+    live: NDArray
+    recycle: NDArray
+    tile_visibility: NDArray
+    centre: NDArray
+    probs: NDArray
+    object_visibility: NDArray
 
 
 def _stack(detections: Sequence[Detections]) -> tuple[NDArray, NDArray, NDArray]:
@@ -95,6 +114,7 @@ class PDFMHT(Tracker):
         self.q2dt = np.square(np.asarray(params.process_noise, np.float64)) * params.dt
         self.occupancy = OccupancyGrid(self.spec, OccupancyParams(entry=params.occupancy_entry))
         self.mhts = HypothesisSet(params.hypotheses) if params.hypotheses > 1 else None
+        self.fusion = None  # a plugins.trackers.pdfmht.fusion.FusionState once laser batches arrive
         self.start_sequence(None)
 
     # ------------------------------------------------------------------ state
@@ -111,16 +131,35 @@ class PDFMHT(Tracker):
         self.occupancy.reset()
         if self.mhts is not None:
             self.mhts.reset(k)
+        if self.fusion is not None:
+            self.fusion.reset()
 
     # ------------------------------------------------------------------ per frame
     def step(self, inputs: FrameInputs, detections: Sequence[Detections]) -> TrackEstimates:
-        """One frame of SPEC §1.8."""
+        """One frame of SPEC §1.8; batches from lidar lasers switch to the fused loop (SPEC §5.3)."""
+        if any(d.sensor.startswith(LASER_PREFIX) for d in detections):
+            if self.fusion is None:
+                from plugins.trackers.pdfmht.fusion import FusionState  # only fused runs need it
+
+                self.fusion = FusionState(self)
+            return self.fusion.step(inputs, detections)
         p = self.params
         bev, probability, noise = _stack(detections)
         if not p.genuity and p.no_genuity_min_probability > 0:
             confident = probability > p.no_genuity_min_probability
             bev, probability, noise = bev[confident], probability[confident], noise[confident]
+        view = self.predict_and_view(inputs)
+        bev, probability, noise, occupancy = self.tag_detections(inputs, bev, probability, noise)
+        self.observe_and_recycle(view, view.tile_visibility)
+        if self.mhts is None:
+            self._associate_and_update(bev, probability, noise, occupancy, view.object_visibility)
+        else:
+            mht.associate_and_update(self, bev, probability, noise, occupancy, view.object_visibility)
+        return self._report(inputs)
 
+    def predict_and_view(self, inputs: FrameInputs) -> FrameView:
+        """Steps 1–3 of SPEC §1.8: ego motion, prediction, occupancy prediction, visibility."""
+        p = self.params
         # 1. ego motion and prediction
         alive = self.state.alive
         motion.reorient(self.mean, self.cov, alive, inputs.ego_from_previous)
@@ -156,39 +195,45 @@ class PDFMHT(Tracker):
             tile_vis = tile_vis * inputs.tile_mask
         live = np.flatnonzero(alive)
         centre, probs = gaussian_to_subgrid(self.mean[live, :2], self.cov[live, :2, :2], self.spec)
-        obj_vis = np.zeros(p.n_objects)
-        obj_vis[live] = object_visibility(centre, probs, tile_vis)
+        return FrameView(live, recycle, tile_vis, centre, probs, self.object_visibility(live, centre, probs, tile_vis))
 
-        # 4. detections in the check tiles, tagged with predicted occupancy
+    def object_visibility(self, live: NDArray, centre: NDArray, probs: NDArray, tile_vis: NDArray) -> NDArray:
+        """``(n_objects,)`` probability that each live object is in view under tile visibility ``tile_vis``."""
+        obj_vis = np.zeros(self.params.n_objects)
+        obj_vis[live] = object_visibility(centre, probs, tile_vis)
+        return obj_vis
+
+    def tag_detections(self, inputs: FrameInputs, bev: NDArray, probability: NDArray, noise: NDArray
+                       ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Step 4: keep detections in the (masked) check tiles, tagged with their tile's predicted occupancy."""
         tiles = self.check if inputs.tile_mask is None else self.check & inputs.tile_mask
         keep = _in_check_tiles(bev, tiles, self.spec.x0, self.spec.y0, self.spec.tile)
         if not keep.all():
             bev, probability, noise = bev[keep], probability[keep], noise[keep]
-        occupancy = self.occupancy.occupancy_at(bev[:, :2])
+        return bev, probability, noise, self.occupancy.occupancy_at(bev[:, :2])
 
-        # 5. negative information, then recycled objects' mass
+    def observe_and_recycle(self, view: FrameView, tile_vis: NDArray) -> None:
+        """Step 5: negative information o ← o·(1 − v), then recycled objects' mass back into the grid."""
         self.occupancy.observe(tile_vis)
+        recycle = view.recycle
         if recycle.any():
-            r_idx = np.flatnonzero(recycle[live])
-            self.occupancy.add_mass(centre[r_idx], probs[r_idx], self.state.exist[live[r_idx]])
+            r_idx = np.flatnonzero(recycle[view.live])
+            self.occupancy.add_mass(view.centre[r_idx], view.probs[r_idx], self.state.exist[view.live[r_idx]])
             self.state.kill(np.flatnonzero(recycle))
-
-        # 6. association and updates
-        if self.mhts is None:
-            self._associate_and_update(bev, probability, noise, occupancy, obj_vis)
-        else:
-            mht.associate_and_update(self, bev, probability, noise, occupancy, obj_vis)
-
-        # 7. report
-        return self._report(inputs)
 
     # ------------------------------------------------------------------ association
     def _costs(self, rows: NDArray, bev: NDArray, probability: NDArray, noise: NDArray, occupancy: NDArray,
-               obj_vis: NDArray) -> tuple[NDArray, NDArray]:
-        """Association cost of SPEC §1.7 (relative to "missed" and "new or false"), and gated pairs."""
+               obj_vis: NDArray, range_bias: NDArray | None = None) -> tuple[NDArray, NDArray]:
+        """Association cost of SPEC §1.7 (relative to "missed" and "new or false"), and gated pairs.
+
+        ``range_bias (n_objects,)``: the camera's multiplicative range bias per object (fusion,
+        SPEC §5.1): the object is compared with a detection as if it stood at b·(x, y).
+        """
         p = self.params
-        nll = motion.nll_matrix(self.mean, self.cov, rows, bev, noise, p.gate_sigma ** 2, p.flip_tolerance,
-                                p.flip_cost)
+        mean, cov = self.mean, self.cov
+        if range_bias is not None:
+            mean, cov = motion.scale_position(mean, cov, range_bias)
+        nll = motion.nll_matrix(mean, cov, rows, bev, noise, p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost)
         miss = self.state.miss_odds(rows, obj_vis[rows])
         q = p.exist_object_ratio
         new_mass = q * occupancy * (1.0 if p.genuity else probability) + (1.0 - q)
@@ -200,10 +245,15 @@ class PDFMHT(Tracker):
         return cost, gated
 
     def _associate_and_update(self, bev: NDArray, probability: NDArray, noise: NDArray, occupancy: NDArray,
-                              obj_vis: NDArray) -> None:
+                              obj_vis: NDArray, range_bias: NDArray | None = None) -> tuple[NDArray, NDArray]:
+        """Single-hypothesis association and every update of one batch; returns (matched slots, their columns).
+
+        With ``range_bias`` (fusion), a matched detection updates its object as the debiased
+        measurement z/b with noise R/b² (the same likelihood as comparing b·x with z).
+        """
         p = self.params
         rows = np.flatnonzero(self.state.alive)
-        cost, _ = self._costs(rows, bev, probability, noise, occupancy, obj_vis)
+        cost, _ = self._costs(rows, bev, probability, noise, occupancy, obj_vis, range_bias)
         pair_rows, pair_cols = self._single_hypothesis(cost)
         matched_slots = rows[pair_rows]
         is_missed = np.ones(len(rows), bool)
@@ -215,7 +265,10 @@ class PDFMHT(Tracker):
 
         # Matched and missed updates (existing slots, in place).
         if len(matched_slots):
-            motion.update(self.mean, self.cov, matched_slots, bev[pair_cols], noise[pair_cols], p.flip_tolerance)
+            z, r = bev[pair_cols], noise[pair_cols]
+            if range_bias is not None:
+                z, r = motion.unscale_measurement(z, r, range_bias[matched_slots])
+            motion.update(self.mean, self.cov, matched_slots, z, r, p.flip_tolerance)
             self.state.matched(matched_slots, probability[pair_cols])
         if len(missed_slots):
             self.state.missed(missed_slots, obj_vis[missed_slots])
@@ -240,6 +293,7 @@ class PDFMHT(Tracker):
         slots = free[: len(new_cols)]
         if len(slots):
             self._birth(slots, bev[new_cols], noise[new_cols], new_exist, probability[new_cols])
+        return matched_slots, pair_cols
 
     def _single_hypothesis(self, cost: NDArray) -> tuple[NDArray, NDArray]:
         """Hungarian on the cost clipped at 0; keep pairs with negative cost (SPEC §1.7)."""
@@ -255,6 +309,8 @@ class PDFMHT(Tracker):
         self.label[slots] = 0
         self.state.born(slots, existence, probability)
         self.state.kill(slots[existence <= 0])
+        if self.fusion is not None:
+            self.fusion.born(slots)
 
     # ------------------------------------------------------------------ track-before-detect
     def detection_priorities(self) -> NDArray:
