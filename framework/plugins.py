@@ -32,6 +32,10 @@ from framework.errors import ConfigError
 BUILTIN_PLUGINS = {
     "pointrcnn": "plugins.detectors.pointrcnn",
     "voxeljones": "plugins.detectors.voxeljones.plugin",
+    "mono3d": "plugins.detectors.mono3d.plugin",
+    "monogrnet": "plugins.detectors.monogrnet",
+    "sparse_lidar": "plugins.detectors.sparse_lidar.plugin",
+    "fusion": "plugins.detectors.fusion",
     "ab3dmot": "plugins.trackers.ab3dmot",
     "none": "plugins.trackers.no_tracking",
     "pdfmht": "plugins.trackers.pdfmht.plugin",

@@ -234,3 +234,102 @@ def read_detections(folder: str | Path, sequence: int) -> dict[int, RawDetection
         raise InputError(folder, f"no detections for sequence {sequence:04d}: expected "
                                  + " or ".join(map(str, [csv, *tried])))
     return read_object_folder(folder, sequence)
+
+
+# --- 2-D (image-only) detections -----------------------------------------------------------------
+
+DETECTIONS_2D_COLUMNS = ("frame", "x1", "y1", "x2", "y2", "score")
+_2D_DESCRIPTION = "6 comma-separated numbers (frame, x1, y1, x2, y2, score)"
+
+
+@dataclass(frozen=True, slots=True)
+class RawDetections2D:
+    """The image-box detections of one frame as a 2-D detector's file gives them.
+
+    Why a separate record from :class:`RawDetections`: a 2-D detector (e.g. RRC) has no 3-D box,
+    and turning an image box into a BEV measurement needs the camera and the ground, which is the
+    detector plugin's model, not the reader's.
+
+    Attributes
+    ----------
+    frame
+        Frame index within the sequence.
+    bbox2d
+        ``(N, 4)`` image box x1, y1, x2, y2 [px] in camera 2 (x2 ≥ x1, y2 ≥ y1).
+    score
+        ``(N,)`` the detector's raw score.
+    """
+
+    frame: int
+    bbox2d: NDArray[np.float64]
+    score: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bbox2d", _frozen(self.bbox2d, (4,), "bbox2d"))
+        object.__setattr__(self, "score", _frozen(self.score, (), "score"))
+        if len(self.score) != len(self.bbox2d):
+            raise InputError(None, f"raw 2-D detections: {len(self.bbox2d)} image boxes, {len(self.score)} scores")
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+    @staticmethod
+    def empty(frame: int) -> RawDetections2D:
+        """A frame without detections."""
+        return RawDetections2D(frame, np.zeros((0, 4)), np.zeros(0))
+
+
+def read_2d_detections(path: str | Path, score_range: tuple[float, float] | None = None
+                       ) -> dict[int, RawDetections2D]:
+    """Read one per-sequence file of 2-D detections, ``frame,x1,y1,x2,y2,score`` per line.
+
+    This is the layout of the RRC car detections embedded under ``detections/rrc_2d_car/NNNN.txt``
+    (DeepFusionMOT's copy). Rows keep their file order within a frame.
+
+    Parameters
+    ----------
+    path
+        ``<folder>/NNNN.txt``.
+    score_range
+        If given, ``(low, high)``: every score must lie in ``[low, high]`` (a plugin whose score
+        mapping needs, e.g., probabilities in [0, 1] says so here, so the error names the line).
+
+    Returns
+    -------
+    dict
+        Frame → :class:`RawDetections2D` for every frame from 0 to the last frame in the file
+        (frames without a row are empty).
+
+    Raises
+    ------
+    InputError
+        Missing or empty file, a line without 6 comma-separated numbers, a non-number or NaN/inf,
+        a non-integer or negative frame, a box with x2 < x1 or y2 < y1, or a score outside
+        ``score_range`` (each message names the file and line).
+    """
+    path = Path(path)
+    lines = split_lines(path, read_text(path), (6,), DETECTIONS_2D_COLUMNS, _2D_DESCRIPTION, separator=",")
+    values = lines.floats(range(6))
+    frame = lines.integers(values[:, 0], 0, minimum=0, maximum=MAX_FRAME)
+    box = values[:, 1:5]
+    for lo, hi, names in ((0, 2, "x2 >= x1"), (1, 3, "y2 >= y1")):
+        bad = box[:, hi] < box[:, lo]
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise lines.error(row, f"expected an image box with {names}, got x1, y1, x2, y2 = {box[row].tolist()}")
+    if score_range is not None:
+        low, high = score_range
+        bad = (values[:, 5] < low) | (values[:, 5] > high)
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise lines.error(row, f"expected a score in [{low}, {high}] in column 6 (score), "
+                                   f"got {float(values[row, 5])!r}")
+    order = np.argsort(frame, kind="stable")
+    frame, box, score = frame[order], box[order], values[order, 5]
+    n_frames = int(frame[-1]) + 1
+    starts = np.searchsorted(frame, np.arange(n_frames + 1))
+    out: dict[int, RawDetections2D] = {}
+    for f in range(n_frames):
+        a, b = int(starts[f]), int(starts[f + 1])
+        out[f] = RawDetections2D(f, box[a:b], score[a:b]) if b > a else RawDetections2D.empty(f)
+    return out

@@ -93,8 +93,13 @@ def to_markdown(table: pd.DataFrame) -> str:
     )
 
 
+#: Detectors drawn in one four-panel figure: the paper's MonoGRNet block compares the camera alone
+#: with the camera fused with sparse lidar, so they share ``four_panel_camera_fusion.png``.
+FIGURE_GROUPS = {"mono3d": "camera_fusion", "monogrnet": "camera_fusion", "fusion": "camera_fusion"}
+
+
 def write_report(results_dir: Path) -> pd.DataFrame:
-    """Write ``table.md``, ``table.csv`` and one four-panel figure per detector into ``results_dir``."""
+    """Write ``table.md``, ``table.csv`` and one four-panel figure per detector group into ``results_dir``."""
     results_dir = Path(results_dir)
     runs = collect_runs(results_dir)
     table = build_table(runs, results_dir)
@@ -102,18 +107,22 @@ def write_report(results_dir: Path) -> pd.DataFrame:
     table.to_csv(buffer, index=False)
     atomic_write_text(results_dir / "table.csv", buffer.getvalue())
     atomic_write_text(results_dir / "table.md", to_markdown(table))
-    for detector in sorted({m["detector"] for _, m in runs}):
+    group_of = {m["detector"]: FIGURE_GROUPS.get(m["detector"], m["detector"]) for _, m in runs}
+    for group in sorted(set(group_of.values())):
+        members = {d for d, g in group_of.items() if g == group}
         curves = {}
         for run_dir, m in runs:
-            if m["detector"] != detector or not (run_dir / "curves.csv").is_file():
+            if m["detector"] not in members or not (run_dir / "curves.csv").is_file():
                 continue
             label = m["tracker"] + (f" {m['variant']}" if m.get("variant") else "")
+            if len(members) > 1:
+                label = f"{m['detector']} {label}"
             if label in curves:
                 label += f" [{run_dir.name}]"
             pred_path = run_dir / "prediction_curves.csv"
             pred = pd.read_csv(pred_path) if pred_path.is_file() else None
             curves[label] = (pd.read_csv(run_dir / "curves.csv"), pred)
-        provenance = {_data_label(m) for _, m in runs if m["detector"] == detector}
-        four_panel(curves, results_dir / f"four_panel_{detector}.png", title=f"detector {detector}",
+        provenance = {_data_label(m) for _, m in runs if m["detector"] in members}
+        four_panel(curves, results_dir / f"four_panel_{group}.png", title=f"detector {' + '.join(sorted(members))}",
                    notes="; ".join(sorted(provenance)))
     return table

@@ -52,7 +52,8 @@ def test_registry_lists_builtin_detectors_and_trackers() -> None:
 
 def test_unknown_plugin_name_lists_available_ones() -> None:
     registry = build_registry(make_plugin_manager(autoload=False))
-    with pytest.raises(ConfigError, match="unknown detector 'pointrcn'; available detectors: pointrcnn"):
+    with pytest.raises(ConfigError, match="unknown detector 'pointrcn'; available detectors: fusion, mono3d, "
+                                          "monogrnet, pointrcnn, sparse_lidar, voxeljones"):
         registry.get("detector", "pointrcn")
 
 

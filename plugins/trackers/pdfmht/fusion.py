@@ -196,7 +196,8 @@ class FusionState:
             if len(rows):
                 self._missed(rows, d, ring, view)
             return np.zeros(0, np.int64), bev[:, :2]
-        nll = motion.nll_matrix(t.mean, t.cov, rows, bev, noise, p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost)
+        # a laser box is an axis (one ring cannot tell front from back): no penalty for the flip
+        nll = motion.nll_matrix(t.mean, t.cov, rows, bev, noise, p.gate_sigma ** 2, p.flip_tolerance, 0.0)
         vis = self._visibility(rows, ring, view)
         miss = t.state.miss_odds(rows, vis, d)
         occ = np.maximum(self.laser_grid.occupancy_at(bev[:, :2]), p.fusion_laser_occupancy_range[0])
