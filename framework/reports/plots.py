@@ -7,6 +7,7 @@ each curve's best-MOTA operating point is marked, so the table's number can be f
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -51,6 +52,8 @@ def four_panel(curves: dict[str, tuple[pd.DataFrame, pd.DataFrame]], path: Path,
             ax.set_ylim(0.0, 1.02)
         ax.grid(alpha=0.3)
     axes[0].legend(loc="lower left", fontsize=8)
-    fig.suptitle(title + (f"\n{notes}" if notes else ""), fontsize=10)
+    # provenance lines can be long (stand-ins are spelled out): wrap them instead of clipping them
+    wrapped = "\n".join(textwrap.wrap(notes, 220)) if notes else ""
+    fig.suptitle(title + (f"\n{wrapped}" if wrapped else ""), fontsize=9)
     atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)

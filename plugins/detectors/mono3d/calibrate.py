@@ -1,0 +1,626 @@
+"""Fit the constants of ``mono3d`` on KITTI tracking scenes 10–20 (never 0–9, the evaluated scenes).
+
+``python -m plugins.detectors.mono3d.calibrate`` prints the fitted values and the fit diagnostics;
+:class:`~plugins.detectors.mono3d.detector.Mono3DParams` ships them as defaults, and
+``tests/detectors/test_mono3d.py`` refits and checks the defaults. ``--heldout`` also checks the
+shipped probability mapping and the along-track range error on scenes 0–9 (a check only: nothing
+is fitted there).
+
+Data: the embedded real RRC 2-D car detections and the real tracking labels of sequences 10–20.
+Each frame's detections are matched one-to-one to the labelled Car and Van image boxes, greedily
+in descending score with image IoU ≥ 0.5 (the KITTI detection rule; a second detection of one car
+is a false positive). A detection left unmatched that lies mostly (≥ 50 % of its area) inside a
+DontCare region is *ignored* (often a real but unlabelled far car), not counted as false.
+
+Fits (flat ground z = −1.65: the tracking tree embeds no lidar, so this is what the embedded
+default sees):
+
+* **probability**: logistic regression of "matched" on logit(score), by maximum likelihood
+  (p = sigmoid(a·logit(s) + b), monotone for a > 0). The alternative, logistic in the raw score,
+  is compared by leave-one-sequence-out log loss within 10–20 and reported.
+* **height range** (boxes cut neither at the top nor the bottom): the label centre's distance
+  along the measured line of sight d ~ N(r_h(H) + height_centre_offset, σ_h²), r_h(H) the near
+  face at depth f_y·H/(y2 − y1) (:func:`~plugins.detectors.mono3d.geometry.height_bev`) and
+  σ_h = √(floor² + (ratio·r)² + (quadratic·r²)²) at the measured height range r; H, the offset and
+  the three std terms by maximum likelihood with iterative 3-σ trimming (the tracker gates at
+  4 σ: gross outliers, mostly occluded or merged boxes, are left to its clutter model and must not
+  inflate the core noise), then corrected for the trimming (σ × 1/√(1 − 2cφ(c)/(2Φ(c) − 1)),
+  c = 3). H comes out at the labelled KITTI car height (≈ 1.5 m) with a centre offset of ≈ 2.4 m:
+  the box bottom is the near face's wheels, its top the far edge of the roof.
+* **ground range** (boxes not cut at the image bottom): error e = (label centre − bottom-edge
+  ground point)·line of sight. Model e ~ N(centre_offset, σ_g²), σ_g of the same form evaluated
+  at the detector's reference range (the height range where usable:
+  :func:`~plugins.detectors.mono3d.detector.reference_range`), the same trimmed fit.
+  Heteroscedastic weighting makes the offset follow the near cars, whose range is informative.
+  No range *bias* is corrected beyond the offset: far away its sign depends on the road (the
+  climbing roads of 14–15 and 18–20 put cars too far, while the evaluated scenes' roads mostly
+  fall away, which puts them too near), and the fused range leans on the height range there.
+* **fusion**: not fitted beyond the two stds (inverse-variance weights; the gate of 3 σ is the
+  trimming's), but checked: :func:`range_error_table` prints the along-track error of the
+  ground-only and the fused range by label range bin, with the fused std the detector reports,
+  and the fraction of disagreements in which the height range was the closer one.
+* **across** (uncut boxes): error ~ N(0, (lateral_std + bearing_std·r)²), the same trimmed fit.
+* **cut boxes** (:func:`~plugins.detectors.mono3d.geometry.truncation`): along, a constant
+  offset and std for boxes cut at the bottom, every labelled car weighted once
+  (:func:`fit_truncated` says why); across, a constant std for boxes cut at any edge.
+* **heading**: the measurement is always 0 (heading unknown); its std is the root-mean-square of
+  the flip-aware label heading (wrapped to [−π/2, π/2)), but at least π/8 so that the tracker's
+  4-σ gate still admits a car crossing at right angles.
+* **size**: mean and std of the matched labels' half length, half width and half height.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+from scipy.stats import norm
+
+from framework.kitti.calib import read_calibration
+from framework.kitti.detections import read_2d_detections
+from framework.kitti.labels import read_tracking_labels
+from framework.kitti.layout import KittiTrackingRoot, default_root
+from framework.types import CAR, DONTCARE, VAN, GroundTruth
+from plugins.detectors.mono3d.detector import logit_feature
+from plugins.detectors.mono3d.geometry import along_across, boxes_to_bev, height_bev, range_std, truncation
+
+FloatArray = NDArray[np.float64]
+
+#: Sequences the constants are fitted on; 0–9 are the evaluated scenes and are never used.
+FIT_SEQUENCES: tuple[int, ...] = tuple(range(10, 21))
+#: Image IoU for a detection to count as matched to a labelled car.
+MATCH_IOU = 0.5
+#: Fraction of a detection's area inside a DontCare box for an unmatched detection to be ignored.
+DONTCARE_COVER = 0.5
+#: Trimming of the noise fits, in standard deviations.
+TRIM = 3.0
+#: Smallest heading std: a perpendicular car (error π/2) stays inside the tracker's 4-σ gate.
+MIN_HEADING_STD = math.pi / 8
+
+
+def image_iou(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``(N, M)`` IoU of image boxes ``a (N, 4)`` and ``b (M, 4)`` (x1, y1, x2, y2)."""
+    x1 = np.maximum(a[:, None, 0], b[None, :, 0])
+    y1 = np.maximum(a[:, None, 1], b[None, :, 1])
+    x2 = np.minimum(a[:, None, 2], b[None, :, 2])
+    y2 = np.minimum(a[:, None, 3], b[None, :, 3])
+    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    union = area_a[:, None] + area_b[None, :] - inter
+    return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+
+
+def _covered(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``(N, M)`` fraction of each box of ``a`` inside each box of ``b``."""
+    x1 = np.maximum(a[:, None, 0], b[None, :, 0])
+    y1 = np.maximum(a[:, None, 1], b[None, :, 1])
+    x2 = np.minimum(a[:, None, 2], b[None, :, 2])
+    y2 = np.minimum(a[:, None, 3], b[None, :, 3])
+    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+    area = np.maximum((a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1]), 1e-9)
+    return inter / area[:, None]
+
+
+def match_frame(box2d: FloatArray, score: FloatArray, gt: GroundTruth | None) -> tuple[NDArray[np.int64], NDArray]:
+    """Match one frame's detections to its labelled Car/Van image boxes.
+
+    Returns ``match (N,)`` (row of ``gt`` or −1) and ``ignored (N,)`` (unmatched and ≥ 50 % inside a
+    DontCare region). Greedy in descending score, IoU ≥ :data:`MATCH_IOU`, one-to-one.
+    """
+    n = len(score)
+    match = np.full(n, -1, np.int64)
+    if gt is None or not len(gt) or not n:
+        return match, np.zeros(n, bool)
+    cars = np.flatnonzero(np.isin(gt.category, [CAR, VAN]))
+    if len(cars):
+        iou = image_iou(box2d, gt.bbox2d[cars])
+        free = np.ones(len(cars), bool)
+        for k in np.argsort(-score, kind="stable"):
+            cand = np.where(free, iou[k], -1.0)
+            j = int(np.argmax(cand))
+            if cand[j] >= MATCH_IOU:
+                free[j] = False
+                match[k] = cars[j]
+    dontcare = gt.bbox2d[gt.category == DONTCARE]
+    ignored = np.zeros(n, bool)
+    if len(dontcare):
+        ignored = (match < 0) & (_covered(box2d, dontcare).max(axis=1) >= DONTCARE_COVER)
+    return match, ignored
+
+
+@dataclass(frozen=True)
+class MatchedDetections:
+    """Every detection of the fitting sequences with its match (row-aligned columns)."""
+
+    sequence: NDArray[np.int64]
+    score: FloatArray
+    box2d: FloatArray
+    positive: NDArray[np.bool_]
+    ignored: NDArray[np.bool_]
+    xy: FloatArray  #: mono3d centre with centre_offset = 0 (the bottom-edge ground point), flat ground
+    valid: NDArray[np.bool_]  #: the bottom-edge ray meets the flat ground
+    height_xy: FloatArray  #: near-face point of the height range for H = 1 m (NaN without height)
+    origin_xy: FloatArray  #: camera-2 centre (BEV): the height point for H is origin + H·(height_xy − origin)
+    bottom_cut: NDArray[np.bool_]  #: box cut by the image's bottom edge (:func:`geometry.truncation`)
+    side_cut: NDArray[np.bool_]  #: box cut by a side edge
+    top_cut: NDArray[np.bool_]  #: box cut by the top edge
+    label_xy: FloatArray  #: NaN where unmatched
+    label_heading: FloatArray
+    label_half_size: FloatArray  #: (N, 3) half length, half width, half height
+    label_category: NDArray[np.int64]  #: framework.types category code (Car, Van); -1 where unmatched
+    label_track: NDArray[np.int64]  #: sequence·100000 + label track id (one number per labelled car); -1 unmatched
+
+    @property
+    def height_ok(self) -> NDArray[np.bool_]:
+        """Rows whose pixel height can give a range (box inside the image at top and bottom)."""
+        return ~self.bottom_cut & ~self.top_cut & np.isfinite(self.height_xy[:, 0])
+
+    def height_range(self, car_height: float) -> FloatArray:
+        """Horizontal distance [m] of the height range's near face for effective car height ``car_height``."""
+        p = self.origin_xy + car_height * (self.height_xy - self.origin_xy)
+        return np.hypot(p[:, 0], p[:, 1])
+
+
+def collect(root: str | Path | None = None, sequences: Sequence[int] = FIT_SEQUENCES,
+            folder: str | Path | None = None) -> MatchedDetections:
+    """Read, match and measure the RRC detections of ``sequences``."""
+    tree = KittiTrackingRoot(root or default_root())
+    folder = Path(folder) if folder is not None else tree.root / "detections" / "rrc_2d_car"
+    cols: dict[str, list[NDArray]] = {k: [] for k in MatchedDetections.__dataclass_fields__}
+    for sequence in sequences:
+        detections = read_2d_detections(folder / f"{sequence:04d}.txt", (0.0, 1.0))
+        labels = read_tracking_labels(tree.label_path(sequence))
+        calibration = read_calibration(tree.calib_path(sequence))
+        for frame, det in detections.items():
+            n = len(det)
+            if not n:
+                continue
+            gt = labels.get(frame)
+            match, ignored = match_frame(det.bbox2d, det.score, gt)
+            m = boxes_to_bev(det.bbox2d, calibration.P2, 0.0)
+            unit = height_bev(det.bbox2d, calibration.P2, 1.0)
+            origin = np.broadcast_to(_camera_centre_xy(calibration.P2), (n, 2))
+            cut = truncation(det.bbox2d, calibration.image_size)
+            label_xy = np.full((n, 2), np.nan)
+            heading = np.full(n, np.nan)
+            size = np.full((n, 3), np.nan)
+            category = np.full(n, -1, np.int64)
+            track = np.full(n, -1, np.int64)
+            hit = match >= 0
+            if hit.any():
+                rows = match[hit]
+                label_xy[hit] = gt.boxes.bev[rows, :2]
+                heading[hit] = gt.boxes.bev[rows, 2]
+                size[hit] = np.column_stack([gt.boxes.bev[rows, 3:5], gt.boxes.half_height[rows]])
+                category[hit] = gt.category[rows]
+                track[hit] = sequence * 100_000 + gt.track_id[rows]
+            for key, value in (("sequence", np.full(n, sequence)), ("score", det.score), ("box2d", det.bbox2d),
+                               ("positive", hit), ("ignored", ignored), ("xy", m.xy), ("valid", m.valid),
+                               ("height_xy", unit.bottom[:, :2]), ("origin_xy", origin),
+                               ("bottom_cut", cut.bottom), ("side_cut", cut.side), ("top_cut", cut.top),
+                               ("label_xy", label_xy), ("label_heading", heading), ("label_half_size", size),
+                               ("label_category", category), ("label_track", track)):
+                cols[key].append(value)
+    return MatchedDetections(**{k: np.concatenate(v) for k, v in cols.items()})
+
+
+def _camera_centre_xy(P2: FloatArray) -> FloatArray:
+    """BEV x-y of the camera-2 centre (where the rays of :func:`geometry.camera_rays` start)."""
+    from plugins.detectors.mono3d.geometry import camera_rays
+
+    origin, _ = camera_rays(P2, np.zeros(1), np.zeros(1))
+    return origin[:2]
+
+
+# --- score → probability ---------------------------------------------------------------------------
+
+def _logistic_fit(feature: FloatArray, target: NDArray[np.bool_]) -> tuple[float, float]:
+    """Maximum-likelihood logistic regression target ~ sigmoid(a·feature + b) (Newton's method)."""
+    x = np.column_stack([feature, np.ones_like(feature)])
+    y = target.astype(np.float64)
+    w = np.zeros(2)
+    for _ in range(100):
+        p = 1.0 / (1.0 + np.exp(-(x @ w)))
+        grad = x.T @ (y - p)
+        hess = (x * (p * (1 - p))[:, None]).T @ x + 1e-9 * np.eye(2)
+        step = np.linalg.solve(hess, grad)
+        w += step
+        if np.max(np.abs(step)) < 1e-10:
+            break
+    return float(w[0]), float(w[1])
+
+
+def log_loss(p: FloatArray, target: NDArray[np.bool_]) -> float:
+    """Mean negative log-likelihood [nats] of binary ``target`` under probabilities ``p``."""
+    p = np.clip(p, 1e-12, 1 - 1e-12)
+    return float(-np.mean(np.where(target, np.log(p), np.log1p(-p))))
+
+
+def fit_probability(data: MatchedDetections) -> dict[str, float]:
+    """Slope and intercept of p = sigmoid(a·logit(s) + b), plus fit-quality numbers.
+
+    Also the leave-one-sequence-out log loss of that form and of the alternative sigmoid(a·s + b),
+    and of the constant base rate, so the choice of form rests on scenes 10–20 alone.
+    """
+    use = ~data.ignored
+    s, y, seq = data.score[use], data.positive[use], data.sequence[use]
+    features = {"logit": logit_feature(s), "linear": s}
+    slope, intercept = _logistic_fit(features["logit"], y)
+    out = {"probability_slope": slope, "probability_intercept": intercept, "n": float(len(s)),
+           "positive_rate": float(y.mean()), "ignored": float(data.ignored.sum())}
+    for name, feat in features.items():
+        losses = []
+        for held in np.unique(seq):
+            train, test = seq != held, seq == held
+            a, b = _logistic_fit(feat[train], y[train])
+            losses.append(log_loss(1 / (1 + np.exp(-(a * feat[test] + b))), y[test]) * test.sum())
+        out[f"loso_log_loss_{name}"] = float(np.sum(losses) / len(s))
+    base = []
+    for held in np.unique(seq):
+        base.append(log_loss(np.full(int((seq == held).sum()), y[seq != held].mean()), y[seq == held])
+                    * (seq == held).sum())
+    out["loso_log_loss_constant"] = float(np.sum(base) / len(s))
+    return out
+
+
+def reliability(p: FloatArray, target: NDArray[np.bool_], edges: Sequence[float] = (0, .5, .8, .9, .95, .98, 1.0)
+                ) -> list[tuple[float, float, int, float, float]]:
+    """Rows (p_lo, p_hi, n, mean predicted p, observed matched fraction) of a reliability table."""
+    rows = []
+    for lo, hi in itertools.pairwise(edges):
+        sel = (p >= lo) & ((p < hi) if hi < 1 else (p <= hi))
+        n = int(sel.sum())
+        rows.append((lo, hi, n, float(p[sel].mean()) if n else math.nan, float(target[sel].mean()) if n else math.nan))
+    return rows
+
+
+# --- position noise -------------------------------------------------------------------------------
+
+_TRIM_CONSISTENCY = 1.0 / math.sqrt(1.0 - 2 * TRIM * norm.pdf(TRIM) / (2 * norm.cdf(TRIM) - 1))
+
+
+def trimmed_gaussian_fit(error: FloatArray, mean: Callable[[FloatArray], FloatArray | float],
+                         sigma: Callable[[FloatArray], FloatArray | float], x0: Sequence[float],
+                         bounds: Sequence[tuple[float | None, float | None]], max_rounds: int = 30,
+                         weights: FloatArray | None = None) -> tuple[FloatArray, float]:
+    """Maximum likelihood of error ~ N(mean(q), sigma(q)²) with iterative |z| < TRIM trimming.
+
+    Returns the parameters and the inlier fraction. Parameters that scale ``sigma`` linearly must
+    be multiplied by :data:`_TRIM_CONSISTENCY` by the caller (the trimmed set is narrower than the
+    Gaussian it comes from). ``weights`` (one per row, default 1) weight each row's log-likelihood.
+    """
+    q = np.asarray(x0, np.float64)
+    keep = np.ones(len(error), bool)
+    w = np.ones(len(error)) if weights is None else np.asarray(weights, np.float64)
+
+    def nll(params: FloatArray) -> float:
+        s = np.broadcast_to(sigma(params), error.shape)[keep]
+        m = np.broadcast_to(mean(params), error.shape)[keep]
+        return float(np.sum(w[keep] * (np.log(s) + 0.5 * ((error[keep] - m) / s) ** 2)))
+
+    for _ in range(max_rounds):
+        q = minimize(nll, q, method="L-BFGS-B", bounds=bounds, options={"ftol": 1e-12, "gtol": 1e-9}).x
+        new = np.abs((error - mean(q)) / sigma(q)) < TRIM
+        if np.array_equal(new, keep):
+            break
+        keep = new
+    return q, float(keep.mean())
+
+
+_POSITIVE = (1e-6, None)
+
+
+def _std_terms(q: Sequence[float]) -> dict[str, float]:
+    """Trimming-corrected floor, ratio and quadratic std terms (all scale σ linearly)."""
+    c = _TRIM_CONSISTENCY
+    return {"floor": float(q[0] * c), "ratio": float(q[1] * c), "quadratic": float(q[2] * c)}
+
+
+def fit_height(distance: FloatArray, height_range: Callable[[float], FloatArray]) -> dict[str, float]:
+    """Distance d ~ N(r_h(H) + offset, σ(r_h(H) + offset)²), σ of :func:`geometry.range_std` form; trimmed ML.
+
+    ``distance`` is the label centre's distance along the measured line of sight, ``height_range(H)``
+    the near-face range for effective car height H (:meth:`MatchedDetections.height_range`).
+    """
+    def centre(q: FloatArray) -> FloatArray:
+        return height_range(float(q[0])) + q[1]
+
+    def sigma(q: FloatArray) -> FloatArray:
+        return range_std(centre(q), q[2], q[3], q[4])
+
+    q, inliers = trimmed_gaussian_fit(distance, centre, sigma, [1.5, 2.0, 0.3, 0.05, 0.001],
+                                      [(0.5, 3.0), (None, None), _POSITIVE, _POSITIVE, _POSITIVE])
+    terms = _std_terms(q[2:])
+    return {"car_height": float(q[0]), "height_centre_offset": float(q[1]),
+            "height_std_floor": terms["floor"], "height_std_ratio": terms["ratio"],
+            "height_std_quadratic": terms["quadratic"], "height_inlier_fraction": inliers}
+
+
+def fit_along(r: FloatArray, error: FloatArray, r_ground: FloatArray | None = None,
+              from_ground: NDArray[np.bool_] | None = None) -> dict[str, float]:
+    """Ground error ~ N(offset, floor² + (ratio·r)² + (quadratic·r²)²), trimmed ML (module docstring).
+
+    ``r`` is the reference range; rows flagged ``from_ground`` take ``r_ground`` + offset instead
+    (the detector's reference for boxes without a usable height, whose range is the ground's).
+    """
+    grounded = np.zeros(len(r), bool) if from_ground is None else from_ground
+    rg = r if r_ground is None else r_ground
+
+    def sigma(q: FloatArray) -> FloatArray:
+        return range_std(np.where(grounded, rg + q[0], r), q[1], q[2], q[3])
+
+    q, inliers = trimmed_gaussian_fit(error, lambda q: q[0], sigma, [float(np.median(error)), 0.3, 0.05, 0.003],
+                                      [(None, None), _POSITIVE, _POSITIVE, _POSITIVE])
+    terms = _std_terms(q[1:])
+    return {"centre_offset": float(q[0]), "range_std_floor": terms["floor"], "range_std_ratio": terms["ratio"],
+            "range_std_quadratic": terms["quadratic"], "along_inlier_fraction": inliers}
+
+
+def fit_across(r: FloatArray, error: FloatArray) -> dict[str, float]:
+    """Error ~ N(0, (lateral_std + bearing_std·r)²), trimmed ML."""
+    q, inliers = trimmed_gaussian_fit(error, lambda q: 0.0, lambda q: q[0] + q[1] * r, [0.2, 0.002],
+                                      [_POSITIVE, _POSITIVE])
+    return {"lateral_std": float(q[0] * _TRIM_CONSISTENCY), "bearing_std": float(q[1] * _TRIM_CONSISTENCY),
+            "across_inlier_fraction": inliers}
+
+
+def track_weights(track: NDArray[np.int64]) -> FloatArray:
+    """1 / (number of rows of the same labelled car): every car counts once, however long it was seen."""
+    _, inverse, counts = np.unique(track, return_inverse=True, return_counts=True)
+    return 1.0 / counts[inverse]
+
+
+def fit_truncated(along: FloatArray, across: FloatArray, along_weights: FloatArray | None = None
+                  ) -> dict[str, float]:
+    """Constant noise of truncated boxes: along (offset, std) of bottom-cut boxes, across std of any cut.
+
+    ``along_weights`` weight the along fit (:func:`track_weights` in :func:`fit_all`): the bottom-cut
+    boxes of 10–20 come from few cars (82), and one car that the ego followed closely for 300
+    frames of scene 15 (really cut, 2.7 m nearer than the bottom row's ground point) would
+    otherwise set the offset for all (frame-weighted offset −1.2 m, car-weighted ≈ 0).
+    """
+    qa, _ = trimmed_gaussian_fit(along, lambda q: q[0], lambda q: q[1], [float(np.median(along)), 1.0],
+                                 [(None, None), _POSITIVE], weights=along_weights)
+    qc, _ = trimmed_gaussian_fit(across, lambda q: 0.0, lambda q: q[0], [0.5], [_POSITIVE])
+    return {"truncated_centre_offset": float(qa[0]), "truncated_range_std": float(qa[1] * _TRIM_CONSISTENCY),
+            "truncated_lateral_std": float(qc[0] * _TRIM_CONSISTENCY)}
+
+
+def position_errors(data: MatchedDetections, measured: bool = False) -> dict[str, NDArray]:
+    """Range, along- and across-line-of-sight errors [m] and cut flags of the matched, valid detections.
+
+    The range is the label's, or with ``measured`` the bottom-edge ground point's. Errors are
+    label − measurement with centre_offset = 0 (the ground range).
+    """
+    use = data.positive & data.valid
+    along, across = along_across(data.label_xy[use], data.xy[use])
+    xy = data.xy[use] if measured else data.label_xy[use]
+    return {"range": np.hypot(xy[:, 0], xy[:, 1]), "along": along, "across": across,
+            "bottom": data.bottom_cut[use], "side": data.side_cut[use], "rows": np.flatnonzero(use)}
+
+
+def height_errors(data: MatchedDetections) -> dict[str, NDArray]:
+    """Label distance along the height range's line of sight and the row index, matched rows with usable height."""
+    use = data.positive & data.height_ok
+    los = data.height_xy[use] / np.hypot(data.height_xy[use, 0], data.height_xy[use, 1])[:, None]
+    return {"distance": np.einsum("ij,ij->i", data.label_xy[use], los), "rows": np.flatnonzero(use)}
+
+
+def fit_all(root: str | Path | None = None, sequences: Sequence[int] = FIT_SEQUENCES,
+            data: MatchedDetections | None = None) -> dict[str, float]:
+    """Every fitted constant of :class:`~plugins.detectors.mono3d.detector.Mono3DParams` (and diagnostics)."""
+    if data is None:
+        data = collect(root, sequences)
+    if set(np.unique(data.sequence).tolist()) & set(range(10)):
+        raise ValueError("mono3d calibration must not use the evaluated scenes 0-9")
+    out = fit_probability(data)
+    # Height range first: the ground noise is scaled with the reference range it defines.
+    h = height_errors(data)
+    out.update(fit_height(h["distance"], lambda H: data.height_range(H)[h["rows"]]))
+    reference = data.height_range(out["car_height"]) + out["height_centre_offset"]
+    height_ok = data.height_ok
+    e = position_errors(data, measured=True)
+    rows, bottom, cut = e["rows"], e["bottom"], e["bottom"] | e["side"]
+    no_height = ~height_ok[rows]
+    r_ref = np.where(no_height, e["range"], reference[rows])
+    out.update(fit_along(r_ref[~bottom], e["along"][~bottom], e["range"][~bottom], no_height[~bottom]))
+    out.update(fit_across(r_ref[~cut], e["across"][~cut]))
+    out.update(fit_truncated(e["along"][bottom], e["across"][cut], track_weights(data.label_track[rows][bottom])))
+    use = data.positive & data.valid
+    heading = (data.label_heading[use] + np.pi / 2) % np.pi - np.pi / 2
+    rms = float(np.sqrt(np.mean(heading**2)))
+    out["heading_rms_flip_aware"] = rms
+    out["heading_within_0.3"] = float(np.mean(np.abs(heading) < 0.3))
+    out["heading_std"] = max(rms, MIN_HEADING_STD)
+    size = data.label_half_size[use]
+    for k, name in enumerate(("half_length", "half_width", "half_height")):
+        out[name] = float(np.mean(size[:, k]))
+        out[f"{name}_std"] = float(np.std(size[:, k]))
+    out.update(matched=float(use.sum()), bottom_cut=float(bottom.sum()), side_cut=float(e["side"].sum()),
+               height_rows=float(len(h["rows"])))
+    return out
+
+
+#: The constants :func:`fit_all` fits, in the order they are printed.
+FITTED = ("probability_slope", "probability_intercept", "car_height", "height_centre_offset", "height_std_floor",
+          "height_std_ratio", "height_std_quadratic", "centre_offset", "range_std_floor", "range_std_ratio",
+          "range_std_quadratic", "lateral_std", "bearing_std", "truncated_centre_offset", "truncated_range_std",
+          "truncated_lateral_std", "heading_std", "half_length", "half_length_std", "half_width", "half_width_std",
+          "half_height")
+
+#: Label-range bins [m] of :func:`range_error_table`.
+TABLE_BINS: tuple[float, ...] = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 80.0)
+
+
+def robust_sd(v: FloatArray) -> float:
+    """1.4826 × median absolute deviation: the std of the Gaussian core, blind to the outlier tail."""
+    return 1.4826 * float(np.median(np.abs(v - np.median(v)))) if len(v) else math.nan
+
+
+def range_error_table(sequences: Sequence[int], params: object | None = None, root: str | Path | None = None,
+                      bins: Sequence[float] = TABLE_BINS, methods: Sequence[str] = ("ground", "fused")
+                      ) -> dict[str, object]:
+    """Along-track error (label − detector, along the line of sight) of matched RRC boxes by label-range bin.
+
+    A check, not a fit, so it may run on the evaluated scenes 0–9. The detector's own
+    :func:`~plugins.detectors.mono3d.detector.measure` (flat ground) runs on every matched box not
+    cut at the image bottom, once per ``range_method`` in ``methods``; the rows compared are those
+    every method measures. Returns ``rows`` (one dict per bin: ``lo``, ``hi``, ``n`` and per method
+    ``<m>_median``, ``<m>_sd`` (robust), ``<m>_model_sd`` (median reported std), ``<m>_within_2m``),
+    ``extra`` (boxes only the fused detector measures: bottom edge above the horizon) and
+    ``disagree`` (fused rows decided by the gate, and the fraction in which the height range was
+    the closer one).
+    """
+    import dataclasses
+
+    from plugins.detectors.mono3d.detector import Mono3DParams, measure
+    from plugins.detectors.mono3d.geometry import SOURCE_DISAGREE
+
+    base = params if params is not None else Mono3DParams()
+    tree = KittiTrackingRoot(root or default_root())
+    data = collect(root, sequences)
+    errors: dict[str, list[FloatArray]] = {m: [] for m in methods}
+    stds: dict[str, list[FloatArray]] = {m: [] for m in methods}
+    valid: dict[str, list[NDArray]] = {m: [] for m in methods}
+    label_range, gate_rows = [], []
+    for sequence in np.unique(data.sequence):
+        rows = np.flatnonzero((data.sequence == sequence) & data.positive & ~data.bottom_cut)
+        if not len(rows):
+            continue
+        calibration = read_calibration(tree.calib_path(int(sequence)))
+        label = data.label_xy[rows]
+        label_range.append(np.hypot(label[:, 0], label[:, 1]))
+        for method in methods:
+            m = measure(data.box2d[rows], calibration, dataclasses.replace(base, ground="flat", range_method=method))
+            with np.errstate(invalid="ignore"):
+                along, _ = along_across(label, m.xy)
+            errors[method].append(along)
+            stds[method].append(m.range_std)
+            valid[method].append(m.valid)
+            if method == "fused":
+                sel = m.source == SOURCE_DISAGREE
+                closer = np.abs(label_range[-1] - m.height_range) < np.abs(label_range[-1] - m.ground_range)
+                gate_rows.append(closer[sel])
+    r = np.concatenate(label_range)
+    err = {m: np.concatenate(v) for m, v in errors.items()}
+    sd = {m: np.concatenate(v) for m, v in stds.items()}
+    ok = {m: np.concatenate(v) for m, v in valid.items()}
+    common = np.logical_and.reduce([ok[m] for m in methods])
+    out_rows = []
+    for lo, hi in itertools.pairwise(bins):
+        sel = common & (r >= lo) & (r < hi)
+        row: dict[str, float] = {"lo": lo, "hi": hi, "n": int(sel.sum())}
+        for m in methods:
+            e = err[m][sel]
+            row[f"{m}_median"] = float(np.median(e)) if len(e) else math.nan
+            row[f"{m}_sd"] = robust_sd(e)
+            row[f"{m}_model_sd"] = float(np.median(sd[m][sel])) if len(e) else math.nan
+            row[f"{m}_within_2m"] = float(np.mean(np.abs(e) < 2.0)) if len(e) else math.nan
+        out_rows.append(row)
+    closer = np.concatenate(gate_rows) if gate_rows else np.zeros(0, bool)
+    return {"rows": out_rows, "n_rows": int(common.sum()),
+            "extra": int(np.sum(np.logical_or.reduce([ok[m] for m in methods]) & ~common)),
+            "disagree": (int(len(closer)), float(closer.mean()) if len(closer) else math.nan)}
+
+
+def format_range_table(table: dict[str, object], methods: Sequence[str] = ("ground", "fused")) -> str:
+    """:func:`range_error_table` as a Markdown table."""
+    head = "| label range [m] | n | " + " | ".join(
+        f"{m} median [m] | {m} robust sd [m] | {m} model sd [m] | {m} within 2 m" for m in methods) + " |"
+    lines = [head, "|---|---|" + "---|" * (4 * len(methods))]
+    for row in table["rows"]:  # type: ignore[union-attr]
+        cells = " | ".join(f"{row[f'{m}_median']:+.2f} | {row[f'{m}_sd']:.2f} | {row[f'{m}_model_sd']:.2f} | "
+                           f"{row[f'{m}_within_2m']:.2f}" for m in methods)
+        lines.append(f"| {row['lo']:.0f}-{row['hi']:.0f} | {row['n']} | {cells} |")
+    n_gate, closer = table["disagree"]  # type: ignore[misc]
+    lines.append(f"\n{table['n_rows']} boxes measured by every method; {table['extra']} more only by some "
+                 f"(bottom edge above the horizon); fused: {n_gate} decided by the gate, height range closer in "
+                 f"{closer:.0%} of them")
+    return "\n".join(lines)
+
+
+def heldout_check(root: str | Path | None = None) -> dict[str, object]:
+    """The shipped probability mapping on the evaluated scenes 0–9: a check only, never a fit.
+
+    Returns the number of detections, the matched fraction, the log loss of the mapping and of the
+    constant 10–20 matched fraction, and the reliability table.
+    """
+    from plugins.detectors.mono3d.detector import Mono3DParams, score_to_probability
+
+    data = collect(root, range(10))
+    use = ~data.ignored
+    y = data.positive[use]
+    p = score_to_probability(data.score[use], Mono3DParams())
+    base = collect(root).positive
+    return {"n": int(use.sum()), "matched_fraction": float(y.mean()), "log_loss": log_loss(p, y),
+            "log_loss_constant": log_loss(np.full(len(y), base.mean()), y), "reliability": reliability(p, y)}
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Print the fitted constants, the shipped defaults and the fit diagnostics.
+
+    ``--heldout`` also prints how the shipped probability mapping and range do on scenes 0–9
+    (evaluation only: nothing is fitted there).
+    """
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m plugins.detectors.mono3d.calibrate", description=__doc__.split(
+        "\n")[0])
+    parser.add_argument("--heldout", action="store_true", help="also check the mapping on scenes 0-9 (no fitting)")
+    args = parser.parse_args(argv)
+    from plugins.detectors.mono3d.detector import Mono3DParams, lateral_std, score_to_probability
+
+    data = collect()
+    fit = fit_all(data=data)
+    shipped = Mono3DParams()
+    print(f"mono3d calibration on tracking sequences {FIT_SEQUENCES[0]}-{FIT_SEQUENCES[-1]}, flat ground: "
+          f"{len(data.score)} RRC detections, {int(fit['matched'])} matched to Car/Van (IoU >= {MATCH_IOU}), "
+          f"{int(fit['ignored'])} ignored (in DontCare); cut boxes: {int(fit['bottom_cut'])} bottom, "
+          f"{int(fit['side_cut'])} side")
+    print(f"{'constant':24s} {'fitted':>10s} {'shipped':>10s}")
+    for key in FITTED:
+        print(f"{key:24s} {fit[key]:10.4f} {getattr(shipped, key):10.4f}")
+    print(f"heading: RMS (flip-aware) {fit['heading_rms_flip_aware']:.4f} rad, {fit['heading_within_0.3']:.1%} "
+          f"within 0.3 rad of 0 or pi; std floor pi/8 = {MIN_HEADING_STD:.4f}")
+    print(f"inliers (|z| < {TRIM}): height range {fit['height_inlier_fraction']:.3f} "
+          f"({int(fit['height_rows'])} boxes), ground range {fit['along_inlier_fraction']:.3f}, "
+          f"across {fit['across_inlier_fraction']:.3f}")
+    print(f"probability: {int(fit['n'])} detections, matched fraction {fit['positive_rate']:.3f}; "
+          f"leave-one-sequence-out log loss [nats]: logit(score) {fit['loso_log_loss_logit']:.4f}, "
+          f"score {fit['loso_log_loss_linear']:.4f}, constant {fit['loso_log_loss_constant']:.4f}")
+    use = ~data.ignored
+    p = score_to_probability(data.score[use], shipped)
+    print("reliability on 10-20 (shipped mapping): p_lo-p_hi  n  mean p  matched fraction")
+    for lo, hi, n, mean_p, frac in reliability(p, data.positive[use]):
+        print(f"  {lo:.2f}-{hi:.2f} {n:6d}  {mean_p:.3f}  {frac:.3f}")
+    e = position_errors(data, measured=True)
+    clean = ~e["bottom"] & ~e["side"]
+    print("across the line of sight, uncut boxes, by measured ground range: bin n robust_sd model_sd")
+    for lo, hi in itertools.pairwise(TABLE_BINS):
+        sel = clean & (e["range"] >= lo) & (e["range"] < hi)
+        if sel.any():
+            model = lateral_std(np.array([float(np.median(e["range"][sel]))]), np.zeros(1, bool), shipped)[0]
+            print(f"  {lo:2.0f}-{hi:2.0f} {int(sel.sum()):5d} {robust_sd(e['across'][sel]):6.2f} {model:6.2f}")
+    print(f"\nalong-track error (label - detector) on the fit scenes {FIT_SEQUENCES[0]}-{FIT_SEQUENCES[-1]}, shipped "
+          "params, matched boxes not cut at the bottom, by label range:")
+    print(format_range_table(range_error_table(FIT_SEQUENCES, shipped)))
+    if args.heldout:
+        check = heldout_check()
+        print(f"held-out scenes 0-9 (check only, not fitted): {check['n']} detections, matched fraction "
+              f"{check['matched_fraction']:.3f}, log loss {check['log_loss']:.4f} (constant: "
+              f"{check['log_loss_constant']:.4f})")
+        for lo, hi, n, mean_p, frac in check["reliability"]:
+            print(f"  {lo:.2f}-{hi:.2f} {n:6d}  {mean_p:.3f}  {frac:.3f}")
+        print("\nalong-track error on the held-out scenes 0-9 (check only, not fitted), shipped params:")
+        print(format_range_table(range_error_table(range(10), shipped)))
+
+
+if __name__ == "__main__":
+    main()
