@@ -5,6 +5,8 @@ Modes (``mode=``):
 * ``run`` (default): run a detector and a tracker on the chosen scenes, evaluate, write
   ``metrics.json``, ``curves.csv``, ``four_panel.png``, ``estimates/`` and ``predictions/`` into
   ``results/runs/<detector>/<tracker>[-<variant>]/``.
+* ``paper_table``: the paper's Table II beside ours, one row per paper row, from the finished
+  runs (``results/paper_table.md``, ``.csv``, ``.tex``); ``+experiment=paper_table`` runs them.
 * ``report``: gather every ``metrics.json`` under ``results/`` into ``results/table.md`` / ``.csv``
   and one four-panel figure per detector.
 * ``lidar_check``: simulate the six embedded real KITTI object frames and compare the simulated
@@ -29,7 +31,15 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from framework.config import CONF_DIR, plugin_defaults, register_configs, settings_from_config, variant_name
+from framework.config import (
+    CONF_DIR,
+    config_hash,
+    plugin_defaults,
+    register_configs,
+    run_overrides,
+    settings_from_config,
+    variant_name,
+)
 from framework.errors import PersistBenchError
 from framework.plugins import build_registry
 
@@ -48,6 +58,21 @@ def _check_plugin_choice(argv: list[str], registry) -> None:
                         sys.exit(2)
 
 
+def _cached_metrics(path: Path, digest: str) -> dict | None:
+    """The finished run's metrics when ``path`` holds them for the same config hash, else None.
+
+    ``metrics.json`` is written last and atomically, so its presence means the run finished; a
+    run killed midway left no metrics.json and is redone.
+    """
+    if not path.is_file():
+        return None
+    try:
+        metrics = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return metrics if metrics.get("config_hash") == digest else None
+
+
 REGISTRY = build_registry()
 register_configs(REGISTRY)
 
@@ -62,6 +87,13 @@ def main(cfg: DictConfig) -> None:
 
             table = write_report(Path(cfg.results_dir))
             print(f"{len(table)} runs -> {Path(cfg.results_dir) / 'table.md'}")
+            return
+        if cfg.mode == "paper_table":
+            from framework.reports.paper_table import write_paper_table
+
+            table = write_paper_table(Path(cfg.results_dir))
+            print(f"{int(table['mota'].notna().sum())} of {len(table)} paper rows reproduced -> "
+                  f"{Path(cfg.results_dir) / 'paper_table.md'}")
             return
         if cfg.mode == "lidar_check":
             from framework.lidar.validation import lidar_check
@@ -101,13 +133,20 @@ def main(cfg: DictConfig) -> None:
             print(f"model -> {out}")
             return
         if cfg.mode != "run":
-            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report, lidar_check, "
-                                    "detector_check, detector_table, train_detector")
+            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report, paper_table, "
+                                    "lidar_check, detector_check, detector_table, train_detector")
         from framework.runner import run
 
         defaults = plugin_defaults(REGISTRY, cfg.detector.name, cfg.tracker.name)
-        variant = variant_name(list(hc.overrides.task), defaults)
-        settings = settings_from_config(cfg, Path(hc.runtime.output_dir), variant)
+        row = OmegaConf.select(cfg, "row.overrides", default=None)
+        variant = variant_name(run_overrides(list(hc.overrides.task), row), defaults)
+        output_dir = Path(hc.runtime.output_dir)
+        cached = _cached_metrics(output_dir / "metrics.json", config_hash(cfg))
+        if cached is not None and not cfg.force:
+            print(f"{cached['detector']}/{cached['tracker']}{'-' + variant if variant else ''}: cached "
+                  f"(same config hash; force=true reruns): MOTA {cached['mota']:.1f} -> {output_dir}")
+            return
+        settings = settings_from_config(cfg, output_dir, variant)
         metrics = run(settings, REGISTRY)
         print(f"{metrics['detector']}/{metrics['tracker']}{'-' + metrics['variant'] if metrics['variant'] else ''}: "
               f"MOTA {metrics['mota']:.1f}  MOTP {metrics['motp']:.1f}  HOTA {metrics['hota']:.1f}  "

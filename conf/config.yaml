@@ -6,10 +6,11 @@ defaults:
   - eval: paper             # the paper's evaluation policy (SPEC §2)
   - _self_
 
-mode: run                   # run | report | lidar_check | detector_check | detector_table | train_detector
+mode: run                   # run | report | paper_table | lidar_check | detector_check | detector_table | train_detector
 seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
 progress: true              # progress bars (tqdm); set false in logs
 results_dir: results        # where runs and reports go (relative to the working directory)
+force: false                # true: rerun even when metrics.json exists for the same resolved config (hash)
 lidar_check:                # mode=lidar_check: the real KITTI object frames the simulator is validated on
   object_root: ${pb_data:kitti_object}
   out_dir: ${results_dir}/lidar
@@ -17,12 +18,15 @@ lidar_check:                # mode=lidar_check: the real KITTI object frames the
 hydra:
   run:
     # results/runs/<detector>/<tracker>[-<variant>]; the variant is the sorted tracker/detector overrides
-    dir: ${results_dir}/runs/${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task},${detector.name},${tracker.name}}
+    dir: ${results_dir}/runs/${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task},${detector.name},${tracker.name},${oc.select:row.overrides,null}}
   sweep:
     dir: ${results_dir}/runs
-    subdir: ${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task},${detector.name},${tracker.name}}
+    subdir: ${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task},${detector.name},${tracker.name},${oc.select:row.overrides,null}}
   job:
     chdir: false
+  callbacks:
+    progress:               # runs done / to do, and results/paper_table.* when a multirun ends
+      _target_: framework.experiments.MultirunReport
 train:                      # mode=train_detector (VoxelJones on simulated sweeps of scenes 10-20)
   out: ${pb_data:voxeljones}/persistbench_vj.npz   # our trained model (embedded)
   frames_step: 10           # use every 10th frame of each training scene

@@ -28,8 +28,8 @@ from framework.runner import RunSettings
 REPO_ROOT = Path(framework.__file__).resolve().parents[1]
 CONF_DIR = REPO_ROOT / "conf"
 #: Overrides that choose *what* runs, not a variant of it (they are already in the directory name).
-_NOT_VARIANT = re.compile(r"^(\+?experiment=|detector=|tracker=|mode=|force=|hydra[./]|dataset\.root=|detector\.path=|"
-                          r"results_dir=|progress=)")
+_NOT_VARIANT = re.compile(r"^(\+?experiment=|\+?row=|detector=|tracker=|mode=|force=|hydra[./]|dataset\.root=|"
+                          r"detector\.path=|results_dir=|progress=)")
 
 
 def _schema_of(params: type, name: str | None = None) -> type:
@@ -108,6 +108,33 @@ def variant_name(task_overrides: list[str], defaults: dict[str, dict[str, Any]] 
     return ",".join(sorted(kept)).replace("/", "_")
 
 
+def run_overrides(task_overrides: list[str], row_overrides: list[str] | None = None) -> list[str]:
+    """The overrides that define a run: the command line's plus those of its paper-table row.
+
+    A row (``conf/row/<name>.yaml``, selected by ``+row=<name>``) sets its values in YAML and lists
+    the same settings as command-line overrides in ``row.overrides``, so a row run and the equivalent
+    command line share one directory, one variant name and one cache entry
+    (``tests/cli/test_experiments.py`` checks that both compose to the same config).
+    """
+    return list(task_overrides) + list(row_overrides or [])
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """sha256 of what determines a run's numbers: detector, tracker, dataset, eval and seed (resolved).
+
+    Progress bars, the results folder, the lidar cache folder, ``force`` and Hydra's own settings are
+    left out, so a rerun
+    of the same experiment from another folder or with another launcher finds its cached result.
+    """
+    import hashlib
+    import json
+
+    keep = {key: _plain(cfg[key]) for key in ("detector", "tracker", "dataset", "eval", "seed") if key in cfg}
+    if isinstance(keep.get("dataset"), dict):  # where simulated sweeps are cached changes no number
+        keep["dataset"].pop("lidar_cache", None)
+    return hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def plugin_defaults(registry: Registry, detector: str, tracker: str) -> dict[str, dict[str, Any]]:
     """Default config values of the chosen detector and tracker."""
     out: dict[str, dict[str, Any]] = {}
@@ -124,8 +151,8 @@ def _register_resolvers() -> None:
 
 def register_variant_resolver(registry: Registry) -> None:
     """``${pb_suffix:overrides,detector,tracker}`` → ``-<variant>`` or "" for the run directory."""
-    def suffix(overrides: list[str], detector: str, tracker: str) -> str:
-        name = variant_name(list(overrides), plugin_defaults(registry, detector, tracker))
+    def suffix(overrides: list[str], detector: str, tracker: str, row_overrides: list[str] | None = None) -> str:
+        name = variant_name(run_overrides(overrides, row_overrides), plugin_defaults(registry, detector, tracker))
         return f"-{name}" if name else ""
 
     OmegaConf.register_new_resolver("pb_suffix", suffix, replace=True)
@@ -155,4 +182,5 @@ def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> Run
         progress=bool(cfg.progress),
         lidar=str(cfg.dataset.get("lidar", "auto")),
         lidar_cache=Path(cfg.dataset.lidar_cache) if cfg.dataset.get("lidar_cache") else None,
+        config_hash=config_hash(cfg),
     )

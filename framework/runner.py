@@ -51,6 +51,7 @@ class RunSettings:
     progress: bool = True
     lidar: str = "auto"  #: auto | real | simulated | none (``dataset.lidar``)
     lidar_cache: Path | None = None  #: where simulated sweeps are cached
+    config_hash: str = ""  #: :func:`framework.config.config_hash` of the run's config (the cache key)
 
 
 def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...]:
@@ -197,6 +198,7 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
         "detector": det_spec.name,
         "tracker": trk_spec.name,
         "variant": settings.variant,
+        "config_hash": settings.config_hash,
         "scenes": [[s, a, b] for s, a, b in scenes],
         "tracker_seconds": tracker_seconds,
         "tracker_fps": frames_done / tracker_seconds if tracker_seconds > 0 else float("inf"),

@@ -107,6 +107,13 @@ def write_report(results_dir: Path) -> pd.DataFrame:
     table.to_csv(buffer, index=False)
     atomic_write_text(results_dir / "table.csv", buffer.getvalue())
     atomic_write_text(results_dir / "table.md", to_markdown(table))
+    draw_figures(runs, results_dir)
+    return table
+
+
+def draw_figures(runs: list[tuple[Path, dict]], results_dir: Path) -> None:
+    """One four-panel figure per detector group (:data:`FIGURE_GROUPS`) of the paper-scene runs."""
+    runs = [(d, m) for d, m in runs if m.get("scenes") == PAPER_SCENES] or runs
     group_of = {m["detector"]: FIGURE_GROUPS.get(m["detector"], m["detector"]) for _, m in runs}
     for group in sorted(set(group_of.values())):
         members = {d for d, g in group_of.items() if g == group}
@@ -125,4 +132,3 @@ def write_report(results_dir: Path) -> pd.DataFrame:
         provenance = {_data_label(m) for _, m in runs if m["detector"] in members}
         four_panel(curves, results_dir / f"four_panel_{group}.png", title=f"detector {' + '.join(sorted(members))}",
                    notes="; ".join(sorted(provenance)))
-    return table

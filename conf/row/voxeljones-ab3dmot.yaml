@@ -1,0 +1,11 @@
+# @package _global_
+# Paper Table II row "Voxel Jones / AB3DMOT (not in the paper)". Data: VoxelJones (BT630) on simulated lidar.
+# Equivalent command line: python run.py detector=voxeljones tracker=ab3dmot
+defaults:
+  - override /detector: voxeljones
+  - override /tracker: ab3dmot
+row:
+  name: voxeljones-ab3dmot
+  paper_row: "Voxel Jones / AB3DMOT (not in the paper)"
+  data: "VoxelJones (BT630) on simulated lidar"
+  overrides: []   # the same settings as command-line overrides (run directory, cache key)

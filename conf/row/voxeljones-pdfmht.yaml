@@ -1,0 +1,11 @@
+# @package _global_
+# Paper Table II row "Voxel Jones / PDFMHT". Data: VoxelJones (BT630) on simulated lidar.
+# Equivalent command line: python run.py detector=voxeljones tracker=pdfmht
+defaults:
+  - override /detector: voxeljones
+  - override /tracker: pdfmht
+row:
+  name: voxeljones-pdfmht
+  paper_row: "Voxel Jones / PDFMHT"
+  data: "VoxelJones (BT630) on simulated lidar"
+  overrides: []   # the same settings as command-line overrides (run directory, cache key)

@@ -1,0 +1,13 @@
+# @package _global_
+# Paper Table II row "Voxel Jones / subselect environment". Data: VoxelJones (BT630) on simulated lidar.
+# Equivalent command line: python run.py detector=voxeljones tracker=pdfmht detector.subselect=0.33
+defaults:
+  - override /detector: voxeljones
+  - override /tracker: pdfmht
+detector:
+  subselect: 0.33
+row:
+  name: voxeljones-subselect
+  paper_row: "Voxel Jones / subselect environment"
+  data: "VoxelJones (BT630) on simulated lidar"
+  overrides: [detector.subselect=0.33]   # the same settings as command-line overrides (run directory, cache key)

@@ -1,0 +1,13 @@
+# @package _global_
+# Paper Table II row "Voxel Jones / w/o Detectability". Data: VoxelJones (BT630) on simulated lidar.
+# Equivalent command line: python run.py detector=voxeljones tracker=pdfmht tracker.detectability=false
+defaults:
+  - override /detector: voxeljones
+  - override /tracker: pdfmht
+tracker:
+  detectability: false
+row:
+  name: voxeljones-wo_detectability
+  paper_row: "Voxel Jones / w/o Detectability"
+  data: "VoxelJones (BT630) on simulated lidar"
+  overrides: [tracker.detectability=false]   # the same settings as command-line overrides (run directory, cache key)

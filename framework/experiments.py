@@ -1,0 +1,98 @@
+"""Multirun progress and the end-of-grid report (a Hydra callback, ``hydra.callbacks.progress``).
+
+Why a callback: the launcher (basic, joblib or submitit) owns the jobs, so the only place that
+sees a grid start, each run end and the grid end — whatever the launcher — is Hydra's callback
+API. It prints "run k of N done" as runs finish (N counted from the sweep overrides: comma lists,
+``glob(...)`` over ``conf/row``), and when ``+experiment=paper_table`` ends it writes
+``results/paper_table.{md,csv,tex}`` and the per-block figures.
+
+Progress across processes: each finished job drops an empty marker in ``<sweep dir>/.progress``
+(cleared when the grid starts), so joblib workers and Slurm jobs count the same way.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import logging
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
+
+log = logging.getLogger("persistbench")
+CONF_ROW = Path(__file__).resolve().parents[1] / "conf" / "row"
+TOTAL_ENV = "PERSISTBENCH_MULTIRUN_TOTAL"
+
+
+def count_jobs(sweep: dict[str, str], row_dir: Path = CONF_ROW) -> int | None:
+    """Number of jobs of a basic sweep ``key → value`` (None when it cannot tell, e.g. ranges)."""
+    total = 1
+    for key, value in sweep.items():
+        value = str(value).strip()
+        if value.startswith("glob(") and value.endswith(")"):
+            if key.lstrip("+") != "row":
+                return None
+            patterns = [p.strip() for p in value[5:-1].split(",")]
+            names = [p.stem for p in row_dir.glob("*.yaml")]
+            total *= len({n for n in names for pat in patterns if fnmatch.fnmatch(n, pat)})
+        elif value.startswith(("range(", "interval(", "choice(")):
+            return None
+        else:
+            total *= len([v for v in value.split(",") if v != ""])
+    return total
+
+
+def _sweep_of(config: DictConfig) -> dict[str, str]:
+    """The swept keys: the experiment's ``hydra.sweeper.params`` updated by command-line sweeps."""
+    sweep = {str(k): str(v) for k, v in (OmegaConf.select(config, "hydra.sweeper.params") or {}).items()}
+    for override in OmegaConf.select(config, "hydra.overrides.task") or []:
+        key, _, value = str(override).partition("=")
+        if "," in value or value.startswith("glob("):
+            sweep[key] = value
+    return sweep
+
+
+class MultirunReport(Callback):
+    """Runs done / to do while a grid runs; the paper table when the paper-table grid ends."""
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._start = time.perf_counter()
+        marks = Path(config.hydra.sweep.dir) / ".progress"
+        marks.mkdir(parents=True, exist_ok=True)
+        for old in marks.glob("*"):
+            old.unlink()
+        total = count_jobs(_sweep_of(config))
+        os.environ[TOTAL_ENV] = "" if total is None else str(total)  # inherited by launched workers
+        print(f"multirun: {total if total is not None else '?'} runs to do (finished runs with the same config "
+              "hash are skipped; force=true reruns)", flush=True)
+
+    def on_job_end(self, config: DictConfig, job_return: Any, **kwargs: Any) -> None:
+        if str(OmegaConf.select(config, "hydra.mode", default="")) != "RunMode.MULTIRUN":
+            return  # a single run: nothing to count
+        num = OmegaConf.select(config, "hydra.job.num", default=None)
+        try:
+            marks = Path(config.hydra.sweep.dir) / ".progress"
+            marks.mkdir(parents=True, exist_ok=True)
+            (marks / f"{num}").touch()
+            done = len(list(marks.glob("*")))
+        except OSError:
+            return
+        total = os.environ.get(TOTAL_ENV) or "?"
+        status = getattr(getattr(job_return, "status", None), "name", "")
+        failed = " FAILED (see its log)" if status == "FAILED" else ""
+        print(f"multirun: run {done} of {total} done{failed} ({config.hydra.job.override_dirname})", flush=True)
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        seconds = time.perf_counter() - getattr(self, "_start", time.perf_counter())
+        print(f"multirun: finished in {seconds:.0f} s", flush=True)
+        overrides = [str(o) for o in OmegaConf.select(config, "hydra.overrides.task") or []]
+        if any(o.lstrip("+") == "experiment=paper_table" for o in overrides):
+            from framework.reports.paper_table import to_markdown, write_paper_table
+
+            results_dir = Path(str(config.results_dir))
+            table = write_paper_table(results_dir)
+            print(to_markdown(table), flush=True)
+            print(f"paper table -> {results_dir / 'paper_table.md'} (.csv, .tex)", flush=True)
