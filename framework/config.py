@@ -132,6 +132,9 @@ def config_hash(cfg: DictConfig) -> str:
     keep = {key: _plain(cfg[key]) for key in ("detector", "tracker", "dataset", "eval", "seed") if key in cfg}
     if isinstance(keep.get("dataset"), dict):  # where simulated sweeps are cached changes no number
         keep["dataset"].pop("lidar_cache", None)
+    calibration = keep.get("tracker", {}).get("calibration") if isinstance(keep.get("tracker"), dict) else None
+    if calibration and Path(calibration).is_file():  # a refitted file is a new run, whatever its name
+        keep["calibration_sha256"] = hashlib.sha256(Path(calibration).read_bytes()).hexdigest()
     return hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode()).hexdigest()
 
 

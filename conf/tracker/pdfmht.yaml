@@ -4,6 +4,7 @@ defaults:
   - /schema/tracker/pdfmht@_here_
   - _self_
 name: pdfmht
+calibration: ""                         # fitted.yaml from mode=persistence: fitted detectability + false_survival
 genuity: true                           # model persistent false positives (genuity); false = "w/o genuity"
 detectability: true                     # model persistent misses (detectability); false = "w/o detectability"
 no_genuity_min_probability: 0.15        # with genuity=false, ignore detections with p <= this (authors' note
@@ -22,6 +23,7 @@ new_speed_variance: 25.0                # Var(v) of a new object (std 5 m/s)
 new_turn_variance: 0.25                 # Var(ω) of a new object
 recycle_std: 8.0                        # m; objects more uncertain than this go back to the occupancy grid
 survival: 0.997                         # per step, all objects
+false_survival: 0.997                   # per step, a persistent false object (= survival: the authors' model)
 detectability_steady_state: 0.99
 detectability_timestep_ratio: 0.75      # d ← d·(1 − a) + d*·a per step
 no_detectability_ratio: 0.9999          # a used when detectability=false (misses independent in time)

@@ -27,6 +27,8 @@ PAPER_SCENES: tuple[tuple[int, int, int], ...] = (
     (0, 0, 153), (1, 181, 447), (2, 0, 233), (3, 0, 144), (4, 0, 314),
     (5, 0, 296), (6, 0, 270), (7, 0, 799), (8, 0, 390), (9, 0, 802),
 )
+#: Sequences never evaluated in the paper (10–20): every fitted constant in the project comes from them.
+TRAIN_SEQUENCES: tuple[int, ...] = tuple(range(10, 21))
 
 _TREE = ("expected a KITTI tracking tree: <root>/training/label_02/NNNN.txt, <root>/training/calib/NNNN.txt "
          "and <root>/training/oxts/NNNN.txt or <root>/training/poses/NNNN.txt")
@@ -132,7 +134,8 @@ def resolve_scenes(spec: object, root: KittiTrackingRoot | str | Path) -> list[t
     Parameters
     ----------
     spec
-        ``"paper"`` (:data:`PAPER_SCENES`), ``"all"`` (every labelled sequence, full length), or a
+        ``"paper"`` (:data:`PAPER_SCENES`), ``"train"`` (sequences 10–20, :data:`TRAIN_SEQUENCES`: the
+        never-evaluated ones every fit in the project uses), ``"all"`` (every labelled sequence, full length), or a
         list (any non-string sequence, e.g. an OmegaConf ``ListConfig``) whose items are ints (a whole
         sequence), ``"S:A-B"`` strings (sequence S, frames A..B-1) or ``[S, A, B]`` lists. A lone int
         or item string is taken as a one-item list.
@@ -150,6 +153,10 @@ def resolve_scenes(spec: object, root: KittiTrackingRoot | str | Path) -> list[t
     available = set(tree.sequences())
     if isinstance(spec, str) and spec.strip() == "paper":
         items: list[object] = [list(scene) for scene in PAPER_SCENES]
+    elif isinstance(spec, str) and spec.strip() == "train":
+        items = [s for s in TRAIN_SEQUENCES if s in available]
+        if not items:
+            raise InputError(tree.training / "label_02", "expected label files 0010.txt .. 0020.txt for scenes=train")
     elif isinstance(spec, str) and spec.strip() == "all":
         items = sorted(available)
         if not items:

@@ -32,15 +32,29 @@ from plugins.trackers.pdfmht.params import PDFMHTParams
 
 @njit(cache=True)
 def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rms: NDArray, stationary: NDArray,
-                    x: NDArray, y: NDArray, speed: NDArray, survival: float, slope: float, inner: NDArray,
-                    outer: NDArray, stationary_speed: float, min_stationary: float, a: float,
+                    x: NDArray, y: NDArray, speed: NDArray, survival: float, false_survival: float, slope: float,
+                    inner: NDArray, outer: NDArray, stationary_speed: float, min_stationary: float, a: float,
                     d_star: float) -> None:
-    """:meth:`Integrator.predict` for every live slot, in place (SPEC §1.5 prediction steps 1–5)."""
+    """:meth:`Integrator.predict` for every live slot, in place (SPEC §1.5 prediction steps 1–5).
+
+    With ``false_survival < survival`` a false object is likelier to vanish than a genuine one, so
+    surviving is evidence of genuineness: the score average m moves to m / (m + (1 − m)·s_f/s)
+    (the fused code's rule, SPEC §5.5) and the existence to r·(g·s + (1 − g)·s_f). Equal survivals
+    (the default) change nothing.
+    """
+    ratio_false = false_survival / survival
     for k in range(exist.shape[0]):
         r = exist[k]
         if r <= 0.0:
             continue
-        r *= survival
+        if ratio_false < 1.0:  # Bayes over "genuine or false": r·g keeps only the genuine survival s
+            g_old = genuity[k]
+            surv = g_old * survival + (1.0 - g_old) * false_survival
+            r *= surv
+            genuity[k] = g_old * survival / max(surv, 1e-12)
+            rms[k] = rms[k] / max(rms[k] + (1.0 - rms[k]) * ratio_false, 1e-12)
+        else:
+            r *= survival
         if not (inner[0] <= x[k] <= inner[1] and abs(y[k]) <= slope * x[k] + inner[2]):
             r *= 0.5
         if not (outer[0] <= x[k] <= outer[1] and abs(y[k]) <= slope * x[k] + outer[2]):
@@ -140,7 +154,7 @@ class Integrator:
         a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
         _predict_kernel(self.exist, self.genuity, self.detectability, self.score_rms, self.stationary,
                         np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(speed),
-                        p.survival, p.roi_slope, np.asarray(p.roi_inner, np.float64),
+                        p.survival, min(p.false_survival, p.survival), p.roi_slope, np.asarray(p.roi_inner, np.float64),
                         np.asarray(p.roi_outer, np.float64), p.stationary_speed, p.min_stationaryness, a,
                         p.detectability_steady_state)
 

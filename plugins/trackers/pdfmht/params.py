@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 class PDFMHTParams:
     """Config keys of tracker ``pdfmht`` (``conf/tracker/pdfmht.yaml``)."""
 
+    calibration: str = ""  #: fitted.yaml of mode=persistence: its detectability and false_survival replace these
     # --- ablations (paper Table II) ---
     genuity: bool = True  #: model persistent false positives (genuity); false = "w/o genuity"
     detectability: bool = True  #: model persistent misses (detectability); false = "w/o detectability"
@@ -36,6 +37,7 @@ class PDFMHTParams:
     recycle_std: float = 8.0  #: m; objects more uncertain than this go back to the occupancy grid
     # --- existence, genuity, detectability (SPEC §1.5) ---
     survival: float = 0.997  #: per step, all objects
+    false_survival: float = 0.997  #: per step, a persistent false object (= survival: no difference, the authors')
     detectability_steady_state: float = 0.99
     detectability_timestep_ratio: float = 0.75  #: d ← d·(1 − a) + d*·a per step
     no_detectability_ratio: float = 0.9999  #: a used when detectability=false (misses independent in time)

@@ -32,16 +32,19 @@ Differences from the authors' code, each deliberate (SPEC §7.10):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+import yaml
 from numba import njit
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from framework.errors import ConfigError
+from framework.errors import ConfigError, InputError
 from framework.interfaces import Tracker
 from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates
 from plugins.trackers.pdfmht import mht, motion
@@ -97,6 +100,41 @@ def _in_check_tiles(bev: NDArray, check: NDArray, x0: float, y0: float, tile: fl
     return out
 
 
+#: The keys a persistence fit (``mode=persistence`` → ``fitted.yaml``) may set in PDFMHT.
+CALIBRATED_KEYS = ("detectability_steady_state", "detectability_timestep_ratio", "false_survival")
+
+
+def apply_calibration(params: PDFMHTParams, path: str | Path) -> PDFMHTParams:
+    """``params`` with the fitted detectability chain and false-object survival of ``path`` (issue 8).
+
+    The file is ``results/persistence/<detector>/fitted.yaml``; its ``source`` block (what it was
+    fitted on) is informational. Any other key, or a value outside (0, 1], is refused in one line.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "calibration file not found (make one with: python run.py mode=persistence "
+                               "detector=<name> dataset.scenes=train)")
+    try:
+        values = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as error:
+        line = getattr(getattr(error, "problem_mark", None), "line", None)
+        raise InputError(path, "a YAML mapping of fitted PDFMHT parameters",
+                         None if line is None else line + 1) from None
+    if not isinstance(values, dict):
+        raise InputError(path, f"a YAML mapping with keys {', '.join(CALIBRATED_KEYS)}")
+    unknown = sorted(set(values) - set(CALIBRATED_KEYS) - {"source"})
+    if unknown:
+        raise InputError(path, f"only {', '.join(CALIBRATED_KEYS)} (and source) may be calibrated; got {unknown}")
+    fitted = {}
+    for key in CALIBRATED_KEYS:
+        if key in values:
+            value = values[key]
+            if not isinstance(value, int | float) or not 0.0 < float(value) <= 1.0:
+                raise InputError(path, f"{key} must be a number in (0, 1], got {value!r}")
+            fitted[key] = float(value)
+    return dataclasses.replace(params, **fitted)
+
+
 class PDFMHT(Tracker):
     """Persistent Detector Failures MHT (Motro & Ghosh 2019)."""
 
@@ -108,6 +146,10 @@ class PDFMHT(Tracker):
             raise ConfigError("tracker.hypotheses and tracker.n_objects must be at least 1")
         if len(params.process_noise) != 7:
             raise ConfigError(f"tracker.process_noise needs 7 values, got {len(params.process_noise)}")
+        if params.calibration:
+            params = apply_calibration(params, params.calibration)
+        if not 0.0 <= params.false_survival <= 1.0:
+            raise ConfigError(f"tracker.false_survival must lie in [0, 1], got {params.false_survival}")
         self.params = params
         self.spec = GridSpec()
         self.check = check_tiles(self.spec)
