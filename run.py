@@ -5,6 +5,8 @@ Modes (``mode=``):
 * ``run`` (default): run a detector and a tracker on the chosen scenes, evaluate, write
   ``metrics.json``, ``curves.csv``, ``four_panel.png``, ``estimates/`` and ``predictions/`` into
   ``results/runs/<detector>/<tracker>[-<variant>]/``.
+* ``check``: validate the KITTI tree at ``dataset.root`` (labels, calibration, ego poses, velodyne,
+  detection folders) with the runner's own parsers and print a table; exit status 1 on a problem.
 * ``paper_table``: the paper's Table II beside ours, one row per paper row, from the finished
   runs (``results/paper_table.md``, ``.csv``, ``.tex``); ``+experiment=paper_table`` runs them.
 * ``report``: gather every ``metrics.json`` under ``results/`` into ``results/table.md`` / ``.csv``
@@ -25,10 +27,12 @@ from __future__ import annotations
 import json
 import logging
 import sys
+import traceback
 from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from framework.config import (
@@ -88,6 +92,12 @@ def main(cfg: DictConfig) -> None:
             table = write_report(Path(cfg.results_dir))
             print(f"{len(table)} runs -> {Path(cfg.results_dir) / 'table.md'}")
             return
+        if cfg.mode == "check":
+            from framework.tree_check import check_tree, format_report
+
+            report = check_tree(Path(cfg.dataset.root))
+            print(format_report(report, cfg.dataset.root))
+            sys.exit(0 if report.ok else 1)
         if cfg.mode == "paper_table":
             from framework.reports.paper_table import write_paper_table
 
@@ -133,7 +143,7 @@ def main(cfg: DictConfig) -> None:
             print(f"model -> {out}")
             return
         if cfg.mode != "run":
-            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, report, paper_table, "
+            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, check, report, paper_table, "
                                     "lidar_check, detector_check, detector_table, train_detector")
         from framework.runner import run
 
@@ -146,6 +156,7 @@ def main(cfg: DictConfig) -> None:
             print(f"{cached['detector']}/{cached['tracker']}{'-' + variant if variant else ''}: cached "
                   f"(same config hash; force=true reruns): MOTA {cached['mota']:.1f} -> {output_dir}")
             return
+        (output_dir / "failed.json").unlink(missing_ok=True)  # a rerun replaces an earlier failure
         settings = settings_from_config(cfg, output_dir, variant)
         metrics = run(settings, REGISTRY)
         print(f"{metrics['detector']}/{metrics['tracker']}{'-' + metrics['variant'] if metrics['variant'] else ''}: "
@@ -153,8 +164,28 @@ def main(cfg: DictConfig) -> None:
               f"IDF1 {metrics['idf1']:.1f}  IDS {metrics['id_switches']}  n_gt {metrics['n_gt']}  "
               f"tracker {metrics['tracker_fps']:.0f} frames/s  -> {settings.output_dir}")
     except PersistBenchError as error:
-        print(f"error: {error}", file=sys.stderr)
-        sys.exit(2)
+        if hc.mode != RunMode.MULTIRUN:
+            print(f"error: {error}", file=sys.stderr)
+            sys.exit(2)
+        _record_failure(Path(hc.runtime.output_dir), str(error), None)
+    except Exception as error:  # in a grid, one run's bug must not stop the others
+        if hc.mode != RunMode.MULTIRUN:
+            raise
+        _record_failure(Path(hc.runtime.output_dir), f"{type(error).__name__}: {error}", traceback.format_exc())
+
+
+def _record_failure(output_dir: Path, message: str, trace: str | None) -> None:
+    """A failed run of a multirun: the error goes to its log and ``failed.json``; the grid goes on.
+
+    The other runs' results are untouched (each run writes only its own directory, atomically), and
+    :class:`framework.experiments.MultirunReport` lists every failure when the grid ends and makes
+    the command exit 1.
+    """
+    log.error("run failed: %s%s", message, f"\n{trace}" if trace else "")
+    print(f"error: {message} (run {output_dir}; the grid continues)", file=sys.stderr)
+    from framework.io import atomic_write_json
+
+    atomic_write_json(output_dir / "failed.json", {"error": message, "traceback": trace})
 
 
 if __name__ == "__main__":

@@ -4,6 +4,9 @@ Only ``Tracker.step`` is timed (the runner's convention): detections are read an
 once beforehand, so the figure excludes detection, file I/O and evaluation.
 
     python bench/bench_trackers.py [--repeats 3] [--trackers none ab3dmot ab3dmot:preset=2022 pdfmht ...]
+
+``prepare``, ``parse_tracker``, ``tracker_rates`` and ``time_tracker`` are also used by
+``bench/run.py`` (the combined benchmark), so this file stays importable without side effects.
 """
 
 from __future__ import annotations
@@ -20,9 +23,16 @@ from framework.kitti.poses import load_ego_poses
 from framework.plugins import build_registry
 from framework.types import FrameInputs, SequenceInfo
 
+#: Timed by default: the no-tracking baseline, AB3DMOT in both presets, PDFMHT single and 10 hypotheses.
+DEFAULT_TRACKERS = ["none", "ab3dmot", "ab3dmot:preset=2022", "pdfmht", "pdfmht:hypotheses=10"]
 
-def prepare(detector_name: str = "pointrcnn") -> list[tuple[SequenceInfo, list[tuple[FrameInputs, tuple]]]]:
-    """Every paper scene's frame inputs and detections, computed once."""
+
+def prepare(detector_name: str = "pointrcnn",
+            max_frames: int | None = None) -> list[tuple[SequenceInfo, list[tuple[FrameInputs, tuple]]]]:
+    """Every paper scene's frame inputs and detections, computed once so that only tracking is timed.
+
+    ``max_frames`` keeps the first frames of each scene only (a quick smoke test, not a figure to quote).
+    """
     registry = build_registry()
     root = KittiTrackingRoot(default_root())
     detector = registry.get("detector", detector_name).build({"path": str(default_root() / "detections" /
@@ -33,7 +43,7 @@ def prepare(detector_name: str = "pointrcnn") -> list[tuple[SequenceInfo, list[t
         info = SequenceInfo(seq, np.arange(first, end), read_calibration(root.calib_path(seq)), poses)
         detector.start_sequence(info)
         frames = []
-        for k in range(first, end):
+        for k in range(first, end if max_frames is None else min(end, first + max_frames)):
             ego = np.eye(4) if k == first else info.bev_motion(k - 1, k)
             future = np.stack([info.bev_motion(j - 1, j) for j in range(k + 1, min(k + 11, len(poses)))]) \
                 if k + 1 < len(poses) else np.zeros((0, 4, 4))
@@ -43,8 +53,22 @@ def prepare(detector_name: str = "pointrcnn") -> list[tuple[SequenceInfo, list[t
     return scenes
 
 
-def time_tracker(name: str, values: dict, scenes: list, repeats: int) -> tuple[float, float, float]:
-    """Frames/s of one tracker: (median, min, max) over ``repeats`` passes over all scenes."""
+def parse_tracker(item: str) -> tuple[str, dict]:
+    """``"pdfmht:hypotheses=10,genuity=false"`` → ``("pdfmht", {"hypotheses": 10, "genuity": "false"})``."""
+    name, _, options = item.partition(":")
+    values: dict = {}
+    for option in filter(None, options.split(",")):
+        key, _, value = option.partition("=")
+        values[key] = int(value) if value.isdigit() else value
+    return name, values
+
+
+def tracker_rates(name: str, values: dict, scenes: list, repeats: int) -> list[float]:
+    """Frames/s of one tracker in each of ``repeats`` passes over all scenes (a fresh tracker each pass).
+
+    The first frames of the first scene are stepped once before each pass, outside the timing, so
+    numba compilation (or loading its cache) is not counted.
+    """
     spec = build_registry().get("tracker", name)
     n_frames = sum(len(frames) for _, frames in scenes)
     rates = []
@@ -62,14 +86,19 @@ def time_tracker(name: str, values: dict, scenes: list, repeats: int) -> tuple[f
                 tracker.step(inputs, batches)
                 seconds += time.perf_counter() - start
         rates.append(n_frames / seconds)
+    return rates
+
+
+def time_tracker(name: str, values: dict, scenes: list, repeats: int) -> tuple[float, float, float]:
+    """Frames/s of one tracker: (median, min, max) over ``repeats`` passes over all scenes."""
+    rates = tracker_rates(name, values, scenes, repeats)
     return statistics.median(rates), min(rates), max(rates)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--trackers", nargs="+",
-                        default=["none", "ab3dmot", "ab3dmot:preset=2022", "pdfmht", "pdfmht:hypotheses=10"],
+    parser.add_argument("--trackers", nargs="+", default=DEFAULT_TRACKERS,
                         help="tracker names, optionally name:key=value,key=value")
     args = parser.parse_args()
     scenes = prepare()
@@ -77,11 +106,7 @@ def main() -> None:
     print(f"paper scenes: {len(scenes)} scenes, {n_frames} frames; timing Tracker.step only, {args.repeats} repeats")
     print(f"{'tracker':24s} {'median fps':>11s} {'min':>8s} {'max':>8s}")
     for item in args.trackers:
-        name, _, options = item.partition(":")
-        values = {}
-        for option in filter(None, options.split(",")):
-            key, _, value = option.partition("=")
-            values[key] = int(value) if value.isdigit() else value
+        name, values = parse_tracker(item)
         med, lo, hi = time_tracker(name, values, scenes, args.repeats)
         print(f"{item:24s} {med:11.0f} {lo:8.0f} {hi:8.0f}")
 

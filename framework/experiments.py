@@ -13,8 +13,10 @@ Progress across processes: each finished job drops an empty marker in ``<sweep d
 from __future__ import annotations
 
 import fnmatch
+import json
 import logging
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -41,8 +43,25 @@ def count_jobs(sweep: dict[str, str], row_dir: Path = CONF_ROW) -> int | None:
         elif value.startswith(("range(", "interval(", "choice(")):
             return None
         else:
-            total *= len([v for v in value.split(",") if v != ""])
+            total *= _top_level_items(value)
     return total
+
+
+def _top_level_items(value: str) -> int:
+    """Comma-separated items outside brackets and quotes: ``[1,2],[3]`` is 2 choices."""
+    depth, quote, items = 0, "", 1
+    for char in value:
+        if quote:
+            quote = "" if char == quote else quote
+        elif char in "\"'":
+            quote = char
+        elif char in "[{(":
+            depth += 1
+        elif char in "]})":
+            depth -= 1
+        elif char == "," and depth == 0:
+            items += 1
+    return items
 
 
 def _sweep_of(config: DictConfig) -> dict[str, str]:
@@ -50,8 +69,8 @@ def _sweep_of(config: DictConfig) -> dict[str, str]:
     sweep = {str(k): str(v) for k, v in (OmegaConf.select(config, "hydra.sweeper.params") or {}).items()}
     for override in OmegaConf.select(config, "hydra.overrides.task") or []:
         key, _, value = str(override).partition("=")
-        if "," in value or value.startswith("glob("):
-            sweep[key] = value
+        if _top_level_items(value) > 1 or value.startswith("glob(") or key in sweep:
+            sweep[key] = value  # a single command-line value of a swept key replaces the sweep
     return sweep
 
 
@@ -87,7 +106,8 @@ class MultirunReport(Callback):
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         seconds = time.perf_counter() - getattr(self, "_start", time.perf_counter())
-        print(f"multirun: finished in {seconds:.0f} s", flush=True)
+        failed = sorted(Path(config.hydra.sweep.dir).rglob("failed.json"))
+        print(f"multirun: finished in {seconds:.0f} s, {len(failed)} failed run(s)", flush=True)
         overrides = [str(o) for o in OmegaConf.select(config, "hydra.overrides.task") or []]
         if any(o.lstrip("+") == "experiment=paper_table" for o in overrides):
             from framework.reports.paper_table import to_markdown, write_paper_table
@@ -96,3 +116,7 @@ class MultirunReport(Callback):
             table = write_paper_table(results_dir)
             print(to_markdown(table), flush=True)
             print(f"paper table -> {results_dir / 'paper_table.md'} (.csv, .tex)", flush=True)
+        if failed:
+            for path in failed:
+                print(f"multirun: FAILED {path.parent}: {json.loads(path.read_text()).get('error')}", flush=True)
+            sys.exit(1)  # finished runs are kept; rerunning the command redoes only the failed and missing ones

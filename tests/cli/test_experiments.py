@@ -122,3 +122,23 @@ def test_slurm_preset_composes(composer) -> None:
     cfg = composer(["hydra/launcher=persistbench_slurm"], return_hydra_config=True)
     assert cfg.hydra.launcher._target_.endswith("SlurmLauncher")
     assert cfg.hydra.launcher.cpus_per_task == 2
+
+
+def test_count_jobs_reads_list_choices() -> None:
+    assert count_jobs({"dataset.scenes": '["0:100-153"],[99]'}) == 2
+    assert count_jobs({"dataset.scenes": "[1,2],[3,4],[5]"}) == 3
+
+
+def test_a_failing_run_does_not_stop_or_spoil_the_grid(tmp_path: Path) -> None:
+    """Scene 99 does not exist: that run fails into its log and failed.json, the other run finishes, exit 1."""
+    proc = _smoke(tmp_path, 'dataset.scenes=["0:100-153"],[99]', "tracker=none")
+    out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 1, out
+    assert "run 2 of 2 done" in out and "1 failed run(s)" in out
+    good, bad = tmp_path / "runs" / "pointrcnn" / "none-dataset.scenes=['0:100-153']", \
+        tmp_path / "runs" / "pointrcnn" / "none-dataset.scenes=[99]"
+    assert json.loads((good / "metrics.json").read_text())["n_gt"] == 210
+    failure = json.loads((bad / "failed.json").read_text())["error"]
+    assert "0099" in failure and "label" in failure
+    assert "0099" in (bad / "run.log").read_text()
+    assert not (bad / "metrics.json").exists()
