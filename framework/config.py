@@ -29,7 +29,7 @@ REPO_ROOT = Path(framework.__file__).resolve().parents[1]
 CONF_DIR = REPO_ROOT / "conf"
 #: Overrides that choose *what* runs, not a variant of it (they are already in the directory name).
 _NOT_VARIANT = re.compile(r"^(\+?experiment=|\+?row=|detector=|tracker=|mode=|force=|hydra[./]|dataset\.root=|"
-                          r"detector\.path=|results_dir=|progress=)")
+                          r"detector\.path=|dataset\.lidar_cache=|results_dir=|progress=)")
 
 
 def _schema_of(params: type, name: str | None = None) -> type:
