@@ -7,6 +7,9 @@ Modes (``mode=``):
   ``results/runs/<detector>/<tracker>[-<variant>]/``.
 * ``check``: validate the KITTI tree at ``dataset.root`` (labels, calibration, ego poses, velodyne,
   detection folders) with the runner's own parsers and print a table; exit status 1 on a problem.
+* ``persistence``: how persistent the detector's failures are (miss streaks, false-object tracks,
+  fitted detectability chain and false-object survival) → ``results/persistence/<detector>[_<scenes>]/``
+  with ``fitted.yaml`` for ``tracker.calibration=``.
 * ``paper_table``: the paper's Table II beside ours, one row per paper row, from the finished
   runs (``results/paper_table.md``, ``.csv``, ``.tex``); ``+experiment=paper_table`` runs them.
 * ``report``: gather every ``metrics.json`` under ``results/`` into ``results/table.md`` / ``.csv``
@@ -98,6 +101,17 @@ def main(cfg: DictConfig) -> None:
             report = check_tree(Path(cfg.dataset.root))
             print(format_report(report, cfg.dataset.root))
             sys.exit(0 if report.ok else 1)
+        if cfg.mode == "persistence":
+            from framework.persistence.report import analyse_persistence
+
+            settings = settings_from_config(cfg, Path(cfg.results_dir) / "persistence", "")
+            scenes = cfg.dataset.scenes if isinstance(cfg.dataset.scenes, str) else "custom"
+            name = cfg.detector.name + ("" if scenes == "paper" else f"_{scenes}")
+            out_dir = Path(cfg.results_dir) / "persistence" / name
+            analyse_persistence(settings, out_dir, REGISTRY)
+            print(f"persistence of {cfg.detector.name} on scenes {scenes}: {out_dir / 'summary.md'}, "
+                  f"fitted parameters {out_dir / 'fitted.yaml'} (use: tracker.calibration={out_dir / 'fitted.yaml'})")
+            return
         if cfg.mode == "paper_table":
             from framework.reports.paper_table import write_paper_table
 
@@ -144,7 +158,7 @@ def main(cfg: DictConfig) -> None:
             return
         if cfg.mode != "run":
             raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, check, report, paper_table, "
-                                    "lidar_check, detector_check, detector_table, train_detector")
+                                    "persistence, lidar_check, detector_check, detector_table, train_detector")
         from framework.runner import run
 
         defaults = plugin_defaults(REGISTRY, cfg.detector.name, cfg.tracker.name)

@@ -6,7 +6,7 @@ defaults:
   - eval: paper             # the paper's evaluation policy (SPEC §2)
   - _self_
 
-mode: run                   # run | report | paper_table | lidar_check | detector_check | detector_table | train_detector
+mode: run                   # run | check | report | paper_table | persistence | lidar_check | detector_check | detector_table | train_detector
 seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
 progress: true              # progress bars (tqdm); set false in logs
 results_dir: results        # where runs and reports go (relative to the working directory)
