@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from tqdm import tqdm
 
 from framework.errors import InputError
@@ -60,6 +61,50 @@ def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...
     return tuple(result)
 
 
+@dataclass(frozen=True)
+class Scene:
+    """One scene's inputs, read once: sequence info (calibration, poses, seed), labels and pose provenance."""
+
+    info: SequenceInfo
+    labels: dict
+    pose_source: str
+
+
+def load_scene(root: KittiTrackingRoot, sequence: int, first: int, end: int, seed: int) -> Scene:
+    """Read a scene's calibration, ego poses and labels (shared by runs and the persistence analysis)."""
+    calibration = read_calibration(root.calib_path(sequence))
+    poses = load_ego_poses(root.root, sequence)
+    from_oxts = ego_poses_path(root.root, sequence).parent.name == "oxts"
+    source = "raw OXTS" if from_oxts else "poses derived from KITTI OXTS"
+    labels = read_tracking_labels(root.label_path(sequence))
+    if end > len(poses):
+        raise InputError(root.root, f"sequence {sequence:04d} has {len(poses)} ego poses; scene needs frames "
+                                    f"up to {end - 1}")
+    info = SequenceInfo(sequence, np.arange(first, end), calibration, poses,
+                        seed=int(np.random.SeedSequence([seed, sequence]).generate_state(1)[0]))
+    return Scene(info, labels, source)
+
+
+def scene_motions(info: SequenceInfo, first: int) -> NDArray | None:
+    """``bev_motion(k − 1, k)`` for k = max(first, 1) .. last pose, or None with a single pose."""
+    n_poses = len(info.ego_poses)
+    return np.stack([info.bev_motion(k - 1, k) for k in range(max(first, 1), n_poses)]) if n_poses > 1 else None
+
+
+def frame_inputs(info: SequenceInfo, frame: int, first: int, horizon: int, motions: NDArray | None,
+                 lidar: Any = None) -> FrameInputs:
+    """What a detector and a tracker see at ``frame``: ego motion from the previous frame (identity at
+    the scene's first frame), the next ``horizon`` ego motions for prediction, and the sweep."""
+    n_poses = len(info.ego_poses)
+    ego = np.eye(4) if frame == first or motions is None else motions[frame - max(first, 1)]
+    future_end = min(frame + horizon, n_poses - 1)
+    future = motions[frame + 1 - max(first, 1): future_end + 1 - max(first, 1)] if motions is not None else None
+    return FrameInputs(frame=frame, ego_from_previous=ego,
+                       future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)),
+                       lidar=None if lidar is None else lidar.sweep(info.sequence, frame),
+                       lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in))
+
+
 def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,
               horizon: int, progress: bool = False, lidar: Any = None
               ) -> tuple[list[TrackEstimates], float, int, float]:
@@ -71,19 +116,12 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     """
     detector.start_sequence(info)
     tracker.start_sequence(info)
-    n_poses = len(info.ego_poses)
-    motions = np.stack([info.bev_motion(k - 1, k) for k in range(max(first, 1), n_poses)]) if n_poses > 1 else None
+    motions = scene_motions(info, first)
     estimates = []
     seconds = detect_seconds = 0.0
     frames = range(first, end)
     for frame in tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress):
-        ego = np.eye(4) if frame == first or motions is None else motions[frame - max(first, 1)]
-        future_end = min(frame + horizon, n_poses - 1)
-        future = motions[frame + 1 - max(first, 1): future_end + 1 - max(first, 1)] if motions is not None else None
-        inputs = FrameInputs(frame=frame, ego_from_previous=ego,
-                             future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)),
-                             lidar=None if lidar is None else lidar.sweep(info.sequence, frame),
-                             lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in))
+        inputs = frame_inputs(info, frame, first, horizon, motions, lidar)
         detect_start = time.perf_counter()
         if isinstance(detector, TileSelectingDetector) and isinstance(tracker, PrioritisingTracker):
             mask = detector.select_tiles(inputs, tracker.detection_priorities())
@@ -159,16 +197,9 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
 
     scene_data, tracker_seconds, detector_seconds, frames_done, pose_sources = [], 0.0, 0.0, 0, set()
     for sequence, first, end in tqdm(scenes, desc="scenes", disable=not settings.progress):
-        calibration = read_calibration(root.calib_path(sequence))
-        poses = load_ego_poses(root.root, sequence)
-        pose_sources.add("raw OXTS" if ego_poses_path(root.root, sequence).parent.name == "oxts"
-                         else "poses derived from KITTI OXTS")
-        labels = read_tracking_labels(root.label_path(sequence))
-        if end > len(poses):
-            raise InputError(root.root, f"sequence {sequence:04d} has {len(poses)} ego poses; scene needs frames "
-                                        f"up to {end - 1}")
-        info = SequenceInfo(sequence, np.arange(first, end), calibration, poses,
-                            seed=int(np.random.SeedSequence([settings.seed, sequence]).generate_state(1)[0]))
+        scene = load_scene(root, sequence, first, end, settings.seed)
+        info, labels, calibration = scene.info, scene.labels, scene.info.calibration
+        pose_sources.add(scene.pose_source)
         estimates, seconds, timed, detect_seconds = run_scene(
             detector, tracker, info, first, end, settings.prediction_frames, settings.progress, lidar)
         tracker_seconds += seconds

@@ -27,15 +27,21 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from framework.errors import InputError
 from framework.evaluation.prepare import _empty_gt, match_frame
-from framework.kitti.calib import read_calibration
-from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot, resolve_scenes
-from framework.kitti.poses import ego_poses_path, load_ego_poses
 from framework.plugins import Registry, build_registry
-from framework.runner import RunSettings, _batches, _lidar_provenance, _lidar_source, _needs_lidar, _resolve_lidar
-from framework.types import Boxes, Detections, FrameInputs, SequenceInfo
+from framework.runner import (
+    RunSettings,
+    _batches,
+    _lidar_provenance,
+    _lidar_source,
+    _needs_lidar,
+    _resolve_lidar,
+    frame_inputs,
+    load_scene,
+    scene_motions,
+)
+from framework.types import Boxes, Detections
 
 MATCH_IOU = 0.3  #: the paper's "ok" match (evaluation panels 1 and 3, MOTA)
 
@@ -103,19 +109,6 @@ class Collected:
     n_raw_detections: int = 0
 
 
-def _frame_inputs(info: SequenceInfo, frame: int, first: int, horizon: int, motions: NDArray | None,
-                  lidar: Any) -> FrameInputs:
-    """The inputs :func:`framework.runner.run_scene` builds for ``frame`` (same ego and future motions)."""
-    n_poses = len(info.ego_poses)
-    ego = np.eye(4) if frame == first or motions is None else motions[frame - max(first, 1)]
-    future_end = min(frame + horizon, n_poses - 1)
-    future = motions[frame + 1 - max(first, 1): future_end + 1 - max(first, 1)] if motions is not None else None
-    return FrameInputs(frame=frame, ego_from_previous=ego,
-                       future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)),
-                       lidar=None if lidar is None else lidar.sweep(info.sequence, frame),
-                       lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in))
-
-
 def collect(settings: RunSettings, registry: Registry | None = None, iou_threshold: float = MATCH_IOU
             ) -> Collected:
     """Run ``settings.detector`` on ``settings.scenes`` and match every frame (module docstring)."""
@@ -127,24 +120,16 @@ def collect(settings: RunSettings, registry: Registry | None = None, iou_thresho
     lidar = _lidar_source(settings, root, _resolve_lidar(settings.lidar, root, _needs_lidar(det_spec, {})))
     records, pose_sources, n_raw = [], set(), 0
     for sequence, first, end in scenes:
-        calibration = read_calibration(root.calib_path(sequence))
-        poses = load_ego_poses(root.root, sequence)
-        pose_sources.add("raw OXTS" if ego_poses_path(root.root, sequence).parent.name == "oxts"
-                         else "poses derived from KITTI OXTS")
-        labels = read_tracking_labels(root.label_path(sequence))
-        if end > len(poses):
-            raise InputError(root.root, f"sequence {sequence:04d} has {len(poses)} ego poses; scene needs frames "
-                                        f"up to {end - 1}")
-        info = SequenceInfo(sequence, np.arange(first, end), calibration, poses,
-                            seed=int(np.random.SeedSequence([settings.seed, sequence]).generate_state(1)[0]))
+        scene = load_scene(root, sequence, first, end, settings.seed)
+        info, labels, calibration = scene.info, scene.labels, scene.info.calibration
+        pose_sources.add(scene.pose_source)
         detector.start_sequence(info)
-        n_poses = len(poses)
-        motions = np.stack([info.bev_motion(k - 1, k) for k in range(max(first, 1), n_poses)]) if n_poses > 1 else None
+        motions = scene_motions(info, first)
         gt_cols: dict[str, list] = {"frame": [], "track": [], "detected": []}
         det_cols: dict[str, list] = {k: [] for k in ("frame", "xy", "p", "tp", "ign", "dup", "sensor")}
         for frame in tqdm(range(first, end), desc=f"persistence {det_spec.name} scene {sequence:04d}",
                           leave=False, disable=not settings.progress):
-            inputs = _frame_inputs(info, frame, first, settings.prediction_frames, motions, lidar)
+            inputs = frame_inputs(info, frame, first, settings.prediction_frames, motions, lidar)
             batches = _batches(detector.detect(inputs))
             boxes, prob, batch = stack_batches(batches)
             n_raw += len(prob)
@@ -166,10 +151,10 @@ def collect(settings: RunSettings, registry: Registry | None = None, iou_thresho
             det_cols["dup"].append(false & overlap)
             det_cols["sensor"].append(np.array([batches[b].sensor for b in batch[rows]], dtype=str))
         # Scene-relative motions: element i maps frame first + i into first + i + 1.
-        scene_motions = (np.stack([info.bev_motion(k - 1, k) for k in range(first + 1, end)])
-                         if end - first > 1 else np.zeros((0, 4, 4)))
+        within = (np.stack([info.bev_motion(k - 1, k) for k in range(first + 1, end)])
+                  if end - first > 1 else np.zeros((0, 4, 4)))
         records.append(SceneRecords(
-            sequence, first, end, scene_motions,
+            sequence, first, end, within,
             np.concatenate(gt_cols["frame"]).astype(np.int64), np.concatenate(gt_cols["track"]).astype(np.int64),
             np.concatenate(gt_cols["detected"]).astype(bool),
             np.concatenate(det_cols["frame"]).astype(np.int64), np.concatenate(det_cols["xy"]).reshape(-1, 2),
