@@ -29,14 +29,17 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 import traceback
 from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import ConfigCompositionException, MissingConfigException
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from framework.config import (
     CONF_DIR,
@@ -202,6 +205,26 @@ def _record_failure(output_dir: Path, message: str, trace: str | None) -> None:
     atomic_write_json(output_dir / "failed.json", {"error": message, "traceback": trace})
 
 
+def _one_line(error: BaseException) -> str:
+    """Hydra/OmegaConf messages span several lines (value, full_key, object_type): join them into one."""
+    parts = [line.strip() for line in str(error).splitlines() if line.strip()]
+    cause = error.__cause__
+    if cause is not None and str(cause).strip() and str(cause).strip() not in " ".join(parts):
+        parts += [line.strip() for line in str(cause).splitlines() if line.strip()]
+    return "; ".join(parts)
+
+
 if __name__ == "__main__":
     _check_plugin_choice(sys.argv[1:], REGISTRY)
-    main()
+    # Hydra would print a composition error over several lines and exit 1; with HYDRA_FULL_ERROR it
+    # raises instead, and the error is reported here in one line with exit status 2, like our own.
+    # HYDRA_FULL_ERROR=1 set by the user still shows the full traceback.
+    wants_traceback = os.environ.get("HYDRA_FULL_ERROR") == "1"
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    try:
+        main()
+    except (ConfigCompositionException, MissingConfigException, OmegaConfBaseException) as error:
+        if wants_traceback:
+            raise
+        print(f"error: config: {_one_line(error)}", file=sys.stderr)
+        sys.exit(2)

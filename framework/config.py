@@ -21,6 +21,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 import framework
+from framework.errors import ConfigError
 from framework.evaluation.prepare import EvalParams
 from framework.plugins import PluginSpec, Registry
 from framework.runner import RunSettings
@@ -170,6 +171,9 @@ def _plain(node: Any) -> Any:
 
 def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> RunSettings:
     """Turn the composed config into the runner's settings."""
+    seed = cfg.seed
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ConfigError(f"seed must be an integer, got {seed!r}")
     eval_values = _plain(cfg.eval)
     eval_values["scored_classes"] = tuple(eval_values.get("scored_classes", ("Car",)))
     return RunSettings(
@@ -180,7 +184,7 @@ def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> Run
         eval=EvalParams(**eval_values),
         output_dir=output_dir,
         variant=variant,
-        seed=int(cfg.seed),
+        seed=seed,
         prediction_frames=int(cfg.eval.prediction_frames),
         progress=bool(cfg.progress),
         lidar=str(cfg.dataset.get("lidar", "auto")),

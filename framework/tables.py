@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.geometry.bev import bev_to_camera, camera_to_bev, project_to_image
+from framework.geometry.bev import bev_to_camera, project_to_image
 from framework.io import atomic_write_text
 from framework.kitti.labels import LABEL_COLUMNS
-from framework.kitti.parsing import read_text, split_lines
+from framework.kitti.parsing import MAX_FRAME, read_text, split_lines
 from framework.types import Boxes, Calibration, TrackEstimates
 
 N_COLUMNS = 18
@@ -90,15 +90,26 @@ class EstimateTable:
 
     @staticmethod
     def read_kitti_text(path: Path) -> EstimateTable:
-        """Read a table written by :meth:`to_kitti_text` (or any KITTI tracking result file with scores)."""
+        """Read a table written by :meth:`to_kitti_text` (or any KITTI tracking result file with scores).
+
+        Raises
+        ------
+        InputError
+            Missing file, a line without 18 columns, a non-number or NaN/inf, a frame that is not an
+            integer in 0..MAX_FRAME, a non-integer track id, negative box sizes or a score outside
+            (0, 1] (each message names the file and line).
+        """
         path = Path(path)
         lines = split_lines(path, read_text(path), (N_COLUMNS,), LABEL_COLUMNS,
                             f"{N_COLUMNS} space-separated KITTI tracking columns ending with a score",
                             allow_empty=True)
         a = lines.floats([0, 1, *range(3, N_COLUMNS)]).reshape(-1, N_COLUMNS - 1)
-        boxes = camera_to_bev(a[:, 9:12], a[:, 12:15], a[:, 15])
+        frame = lines.integers(a[:, 0], 0, minimum=0, maximum=MAX_FRAME)
+        track_id = lines.integers(a[:, 1], 1)
+        lines.nonnegative(a[:, 9:12], None, "box sizes h, w, l")
+        boxes = lines.camera_boxes(a[:, 9:12], a[:, 12:15], a[:, 15])
         score = a[:, 16]
         bad = np.flatnonzero((score <= 0) | (score > 1))
         if len(bad):
             raise lines.error(int(bad[0]), f"expected a score in (0, 1], got {score[bad[0]]}")
-        return EstimateTable(a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), Boxes(boxes.bev), score)
+        return EstimateTable(frame, track_id, Boxes(boxes.bev), score)

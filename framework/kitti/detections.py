@@ -29,7 +29,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from framework.errors import InputError
-from framework.geometry.bev import camera_to_bev
 from framework.kitti.parsing import MAX_FRAME, read_text, split_lines
 from framework.types import Boxes
 
@@ -140,8 +139,9 @@ def read_sequence_csv(path: str | Path, keep_types: Sequence[int] = (2,)) -> dic
     lines.nonnegative(values[:, 7:10], None, "box sizes h, w, l")
     n_frames = int(frame.max()) + 1
     keep = np.isin(kind, np.asarray(list(keep_types), dtype=np.int64))
+    rows = np.flatnonzero(keep)
     values, frame = values[keep], frame[keep]
-    boxes = camera_to_bev(values[:, 7:10], values[:, 10:13], values[:, 13])
+    boxes = lines.camera_boxes(values[:, 7:10], values[:, 10:13], values[:, 13], rows)
     return _per_frame(frame, n_frames, boxes, values[:, 6], values[:, 2:6])
 
 
@@ -169,8 +169,9 @@ def read_object_frame(path: str | Path, frame: int, keep_types: Sequence[str] = 
     values = lines.floats(range(1, 16))  # column k of the file is values[:, k - 1]
     lines.nonnegative(values[:, 7:10], None, "box sizes h, w, l")
     keep = np.isin(lines.strings(0), np.asarray(list(keep_types), dtype=np.str_))
+    rows = np.flatnonzero(keep)
     values = values[keep]
-    boxes = camera_to_bev(values[:, 7:10], values[:, 10:13], values[:, 13])
+    boxes = lines.camera_boxes(values[:, 7:10], values[:, 10:13], values[:, 13], rows)
     return RawDetections(frame, boxes, values[:, 14], values[:, 3:7])
 
 
@@ -186,7 +187,11 @@ def _frame_files(folder: Path, sequence: int) -> tuple[dict[int, Path], list[Pat
     for file in files:
         match = pattern.match(file.name)
         if match and file.is_file():
-            found[int(match.group(1))] = file
+            frame = int(match.group(1))
+            if frame > MAX_FRAME:  # a stray 99999999.txt would make the reader build 10⁸ empty frames
+                raise InputError(file, f"expected a frame number <= {MAX_FRAME} in the detection file name, "
+                                       f"got {frame}")
+            found[frame] = file
     return found, tried
 
 

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.geometry.bev import camera_to_bev
 from framework.kitti.parsing import MAX_FRAME, Lines, read_text, split_lines
 from framework.types import CATEGORY_CODES, DONTCARE, Boxes, GroundTruth
 
@@ -80,7 +79,7 @@ def read_tracking_labels(path: str | Path) -> dict[int, GroundTruth]:
     hwl = np.where(real[:, None], hwl, 0.0)
     xyz = np.where(real[:, None], xyz, 0.0)
     rot_y = np.where(real, rot_y, 0.0)
-    boxes = camera_to_bev(hwl, xyz, rot_y)
+    boxes = lines.camera_boxes(hwl, xyz, rot_y)
 
     order = np.argsort(frame, kind="stable")
     if np.any(order != np.arange(len(order))):

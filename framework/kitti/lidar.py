@@ -37,6 +37,8 @@ def read_velodyne(path: str | Path) -> NDArray[np.float32]:
         size = path.stat().st_size
     except FileNotFoundError:
         raise InputError(path, "file not found") from None
+    except OSError as err:  # e.g. a parent that is a file, or no permission
+        raise InputError(path, f"cannot read file ({err.strerror})") from None
     if not path.is_file():
         raise InputError(path, "expected a velodyne .bin file, found a directory")
     if size == 0 or size % POINT_BYTES:

@@ -18,6 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from framework.errors import InputError
+from framework.geometry.bev import camera_to_bev
+from framework.types import Boxes
 
 #: Largest frame number accepted. KITTI tracking sequences have at most 1,106 frames; a frame
 #: number beyond this is a corrupt cell, and trusting it would allocate one record per frame.
@@ -28,10 +30,14 @@ MAX_INTEGER = 2**53
 
 
 def read_text(path: str | Path) -> str:
-    """Whole file as text; a missing, unreadable or non-text file becomes an :class:`InputError`."""
+    """Whole file as text; a missing, unreadable or non-text file becomes an :class:`InputError`.
+
+    A leading UTF-8 byte-order mark (what some Windows editors write) is dropped: it is not part of
+    the first cell.
+    """
     path = Path(path)
     try:
-        return path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputError(path, "file not found") from None
     except IsADirectoryError:
@@ -106,9 +112,10 @@ class Lines:
     def integers(self, values: NDArray[np.float64], column: int, minimum: int | None = None,
                  maximum: int = MAX_INTEGER) -> NDArray[np.int64]:
         """Check that ``values`` (column ``column``, already parsed) are whole numbers in range."""
-        bad = (values != np.round(values)) | (values > maximum)
-        if minimum is not None:
-            bad |= values < minimum
+        # Without a stated minimum the bound is symmetric: beyond 2**53 a float is no exact integer, and
+        # the int64 cast of -1e300 would be undefined (NumPy warns and returns garbage).
+        lower = -MAX_INTEGER if minimum is None else minimum
+        bad = (values != np.round(values)) | (values > maximum) | (values < lower)
         if bad.any():
             row = int(np.argmax(bad))
             if maximum == MAX_INTEGER:
@@ -128,19 +135,65 @@ class Lines:
             row = int(np.argmax(bad))
             raise self.error(row, f"expected non-negative {what}, got {values[row].tolist()}")
 
+    def camera_boxes(self, hwl: NDArray[np.float64], xyz: NDArray[np.float64], rot_y: NDArray[np.float64],
+                     rows: NDArray[np.int64] | None = None) -> Boxes:
+        """:func:`~framework.geometry.bev.camera_to_bev` of parsed columns, overflow reported on its line.
+
+        Each value is finite, but the box's centre height ``y - h/2`` overflows for magnitudes near
+        1.8e308; :class:`Boxes` would then reject it without naming the file. ``rows`` maps the rows of
+        ``hwl`` to rows of this table when they are a subset (e.g. only Cars kept).
+        """
+        with np.errstate(over="ignore", invalid="ignore"):
+            bad = ~np.isfinite(xyz[:, 1] - hwl[:, 0] / 2)
+        if bad.any():
+            k = int(np.argmax(bad))
+            row = k if rows is None else int(rows[k])
+            raise self.error(row, f"expected a box whose centre height y - h/2 is a finite number, got "
+                                  f"h = {float(hwl[k, 0])!r}, y = {float(xyz[k, 1])!r}")
+        return camera_to_bev(hwl, xyz, rot_y)
+
     def _cell(self, row: int, column: int) -> str:
         return self.rows[row].split(self.separator)[column].strip()
 
     def _locate_non_number(self, columns: list[int]) -> None:
-        """Slow pass: raise at the first cell of ``columns`` that ``float`` rejects."""
+        """Slow pass: raise at the first cell of ``columns`` that NumPy's parser rejects.
+
+        The test is NumPy's, not only ``float``'s: ``float`` also takes ``"1_0"`` and non-ASCII digits,
+        which ``np.loadtxt`` refuses, and the bad cell must still be found on its line.
+        """
         for row, text in enumerate(self.rows):
             cells = text.split(self.separator)
             for column in columns:
-                try:
-                    float(cells[column])
-                except ValueError:
+                if not _is_number(cells[column]):
                     raise self.error(row, f"expected a number in {self._column_label(column)}, "
-                                          f"got {cells[column].strip()!r}") from None
+                                          f"got {cells[column].strip()!r}")
+        for row, text in enumerate(self.rows):  # every cell is a number: the line as a whole is not
+            if not _parses(text, self.separator, columns):
+                raise self.error(row, f"expected numbers in columns {[c + 1 for c in columns]}")
+
+
+def _parses(text: str, separator: str | None, columns: Sequence[int]) -> bool:
+    """True when ``np.loadtxt`` reads ``columns`` of the line ``text`` as float64 (NaN and inf included)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            np.loadtxt([text], dtype=np.float64, comments=None, delimiter=separator, usecols=list(columns), ndmin=2)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_number(cell: str) -> bool:
+    """True when ``np.loadtxt`` reads the cell as a float64.
+
+    ``float`` is tried first (fast, and it refuses everything NumPy refuses); only what it accepts
+    beyond NumPy (underscores, non-ASCII digits) goes to NumPy's parser.
+    """
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return (cell.isascii() and "_" not in cell) or _parses(cell, ",", [0])
 
 
 def split_lines(path: str | Path, text: str, columns: Sequence[int], names: Sequence[str], description: str,

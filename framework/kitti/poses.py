@@ -72,12 +72,15 @@ def read_poses(path: str | Path) -> NDArray[np.float64]:
                         "12 space-separated numbers (row-major top 3×4 of the pose)")
     poses = _homogeneous(lines.floats(range(12)).reshape(-1, 3, 4))
     rot = poses[:, :3, :3]
-    gram_error = np.abs(np.swapaxes(rot, 1, 2) @ rot - np.eye(3)).max(axis=(1, 2))
-    bad = (gram_error > RIGID_TOLERANCE) | (np.abs(np.linalg.det(rot) - 1) > RIGID_TOLERANCE)
+    with np.errstate(all="ignore"):  # huge entries overflow to inf/NaN here, and fail the test below
+        gram_error = np.abs(np.swapaxes(rot, 1, 2) @ rot - np.eye(3)).max(axis=(1, 2))
+        det = np.linalg.det(rot)
+    # Written as "not within tolerance" so that a NaN (inf - inf of huge entries) is not rigid either.
+    bad = ~((gram_error <= RIGID_TOLERANCE) & (np.abs(det - 1) <= RIGID_TOLERANCE))
     if bad.any():
         row = int(np.argmax(bad))
         raise lines.error(row, f"expected a rigid transform (orthonormal rotation, det +1), "
-                               f"got |RᵀR - I| = {gram_error[row]:.2g}, det = {np.linalg.det(rot[row]):.6g}")
+                               f"got |RᵀR - I| = {gram_error[row]:.2g}, det = {det[row]:.6g}")
     return poses
 
 
@@ -119,18 +122,28 @@ def read_oxts(path: str | Path) -> NDArray[np.float64]:
     Raises
     ------
     InputError
-        Missing or empty file, a line without 30 numbers, a non-number or NaN/inf, or a latitude
-        outside (-90°, 90°) (the Mercator projection is undefined there).
+        Missing or empty file, a line without 30 numbers, a non-number or NaN/inf, a latitude
+        outside (-90°, 90°) (the Mercator projection is undefined there), a longitude outside
+        [-180°, 180°], or values whose pose overflows (e.g. an altitude of 1e308 m).
     """
     path = Path(path)
     lines = split_lines(path, read_text(path), (30,), OXTS_COLUMNS,
                         "30 space-separated OXTS numbers (lat lon alt roll pitch yaw vn ve ...)")
     values = lines.floats(range(30))
-    bad = np.abs(values[:, 0]) >= 90
+    lat, lon = values[:, 0], values[:, 1]
+    for bad, expected, column in ((np.abs(lat) >= 90, "a latitude in (-90, 90) degrees", lat),
+                                  (np.abs(lon) > 180, "a longitude in [-180, 180] degrees", lon)):
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise lines.error(row, f"expected {expected}, got {column[row]}")
+    with np.errstate(all="ignore"):  # checked right below, on the line that caused it
+        poses = oxts_to_poses(values)
+    bad = ~np.isfinite(poses).all(axis=(1, 2))
     if bad.any():
         row = int(np.argmax(bad))
-        raise lines.error(row, f"expected a latitude in (-90, 90) degrees, got {values[row, 0]}")
-    return oxts_to_poses(values)
+        raise lines.error(row, f"expected lat, lon, alt, roll, pitch, yaw giving a finite pose (relative to "
+                               f"line {lines.line[0]}), got {values[row, :6].tolist()}")
+    return poses
 
 
 def oxts_path(root: str | Path, sequence: int) -> Path:

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.geometry.bev import camera_to_bev
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import TYPE_ALIASES
 from framework.kitti.parsing import read_text, split_lines
@@ -53,7 +52,7 @@ def read_object_labels(path: str | Path) -> tuple[np.ndarray, Boxes]:
     keep = codes != DONTCARE
     hwl, xyz, rot_y = numbers[keep, 7:10], numbers[keep, 10:13], numbers[keep, 13]
     lines.nonnegative(numbers[:, 7:10], keep, "box sizes h, w, l")
-    return codes[keep], camera_to_bev(hwl, xyz, rot_y)
+    return codes[keep], lines.camera_boxes(hwl, xyz, rot_y, np.flatnonzero(keep))
 
 
 def read_object_calibration(object_root: str | Path, index: int) -> Calibration:

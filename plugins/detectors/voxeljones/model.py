@@ -120,10 +120,19 @@ def load_model(model: str | Path) -> Cascade:
     if not path.is_file():
         raise InputError(path, "VoxelJones model not found")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: np.asarray(data[k]) for k in data.files}
+        # Our own handle: np.load leaks the one it opens when the zip directory is corrupt.
+        with open(path, "rb") as handle:
+            loaded = np.load(handle, allow_pickle=False)
+            if not isinstance(loaded, np.lib.npyio.NpzFile):  # a lone .npy array loads as an ndarray
+                raise InputError(path, "expected a VoxelJones npz model (arrays 'splits' and 'leaves'), "
+                                       "got a single .npy array")
+            with loaded as data:
+                arrays = {k: np.asarray(data[k]) for k in data.files}
+    except InputError:
+        raise
     except Exception as exc:
-        raise InputError(path, f"not a readable npz model ({type(exc).__name__}: {exc})") from None
+        raise InputError(path, f"expected a VoxelJones npz model, cannot read it ({type(exc).__name__}: {exc})"
+                         ) from None
     for key in ("splits", "leaves"):
         if key not in arrays:
             raise InputError(path, f"VoxelJones model must hold arrays 'splits' and 'leaves'; missing {key!r}")
@@ -137,11 +146,16 @@ def load_model(model: str | Path) -> Cascade:
     n_trees = splits.shape[0]
     if leaves.shape != (n_trees, 9):
         raise InputError(path, f"'leaves' must have shape ({n_trees}, 9) to match 'splits', got {leaves.shape}")
-    n_coarse = int(arrays["n_coarse"]) if "n_coarse" in arrays else DEFAULT_N_COARSE
+    n_coarse = DEFAULT_N_COARSE
+    if "n_coarse" in arrays:
+        value = arrays["n_coarse"]
+        if value.dtype.kind not in "iu" or value.size != 1:
+            raise InputError(path, f"'n_coarse' must be one integer, got dtype {value.dtype} shape {value.shape}")
+        n_coarse = int(value.reshape(()))
     if not 1 <= n_coarse < n_trees:
         raise InputError(path, f"need more than n_coarse = {n_coarse} trees (a coarse and a fine stage), got {n_trees}")
     if not np.isfinite(leaves).all():
-        raise InputError(path, "'leaves' contains NaN or infinity")
+        raise InputError(path, "expected finite 'leaves' (leaf values and thresholds), found NaN or infinity")
     boxes = splits[:, :N_NODES].astype(np.int64)
     lo, hi = boxes[..., :3], boxes[..., 3:]
     limit = np.array([ANCHOR_U, ANCHOR_V, ANCHOR_Z])

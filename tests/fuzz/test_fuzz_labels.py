@@ -1,0 +1,81 @@
+"""Fuzzing the label readers: KITTI tracking ``label_02`` and KITTI object ``label_2``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fuzz_support import (
+    KITTI,
+    KITTI_OBJECT,
+    TextCase,
+    assert_finite,
+    check_missing_and_directory,
+    fuzz_settings,
+    real_lines,
+    run_text_case,
+    text_cases,
+)
+from hypothesis import given
+from hypothesis import strategies as st
+
+from framework.kitti.labels import read_tracking_labels
+from framework.kitti.parsing import MAX_FRAME
+from framework.lidar.objects import read_object_labels
+from framework.types import CATEGORY_CODES
+
+#: Sequences with every label type (0013 and 0019 spell the seated person "Person"); windows start in the
+#: first 300 lines, where frame numbers are low (every frame up to the last one gets a record).
+TRACKING = [real_lines(KITTI / "training" / "label_02" / f"{s:04d}.txt") for s in (0, 1, 12, 13, 19, 20)]
+OBJECT = [real_lines(p) for p in sorted((KITTI_OBJECT / "training" / "label_2").glob("*.txt"))]
+
+
+def tracking_cases() -> st.SearchStrategy[TextCase]:
+    return st.sampled_from(TRACKING).flatmap(lambda lines: text_cases(lines, start_limit=300, whole_file=False))
+
+
+def object_cases() -> st.SearchStrategy[TextCase]:
+    pool = [line for lines in OBJECT for line in lines]
+    return st.one_of(st.sampled_from(OBJECT).flatmap(text_cases), text_cases(pool))
+
+
+def sane_tracking(result: dict) -> None:
+    assert isinstance(result, dict) and list(result) == list(range(len(result)))
+    assert 1 <= len(result) <= MAX_FRAME + 1
+    codes = set(CATEGORY_CODES.values())
+    for frame, gt in result.items():
+        n = len(gt)
+        assert gt.frame == frame
+        assert gt.category.shape == gt.truncated.shape == gt.occluded.shape == (n,)
+        assert gt.bbox2d.shape == (n, 4) and gt.boxes.bev.shape == (n, 5)
+        assert gt.boxes.z.shape == gt.boxes.half_height.shape == (n,)
+        assert_finite(gt.truncated, gt.bbox2d, gt.boxes.bev, gt.boxes.z, gt.boxes.half_height)
+        assert set(gt.category.tolist()) <= codes
+        assert np.all((gt.occluded >= -1) & (gt.occluded <= 3)) and np.all(gt.track_id >= -1)
+        assert np.all(gt.boxes.bev[:, 3:5] >= 0) and np.all(gt.boxes.half_height >= 0)
+
+
+def sane_object(result: tuple) -> None:
+    codes, boxes = result
+    assert codes.shape == (len(boxes),) and boxes.bev.shape == (len(boxes), 5)
+    assert set(codes.tolist()) <= set(CATEGORY_CODES.values()) - {CATEGORY_CODES["DontCare"]}
+    assert_finite(boxes.bev, boxes.z, boxes.half_height)
+    assert np.all(boxes.bev[:, 3:5] >= 0)
+
+
+def _tracking(case: TextCase) -> None:
+    run_text_case("labels (tracking label_02)", read_tracking_labels, case, "0042.txt", sane_tracking)
+
+
+def _object(case: TextCase) -> None:
+    run_text_case("labels (object label_2)", read_object_labels, case, "000042.txt", sane_object)
+
+
+test_tracking_labels_fuzz_fast = fuzz_settings(40)(given(tracking_cases())(_tracking))
+test_tracking_labels_fuzz = pytest.mark.slow(fuzz_settings(1500)(given(tracking_cases())(_tracking)))
+test_object_labels_fuzz_fast = fuzz_settings(25)(given(object_cases())(_object))
+test_object_labels_fuzz = pytest.mark.slow(fuzz_settings(800)(given(object_cases())(_object)))
+
+
+def test_label_readers_missing_file_and_directory() -> None:
+    check_missing_and_directory("labels (tracking label_02)", read_tracking_labels, "0042.txt")
+    check_missing_and_directory("labels (object label_2)", read_object_labels, "000042.txt")
