@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from hypothesis import HealthCheck, settings
+import pytest
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from framework.errors import InputError, PersistBenchError
@@ -46,6 +47,35 @@ def fuzz_settings(max_examples: int) -> settings:
     return settings(max_examples=max_examples, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                            HealthCheck.filter_too_much])
+
+
+def fuzz_test(check: Callable[..., None], strategies: Sequence[st.SearchStrategy], max_examples: int, *,
+              examples: Sequence[tuple] = (), slow: bool = False) -> Callable[[], None]:
+    """A Hypothesis test of ``check`` on ``strategies``; ``examples`` (the bugs this suite found) always run.
+
+    ``slow`` marks the test for the slow suite (``-m slow``), which is deselected by default.
+    """
+    test = given(*strategies)(check)
+    for case in examples:
+        test = example(*case)(test)
+    test = fuzz_settings(max_examples)(test)
+    return pytest.mark.slow(test) if slow else test
+
+
+def fuzz_pair(check: Callable[..., None], strategies: Sequence[st.SearchStrategy], fast: int, slow: int,
+              examples: Sequence[tuple] = ()) -> tuple[Callable[[], None], Callable[[], None]]:
+    """(default-suite test with ``fast`` examples, slow-suite test with ``slow`` examples) of one property."""
+    return (fuzz_test(check, strategies, fast, examples=examples),
+            fuzz_test(check, strategies, slow, examples=examples, slow=True))
+
+
+def edited(line: str, separator: str | None = None, **cells: str) -> TextCase:
+    """A one-line file: real ``line`` with cells replaced (``c7="1e308"`` sets the 8th cell), for ``examples``."""
+    parts = line.split(separator)
+    for key, value in cells.items():
+        parts[int(key.removeprefix("c"))] = value
+    data = ((separator or " ").join(parts) + "\n").encode("utf-8")
+    return TextCase(data, None, frozenset({1}), ("regression",))
 
 
 @contextmanager

@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-import pytest
 from fuzz_support import (
     KITTI,
     KITTI_OBJECT,
     TextCase,
     assert_finite,
     check_missing_and_directory,
-    fuzz_settings,
+    fuzz_pair,
     real_lines,
     run_text_case,
     text_cases,
 )
-from hypothesis import given
 from hypothesis import strategies as st
 
 from framework.kitti.calib import read_calibration
@@ -63,11 +61,16 @@ def _tracking_style_case(case: TextCase) -> None:
                   file_level=FILE_LEVEL, line_rule=False)
 
 
-test_calibration_object_keys_fuzz_fast = fuzz_settings(25)(given(cases(OBJECT_STYLE))(_object_style))
-test_calibration_object_keys_fuzz = pytest.mark.slow(fuzz_settings(800)(given(cases(OBJECT_STYLE))(_object_style)))
-test_calibration_tracking_keys_fuzz_fast = fuzz_settings(25)(given(cases(TRACKING_STYLE))(_tracking_style_case))
-test_calibration_tracking_keys_fuzz = pytest.mark.slow(
-    fuzz_settings(800)(given(cases(TRACKING_STYLE))(_tracking_style_case)))
+def _bom_first(lines: list[str]) -> TextCase:
+    """P2 first behind a UTF-8 byte-order mark: the key used to read as '\\ufeffP2' and went "missing"."""
+    text = "\n".join([lines[2], *lines[:2], *lines[3:]]) + "\n"
+    return TextCase(("\ufeff" + text).encode(), text.encode(), frozenset(), ("BOM before P2",))
+
+
+test_calibration_object_keys_fuzz_fast, test_calibration_object_keys_fuzz = fuzz_pair(
+    _object_style, [cases(OBJECT_STYLE)], 25, 800, [(_bom_first(OBJECT_STYLE[0]),)])
+test_calibration_tracking_keys_fuzz_fast, test_calibration_tracking_keys_fuzz = fuzz_pair(
+    _tracking_style_case, [cases(TRACKING_STYLE)], 25, 800, [(_bom_first(TRACKING_STYLE[0][1:]),)])
 
 
 def test_calibration_tracking_style_reads_like_object_style() -> None:

@@ -4,9 +4,10 @@ real file, and the command line answers with one line naming that file and line 
 Each case is a ``python run.py ...`` (or ``python -m framework.evaluation``) subprocess; a fixture starts its
 commands at once so their ~3 s start-ups overlap on the two cores. One ``mode=check`` run covers the tracking-tree
 parsers together (labels, calibration, poses, raw OXTS, AB3DMOT csv, RRC 2-D csv: one problem line each); the
-others stop at their first error, as a run does. To keep the default suite fast, the VoxelJones model and the
-KITTI object tree (velodyne, label_2) are checked in-process there (the functions those commands call) and
-through the command line in the slow suite.
+others stop at their first error, as a run does; a copy of ``conf/`` with one corrupted YAML value covers the
+configuration. To keep the default suite fast, the VoxelJones model and the KITTI object tree (velodyne,
+label_2) are checked in-process there (the functions those commands call) and through the command line in the
+slow suite.
 """
 
 from __future__ import annotations
@@ -101,6 +102,18 @@ def _model(root: Path) -> Path:
     return root / "broken_bt630.npz"
 
 
+def _conf_copy(root: Path, replacement: str) -> Path:
+    """A copy of ``conf/`` whose ``tracker/pdfmht.yaml`` line ``gate_sigma: 4.0 ...`` becomes ``replacement``."""
+    conf = root / "conf"
+    shutil.copytree(REPO / "conf", conf)
+    path = conf / "tracker" / "pdfmht.yaml"
+    lines = path.read_text().splitlines()
+    index = next(k for k, line in enumerate(lines) if line.startswith("gate_sigma:"))
+    lines[index] = replacement
+    path.write_text("\n".join(lines) + "\n")
+    return conf
+
+
 def _run_dir(root: Path) -> Path:
     """A finished-run folder for ``python -m framework.evaluation``: estimates written by the runner's writer."""
     run = root / "run"
@@ -144,6 +157,8 @@ def cli(tmp_path_factory: pytest.TempPathFactory) -> dict:
         "monogrnet": [*RUN, "detector=monogrnet", f"detector.path={_monogrnet_folder(root)}", "tracker=none",
                       "dataset.scenes=['0:0-6']", *common, f"hydra.run.dir={root / 'h2'}"],
         "evaluation": [sys.executable, "-m", "framework.evaluation", str(_run_dir(root))],
+        "config": [*RUN, "--config-path", str(_conf_copy(root / "c1", "gate_sigma: abc   # corrupted")),
+                   *common, f"hydra.run.dir={root / 'h3'}"],
     })
     yield procs
     _stop(procs)
@@ -151,7 +166,7 @@ def cli(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 @pytest.fixture(scope="module")
 def cli_slow(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """The slow suite's commands: the VoxelJones model, the object tree (velodyne, label_2), a bad config value."""
+    """The slow suite's commands: the VoxelJones model, the object tree (velodyne, label_2), bad config input."""
     root = tmp_path_factory.mktemp("cli_slow")
     common = ["progress=false", f"results_dir={root / 'results'}"]
     procs = _start(root, {
@@ -161,7 +176,9 @@ def cli_slow(tmp_path_factory: pytest.TempPathFactory) -> dict:
                      f"lidar_check.out_dir={root / 'lidar1'}", *common, f"hydra.run.dir={root / 'h4'}"],
         "label_2": [*RUN, "mode=lidar_check", f"lidar_check.object_root={_object_tree(root / 'o2', 'label')}",
                     f"lidar_check.out_dir={root / 'lidar2'}", *common, f"hydra.run.dir={root / 'h5'}"],
-        "config": [*RUN, "tracker.gate_sigma=abc", *common, f"hydra.run.dir={root / 'h6'}"],
+        "override": [*RUN, "tracker.gate_sigma=abc", *common, f"hydra.run.dir={root / 'h6'}"],
+        "yaml": [*RUN, "--config-path", str(_conf_copy(root / "c2", "gate_sigma: [4.0   # corrupted")),
+                 *common, f"hydra.run.dir={root / 'h7'}"],
     })
     yield procs
     _stop(procs)
@@ -263,7 +280,24 @@ def test_run_lidar_check_object_label_names_file_and_line(cli_slow: dict) -> Non
     assert _one_line_error(cli_slow, "label_2").startswith(f"error: {_label_2_message(cli_slow['root'] / 'o2')}")
 
 
+def test_run_bad_config_value_in_a_yaml_file_is_one_line(cli: dict) -> None:
+    """A copy of conf/ with ``gate_sigma: abc`` in tracker/pdfmht.yaml: one line naming the config and the key
+    (Hydra's validation error carries the config's name, not its line)."""
+    line = _one_line_error(cli, "config")
+    assert line.startswith("error: config: In 'tracker/pdfmht'") and "tracker.gate_sigma" in line and "'abc'" in line
+
+
 @pytest.mark.slow
-def test_run_bad_config_value_is_one_line(cli_slow: dict) -> None:
-    line = _one_line_error(cli_slow, "config")
-    assert "tracker.gate_sigma" in line and "abc" in line
+def test_run_bad_config_override_is_one_line(cli_slow: dict) -> None:
+    line = _one_line_error(cli_slow, "override")
+    assert line.startswith("error: config: ") and "tracker.gate_sigma" in line and "abc" in line
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "run.py turns Hydra's and OmegaConf's errors into one line, but not yaml.YAMLError: a YAML syntax error in a "
+    "config file (here an unclosed '[') still ends in a traceback with exit status 1 (run.py is outside this "
+    "change; catching yaml.YAMLError there would fix it, its message names the file, line and column)"))
+def test_run_yaml_syntax_error_is_one_line(cli_slow: dict) -> None:
+    line = _one_line_error(cli_slow, "yaml")
+    assert "tracker/pdfmht.yaml" in line and "line " in line

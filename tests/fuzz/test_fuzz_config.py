@@ -18,13 +18,12 @@ from functools import cache
 from pathlib import Path
 
 import pytest
-from fuzz_support import CASES, ERRORS, KITTI, call, fuzz_settings
+from fuzz_support import CASES, ERRORS, KITTI, call, fuzz_test
 from hydra import compose, initialize_config_dir
 from hydra._internal.config_loader_impl import ConfigLoaderImpl
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException
-from hypothesis import given
 from hypothesis import strategies as st
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
@@ -89,7 +88,8 @@ def overrides(draw: st.DrawFn, detectors: tuple[str, ...] = tuple(DETECTORS),
     keys = ([f"detector.{k}" for k in _fields(REGISTRY.detectors[detector].params)]
             + [f"tracker.{k}" for k in _fields(REGISTRY.trackers[tracker].params)]
             + [f"eval.{k}" for k in _fields(EvalParams)]
-            + ["dataset.scenes", "dataset.lidar", "detector.name", "tracker.nme", "detector.max_xx"])
+            + ["dataset.scenes", "dataset.lidar", "detector.name", "tracker.nme", "detector.max_xx", "seed",
+               "progress", "force"])
     out = []
     for _ in range(draw(st.integers(1, 4))):
         key = draw(st.sampled_from(keys))
@@ -126,8 +126,8 @@ def _check_composed(case: tuple[str, str, list[str]]) -> None:
         assert len(str(error).splitlines()) == 1, str(error)
 
 
-test_config_overrides_fuzz_fast = fuzz_settings(40)(given(overrides(**FAST_PAIRS))(_check_composed))
-test_config_overrides_fuzz = pytest.mark.slow(fuzz_settings(1000)(given(overrides())(_check_composed)))
+test_config_overrides_fuzz_fast = fuzz_test(_check_composed, [overrides(**FAST_PAIRS)], 40)
+test_config_overrides_fuzz = fuzz_test(_check_composed, [overrides()], 1000, slow=True)
 
 
 def _outcome(function) -> tuple[str, object]:
@@ -152,11 +152,31 @@ def _same_as_compose(case: tuple[str, str, list[str]]) -> None:
         assert fast[1] == full[1]
 
 
-test_config_fast_path_matches_compose_fast = fuzz_settings(4)(given(overrides(**FAST_PAIRS))(_same_as_compose))
-test_config_fast_path_matches_compose = pytest.mark.slow(fuzz_settings(60)(given(overrides())(_same_as_compose)))
+test_config_fast_path_matches_compose_fast = fuzz_test(_same_as_compose, [overrides(**FAST_PAIRS)], 4)
+test_config_fast_path_matches_compose = fuzz_test(_same_as_compose, [overrides()], 60, slow=True)
 
 
-def test_untyped_seed_is_a_config_error() -> None:
-    cfg = apply("pointrcnn", "none", ["seed=abc"])
+def test_seed_that_is_not_an_integer_is_a_config_error() -> None:
+    """``seed=abc`` used to compose and then escape ``settings_from_config`` as a bare ValueError."""
+    for value in ("abc", "1.5", "true"):
+        with pytest.raises(PersistBenchError, match="seed must be an integer"):
+            use(apply("pointrcnn", "none", [f"seed={value}"]), Path("unused-output-dir"))
+
+
+@pytest.mark.xfail(strict=True, raises=TypeError, reason=(
+    "framework/config.py settings_from_config does Path(cfg.dataset.root) (and Path(cfg.dataset.lidar_cache)) "
+    "on untyped keys: dataset.root=[1,2], =5 or =null escape as a bare TypeError (config.py is outside this "
+    "change)"))
+@pytest.mark.parametrize("value", ["[1,2]", "5", "null"])
+def test_dataset_root_that_is_not_a_path_is_a_config_error(value: str) -> None:
     with pytest.raises(PersistBenchError):
-        use(cfg, Path("unused-output-dir"))
+        use(apply("pointrcnn", "none", [f"dataset.root={value}"]), Path("unused-output-dir"))
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "settings_from_config accepts seed=-1, and the run then fails in np.random.SeedSequence([seed, sequence]) "
+    "with a bare ValueError (expected non-negative integer); the seed check in framework/config.py could "
+    "require seed >= 0"))
+def test_negative_seed_is_a_config_error() -> None:
+    with pytest.raises(PersistBenchError):
+        use(apply("pointrcnn", "none", ["seed=-1"]), Path("unused-output-dir"))

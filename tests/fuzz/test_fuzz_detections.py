@@ -16,13 +16,13 @@ from fuzz_support import (
     call,
     check_error,
     check_missing_and_directory,
-    fuzz_settings,
+    edited,
+    fuzz_pair,
     real_lines,
     run_text_case,
     scratch_dir,
     text_cases,
 )
-from hypothesis import given
 from hypothesis import strategies as st
 
 from framework.errors import InputError
@@ -119,12 +119,17 @@ def _rrc(case: TextCase, probabilities: bool) -> None:
                   lambda result: sane_2d(result, score_range))
 
 
-test_csv_detections_fuzz_fast = fuzz_settings(30)(given(csv_cases())(_csv))
-test_csv_detections_fuzz = pytest.mark.slow(fuzz_settings(1000)(given(csv_cases())(_csv)))
-test_object_frame_fuzz_fast = fuzz_settings(25)(given(object_cases())(_object))
-test_object_frame_fuzz = pytest.mark.slow(fuzz_settings(800)(given(object_cases())(_object)))
-test_2d_detections_fuzz_fast = fuzz_settings(25)(given(rrc_cases(), st.booleans())(_rrc))
-test_2d_detections_fuzz = pytest.mark.slow(fuzz_settings(1000)(given(rrc_cases(), st.booleans())(_rrc)))
+#: Found by this fuzzing: a type code of -1e300 (undefined int64 cast, NumPy warning), a box whose centre
+#: height y - h/2 overflows (error without the file), ``1_0`` (error without its line).
+CSV_EXAMPLES = [(edited(CSV[0][0], ",", c1="-1e300"),), (edited(CSV[0][0], ",", c7="1.7e308", c11="-1.7e308"),)]
+OBJECT_EXAMPLES = [(edited(OBJECT[0], c8="1.7e308", c12="-1.7e308"),), (edited(OBJECT[0], c4="２９８.３"),)]
+RRC_EXAMPLES = [(edited(RRC[0][0], ",", c1="1_0"), False)]
+
+test_csv_detections_fuzz_fast, test_csv_detections_fuzz = fuzz_pair(_csv, [csv_cases()], 30, 1000, CSV_EXAMPLES)
+test_object_frame_fuzz_fast, test_object_frame_fuzz = fuzz_pair(_object, [object_cases()], 25, 800,
+                                                                OBJECT_EXAMPLES)
+test_2d_detections_fuzz_fast, test_2d_detections_fuzz = fuzz_pair(_rrc, [rrc_cases(), st.booleans()], 25, 1000,
+                                                                  RRC_EXAMPLES)
 
 
 def test_detection_readers_missing_file_and_directory() -> None:
@@ -185,8 +190,11 @@ def _folder(case: tuple[int, str, list[tuple[str, str | None]]]) -> None:
             sane_sequence(result)
 
 
-test_detection_folders_fuzz_fast = fuzz_settings(20)(given(folder_cases())(_folder))
-test_detection_folders_fuzz = pytest.mark.slow(fuzz_settings(400)(given(folder_cases())(_folder)))
+#: Found by this fuzzing: a stray frame file 99999999999.txt made the reader build 10¹¹ empty frames.
+FOLDER_EXAMPLES = [((0, "subfolder", [("0000/000001.txt", OBJECT[0]), ("0000/99999999999.txt", "")]),)]
+
+test_detection_folders_fuzz_fast, test_detection_folders_fuzz = fuzz_pair(_folder, [folder_cases()], 20, 400,
+                                                                          FOLDER_EXAMPLES)
 
 
 # --- MonoGRNet: per-frame files replayed by the detector plugin --------------------------------------
@@ -230,8 +238,7 @@ def _monogrnet(case: tuple[str, int, TextCase]) -> None:
             assert np.all((detections.probability > 0) & (detections.probability < 1))
 
 
-test_monogrnet_fuzz_fast = fuzz_settings(15)(given(monogrnet_cases())(_monogrnet))
-test_monogrnet_fuzz = pytest.mark.slow(fuzz_settings(300)(given(monogrnet_cases())(_monogrnet)))
+test_monogrnet_fuzz_fast, test_monogrnet_fuzz = fuzz_pair(_monogrnet, [monogrnet_cases()], 15, 300)
 
 
 def test_detection_folder_with_a_huge_frame_number_is_one_error() -> None:

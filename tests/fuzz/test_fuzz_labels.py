@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from fuzz_support import (
     KITTI,
     KITTI_OBJECT,
     TextCase,
     assert_finite,
     check_missing_and_directory,
-    fuzz_settings,
+    edited,
+    fuzz_pair,
     real_lines,
     run_text_case,
     text_cases,
 )
-from hypothesis import given
 from hypothesis import strategies as st
 
 from framework.kitti.labels import read_tracking_labels
@@ -70,10 +69,21 @@ def _object(case: TextCase) -> None:
     run_text_case("labels (object label_2)", read_object_labels, case, "000042.txt", sane_object)
 
 
-test_tracking_labels_fuzz_fast = fuzz_settings(40)(given(tracking_cases())(_tracking))
-test_tracking_labels_fuzz = pytest.mark.slow(fuzz_settings(1500)(given(tracking_cases())(_tracking)))
-test_object_labels_fuzz_fast = fuzz_settings(25)(given(object_cases())(_object))
-test_object_labels_fuzz = pytest.mark.slow(fuzz_settings(800)(given(object_cases())(_object)))
+VAN, PEDESTRIAN = TRACKING[0][2], OBJECT[0][0]  # real lines: a tracking Van, an object-benchmark Pedestrian
+
+#: The bugs this fuzzing found, kept as fixed examples: non-ASCII digits and ``1_0`` (Python's float reads
+#: them, NumPy's parser does not: the error lost its line), a box whose centre height y - h/2 overflows
+#: (error without the file), and a UTF-8 byte-order mark (first cell unreadable; now dropped).
+TRACKING_EXAMPLES = [
+    (edited(VAN, c5="١٢"),), (edited(VAN, c5="1_0"),), (edited(VAN, c10="1.7e308", c14="-1.7e308"),),
+    (TextCase(b"\xef\xbb\xbf" + VAN.encode() + b"\n", (VAN + "\n").encode(), frozenset(), ("BOM",)),),
+]
+OBJECT_EXAMPLES = [(edited(PEDESTRIAN, c1="０.5"),), (edited(PEDESTRIAN, c8="1.7e308", c12="-1.7e308"),)]
+
+test_tracking_labels_fuzz_fast, test_tracking_labels_fuzz = fuzz_pair(_tracking, [tracking_cases()], 40, 1500,
+                                                                      TRACKING_EXAMPLES)
+test_object_labels_fuzz_fast, test_object_labels_fuzz = fuzz_pair(_object, [object_cases()], 25, 800,
+                                                                  OBJECT_EXAMPLES)
 
 
 def test_label_readers_missing_file_and_directory() -> None:

@@ -5,9 +5,7 @@ from __future__ import annotations
 import struct
 
 import numpy as np
-import pytest
-from fuzz_support import KITTI_OBJECT, Blob, call, check_error, check_missing_and_directory, fuzz_settings, scratch_dir
-from hypothesis import given
+from fuzz_support import KITTI_OBJECT, Blob, call, check_error, check_missing_and_directory, fuzz_pair, scratch_dir
 from hypothesis import strategies as st
 
 from framework.kitti.lidar import POINT_BYTES, read_velodyne
@@ -65,8 +63,7 @@ def _sweep(blob: Blob) -> None:
         np.testing.assert_array_equal(points.reshape(-1), np.frombuffer(data, dtype="<f4"))
 
 
-test_velodyne_fuzz_fast = fuzz_settings(40)(given(sweeps())(_sweep))
-test_velodyne_fuzz = pytest.mark.slow(fuzz_settings(1000)(given(sweeps())(_sweep)))
+test_velodyne_fuzz_fast, test_velodyne_fuzz = fuzz_pair(_sweep, [sweeps()], 40, 1000)
 
 
 def test_velodyne_missing_file_and_directory() -> None:

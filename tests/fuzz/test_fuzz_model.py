@@ -9,8 +9,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from fuzz_support import REPO, Blob, call, check_error, check_missing_and_directory, fuzz_settings, scratch_dir
-from hypothesis import given
+from fuzz_support import REPO, Blob, call, check_error, check_missing_and_directory, fuzz_pair, scratch_dir
 from hypothesis import strategies as st
 
 from plugins.detectors.voxeljones.model import ANCHOR_U, ANCHOR_V, ANCHOR_Z, N_NODES, Cascade, load_model
@@ -130,8 +129,14 @@ def _model(blob: Blob) -> None:
             sane(cascade)
 
 
-test_model_fuzz_fast = fuzz_settings(30)(given(model_files())(_model))
-test_model_fuzz = pytest.mark.slow(fuzz_settings(800)(given(model_files())(_model)))
+def _npy() -> Blob:
+    """A lone .npy where the npz belongs: its message used to be NumPy's TypeError about context managers."""
+    one = io.BytesIO()
+    np.save(one, BT630["splits"])
+    return Blob(one.getvalue(), ("npy",))
+
+
+test_model_fuzz_fast, test_model_fuzz = fuzz_pair(_model, [model_files()], 30, 800, [(_npy(),)])
 
 
 def test_model_missing_file_and_directory() -> None:

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from fuzz_support import (
     KITTI,
     TextCase,
     assert_finite,
     check_missing_and_directory,
-    fuzz_settings,
+    edited,
+    fuzz_pair,
     real_lines,
     run_text_case,
     text_cases,
 )
-from hypothesis import given
 from hypothesis import strategies as st
 
 from framework.kitti.poses import EARTH_RADIUS, RIGID_TOLERANCE, read_oxts, read_poses
@@ -85,10 +84,23 @@ def _oxts(case: TextCase) -> None:
     run_text_case("poses (raw OXTS)", read_oxts, case, "0042.txt", sane_oxts, line_rule=False)
 
 
-test_poses_fuzz_fast = fuzz_settings(30)(given(pose_cases())(_poses))
-test_poses_fuzz = pytest.mark.slow(fuzz_settings(1000)(given(pose_cases())(_poses)))
-test_oxts_fuzz_fast = fuzz_settings(25)(given(oxts_cases())(_oxts))
-test_oxts_fuzz = pytest.mark.slow(fuzz_settings(800)(given(oxts_cases())(_oxts)))
+def _two_lines(first: str, second: str, dirty: set[int]) -> TextCase:
+    return TextCase(f"{first}\n{second}\n".encode(), None, frozenset(dirty), ("regression",))
+
+
+_OXTS = OXTS[0][1].split()
+#: Found by this fuzzing: huge rotation entries leaked NumPy overflow warnings (and inf - inf = NaN would
+#: pass the rigidity test); a longitude or altitude of 1e308 gave NaN poses without any error.
+POSE_EXAMPLES = [(edited(POSES[0][1], c0="1.7e308"),),
+                 (edited(POSES[0][1], c0="1e200", c1="1e200", c4="1e200", c5="-1e200"),)]
+OXTS_EXAMPLES = [
+    (_two_lines(OXTS[0][0], " ".join([_OXTS[0], "1.7e308", *_OXTS[2:]]), {2}),),
+    (_two_lines(" ".join([*OXTS[0][0].split()[:2], "-1e308", *OXTS[0][0].split()[3:]]),
+                " ".join([*_OXTS[:2], "1e308", *_OXTS[3:]]), {1, 2}),),
+]
+
+test_poses_fuzz_fast, test_poses_fuzz = fuzz_pair(_poses, [pose_cases()], 30, 1000, POSE_EXAMPLES)
+test_oxts_fuzz_fast, test_oxts_fuzz = fuzz_pair(_oxts, [oxts_cases()], 25, 800, OXTS_EXAMPLES)
 
 
 def test_oxts_lines_rebuild_the_embedded_poses() -> None:

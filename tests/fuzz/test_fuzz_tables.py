@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from fuzz_support import (
     KITTI,
     TextCase,
     assert_finite,
     check_missing_and_directory,
-    fuzz_settings,
+    edited,
+    fuzz_pair,
     real_lines,
     run_text_case,
     scratch_dir,
     text_cases,
 )
-from hypothesis import given
 from hypothesis import strategies as st
 
 from framework.kitti.calib import read_calibration
@@ -65,8 +64,12 @@ def _table(case: TextCase) -> None:
     run_text_case("estimate table (KITTI result text)", EstimateTable.read_kitti_text, case, "0042.txt", sane)
 
 
-test_estimate_table_fuzz_fast = fuzz_settings(30)(given(cases())(_table))
-test_estimate_table_fuzz = pytest.mark.slow(fuzz_settings(1000)(given(cases())(_table)))
+#: Found by this fuzzing: a frame of 3.5 read as 3, of 1e308 as garbage (undefined int64 cast), negative
+#: sizes and an overflowing centre height rejected without naming the file.
+EXAMPLES = [(edited(WRITTEN[0], c0="3.5"),), (edited(WRITTEN[0], c0="1e308"),), (edited(WRITTEN[0], c11="-1.6"),),
+            (edited(WRITTEN[0], c10="1.7e308", c14="-1.7e308"),)]
+
+test_estimate_table_fuzz_fast, test_estimate_table_fuzz = fuzz_pair(_table, [cases()], 30, 1000, EXAMPLES)
 
 
 def test_estimate_table_reads_back_what_it_wrote() -> None:
