@@ -180,6 +180,18 @@ def _lidar_provenance(source: Any, settings: RunSettings) -> str:
     return "real: KITTI velodyne sweeps"
 
 
+def data_provenance(detector: Detector, pose_sources: set[str], lidar: Any, settings: RunSettings) -> dict[str, Any]:
+    """What every input of a run was, with the stand-ins listed (``metrics.json["data"]``)."""
+    return {
+        "labels": "real: KITTI tracking training label_02",
+        "detections": detector.provenance + (" [STAND-IN]" if detector.is_stand_in else ""),
+        "ego_motion": "real: " + ", ".join(sorted(pose_sources)),
+        "lidar": _lidar_provenance(lidar, settings),
+        "stand_ins": [name for name, flag in (("detections", detector.is_stand_in),
+                                              ("lidar", lidar is not None and lidar.is_stand_in)) if flag],
+    }
+
+
 def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, Any]:
     """Run the detector and tracker on every scene, write the outputs, evaluate, return the metrics."""
     registry = registry or build_registry()
@@ -217,14 +229,7 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
         ))
 
     metrics, curves, pred_curves = evaluate_scenes(scene_data, settings.eval)
-    data = {
-        "labels": "real: KITTI tracking training label_02",
-        "detections": detector.provenance + (" [STAND-IN]" if detector.is_stand_in else ""),
-        "ego_motion": "real: " + ", ".join(sorted(pose_sources)),
-        "lidar": _lidar_provenance(lidar, settings),
-        "stand_ins": [name for name, flag in (("detections", detector.is_stand_in),
-                                              ("lidar", lidar is not None and lidar.is_stand_in)) if flag],
-    }
+    data = data_provenance(detector, pose_sources, lidar, settings)
     metrics.update({
         "detector": det_spec.name,
         "tracker": trk_spec.name,

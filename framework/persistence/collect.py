@@ -33,10 +33,10 @@ from framework.plugins import Registry, build_registry
 from framework.runner import (
     RunSettings,
     _batches,
-    _lidar_provenance,
     _lidar_source,
     _needs_lidar,
     _resolve_lidar,
+    data_provenance,
     frame_inputs,
     load_scene,
     scene_motions,
@@ -162,12 +162,5 @@ def collect(settings: RunSettings, registry: Registry | None = None, iou_thresho
             np.concatenate(det_cols["ign"]).astype(bool), np.concatenate(det_cols["dup"]).astype(bool),
             np.concatenate(det_cols["sensor"]).astype(str),
         ))
-    data = {
-        "labels": "real: KITTI tracking training label_02",
-        "detections": detector.provenance + (" [STAND-IN]" if detector.is_stand_in else ""),
-        "ego_motion": "real: " + ", ".join(sorted(pose_sources)),
-        "lidar": _lidar_provenance(lidar, settings),
-        "stand_ins": [name for name, flag in (("detections", detector.is_stand_in),
-                                              ("lidar", lidar is not None and lidar.is_stand_in)) if flag],
-    }
+    data = data_provenance(detector, pose_sources, lidar, settings)
     return Collected(det_spec.name, records, data, n_raw)
