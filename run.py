@@ -27,6 +27,7 @@ line on stderr and exit status 2, never a traceback.
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import os
@@ -35,21 +36,14 @@ import traceback
 from pathlib import Path
 
 import hydra
+import yaml
 from hydra.core.hydra_config import HydraConfig
 from hydra.errors import ConfigCompositionException, MissingConfigException
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from framework.config import (
-    CONF_DIR,
-    config_hash,
-    plugin_defaults,
-    register_configs,
-    run_overrides,
-    settings_from_config,
-    variant_name,
-)
+from framework.config import CONF_DIR, register_configs, run_variant, settings_from_config
 from framework.errors import PersistBenchError
 from framework.plugins import build_registry
 
@@ -66,21 +60,6 @@ def _check_plugin_choice(argv: list[str], registry) -> None:
                         print(f"error: unknown {kind} {name!r}; available {kind}s: {', '.join(sorted(table))}",
                               file=sys.stderr)
                         sys.exit(2)
-
-
-def _cached_metrics(path: Path, digest: str) -> dict | None:
-    """The finished run's metrics when ``path`` holds them for the same config hash, else None.
-
-    ``metrics.json`` is written last and atomically, so its presence means the run finished; a
-    run killed midway left no metrics.json and is redone.
-    """
-    if not path.is_file():
-        return None
-    try:
-        metrics = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    return metrics if metrics.get("config_hash") == digest else None
 
 
 REGISTRY = build_registry()
@@ -101,7 +80,9 @@ def main(cfg: DictConfig) -> None:
         if cfg.mode == "check":
             from framework.tree_check import check_tree, format_report
 
-            report = check_tree(Path(cfg.dataset.root))
+            scenes = cfg.dataset.scenes
+            report = check_tree(Path(cfg.dataset.root),
+                                scenes if isinstance(scenes, str) else OmegaConf.to_container(scenes, resolve=True))
             print(format_report(report, cfg.dataset.root))
             sys.exit(0 if report.ok else 1)
         if cfg.mode == "persistence":
@@ -162,29 +143,33 @@ def main(cfg: DictConfig) -> None:
         if cfg.mode != "run":
             raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, check, report, paper_table, "
                                     "persistence, lidar_check, detector_check, detector_table, train_detector")
-        from framework.runner import run
+        from framework.runner import cached_result, execute, plan_run
 
-        defaults = plugin_defaults(REGISTRY, cfg.detector.name, cfg.tracker.name)
         row = OmegaConf.select(cfg, "row.overrides", default=None)
-        variant = variant_name(run_overrides(list(hc.overrides.task), row), defaults)
+        variant = run_variant(cfg, list(hc.overrides.task), row, REGISTRY)
         output_dir = Path(hc.runtime.output_dir)
-        cached = _cached_metrics(output_dir / "metrics.json", config_hash(cfg))
-        if cached is not None and not cfg.force:
-            print(f"{cached['detector']}/{cached['tracker']}{'-' + variant if variant else ''}: cached "
-                  f"(same config hash; force=true reruns): MOTA {cached['mota']:.1f} -> {output_dir}")
-            return
-        (output_dir / "failed.json").unlink(missing_ok=True)  # a rerun replaces an earlier failure
         settings = settings_from_config(cfg, output_dir, variant)
-        metrics = run(settings, REGISTRY)
-        print(f"{metrics['detector']}/{metrics['tracker']}{'-' + metrics['variant'] if metrics['variant'] else ''}: "
-              f"MOTA {metrics['mota']:.1f}  MOTP {metrics['motp']:.1f}  HOTA {metrics['hota']:.1f}  "
+        plan = plan_run(settings, REGISTRY)  # validates every value before any work
+        label = f"{cfg.detector.name}/{cfg.tracker.name}{'-' + variant if variant else ''}"
+        if not cfg.force:
+            cached, why = cached_result(plan)
+            if cached is not None:
+                print(f"{label}: cached ({why}; force=true reruns): MOTA {cached.get('mota', float('nan')):.1f} "
+                      f"-> {output_dir}")
+                return
+        (output_dir / "failed.json").unlink(missing_ok=True)  # a rerun replaces an earlier failure
+        metrics = execute(plan)
+        print(f"{label}: MOTA {metrics['mota']:.1f}  MOTP {metrics['motp']:.1f}  HOTA {metrics['hota']:.1f}  "
               f"IDF1 {metrics['idf1']:.1f}  IDS {metrics['id_switches']}  n_gt {metrics['n_gt']}  "
               f"tracker {metrics['tracker_fps']:.0f} frames/s  -> {settings.output_dir}")
-    except PersistBenchError as error:
+    except (PersistBenchError, OSError) as error:
+        message = str(error) if isinstance(error, PersistBenchError) else _os_error_line(error)
         if hc.mode != RunMode.MULTIRUN:
-            print(f"error: {error}", file=sys.stderr)
+            if cfg.get("debug", False):
+                raise
+            print(f"error: {message}", file=sys.stderr)
             sys.exit(2)
-        _record_failure(Path(hc.runtime.output_dir), str(error), None)
+        _record_failure(Path(hc.runtime.output_dir), message, None)
     except Exception as error:  # in a grid, one run's bug must not stop the others
         if hc.mode != RunMode.MULTIRUN:
             raise
@@ -200,9 +185,17 @@ def _record_failure(output_dir: Path, message: str, trace: str | None) -> None:
     """
     log.error("run failed: %s%s", message, f"\n{trace}" if trace else "")
     print(f"error: {message} (run {output_dir}; the grid continues)", file=sys.stderr)
+    from framework.experiments import grid_id
     from framework.io import atomic_write_json
 
-    atomic_write_json(output_dir / "failed.json", {"error": message, "traceback": trace})
+    atomic_write_json(output_dir / "failed.json", {"error": message, "traceback": trace, "grid": grid_id()})
+
+
+def _os_error_line(error: OSError) -> str:
+    """A file-system failure (disk full, read-only, a file where a folder should be) in one line."""
+    where = f"{error.filename}: " if error.filename else ""
+    hint = " (free some space and run the same command again)" if error.errno == errno.ENOSPC else ""
+    return f"{where}cannot write or read ({error.strerror or error}){hint}"
 
 
 def _one_line(error: BaseException) -> str:
@@ -219,12 +212,23 @@ if __name__ == "__main__":
     # Hydra would print a composition error over several lines and exit 1; with HYDRA_FULL_ERROR it
     # raises instead, and the error is reported here in one line with exit status 2, like our own.
     # HYDRA_FULL_ERROR=1 set by the user still shows the full traceback.
-    wants_traceback = os.environ.get("HYDRA_FULL_ERROR") == "1"
+    # debug=true (or HYDRA_FULL_ERROR=1) shows tracebacks instead of one-line errors.
+    wants_traceback = os.environ.get("HYDRA_FULL_ERROR") == "1" or "debug=true" in sys.argv[1:]
     os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
         main()
-    except (ConfigCompositionException, MissingConfigException, OmegaConfBaseException) as error:
+    except KeyboardInterrupt:
+        if wants_traceback:
+            raise
+        print("\ninterrupted; run the same command again to resume (finished runs are kept)", file=sys.stderr)
+        sys.exit(130)
+    except (ConfigCompositionException, MissingConfigException, OmegaConfBaseException, yaml.YAMLError) as error:
         if wants_traceback:
             raise
         print(f"error: config: {_one_line(error)}", file=sys.stderr)
+        sys.exit(2)
+    except OSError as error:  # Hydra creating or writing the run directory, before our code runs
+        if wants_traceback:
+            raise
+        print(f"error: {_os_error_line(error)}", file=sys.stderr)
         sys.exit(2)

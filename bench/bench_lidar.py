@@ -14,7 +14,8 @@ import time
 from pathlib import Path
 
 from framework.kitti.layout import default_root
-from framework.lidar.simulator import LidarCache, SimulatorParams, simulate_tracking_frame
+from framework.lidar.cache import LidarCache
+from framework.lidar.simulator import SimulatorParams, simulate_tracking_frame
 
 
 def sweep_rates(sequence: int = 0, frames: int = 50, repeats: int = 1,

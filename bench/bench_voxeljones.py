@@ -25,7 +25,8 @@ import numpy as np
 from framework.io import atomic_write_json
 from framework.kitti.calib import read_calibration
 from framework.kitti.layout import default_root
-from framework.lidar.simulator import LidarCache, SimulatorParams
+from framework.lidar.cache import LidarCache
+from framework.lidar.simulator import SimulatorParams
 from framework.types import FrameInputs
 from plugins.detectors.voxeljones.detector import VoxelJones, VoxelJonesParams
 from plugins.detectors.voxeljones.table import real_object_frames

@@ -10,6 +10,7 @@ mode: run                   # run | check | report | paper_table | persistence |
 seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
 progress: true              # progress bars (tqdm); set false in logs
 results_dir: results        # where runs and reports go (relative to the working directory)
+debug: false               # true: tracebacks instead of one-line errors (as HYDRA_FULL_ERROR=1)
 force: false                # true: rerun even when metrics.json exists for the same resolved config (hash)
 lidar_check:                # mode=lidar_check: the real KITTI object frames the simulator is validated on
   object_root: ${pb_data:kitti_object}

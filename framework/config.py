@@ -11,6 +11,7 @@ shows in Hydra's list of options and can be swept like a built-in.
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import typing
 from pathlib import Path
@@ -30,7 +31,7 @@ REPO_ROOT = Path(framework.__file__).resolve().parents[1]
 CONF_DIR = REPO_ROOT / "conf"
 #: Overrides that choose *what* runs, not a variant of it (they are already in the directory name).
 _NOT_VARIANT = re.compile(r"^(\+?experiment=|\+?row=|detector=|tracker=|mode=|force=|hydra[./]|dataset\.root=|"
-                          r"detector\.path=|dataset\.lidar_cache=|results_dir=|progress=)")
+                          r"detector\.path=|dataset\.lidar_cache=|results_dir=|progress=|debug=)")
 
 
 def _schema_of(params: type, name: str | None = None) -> type:
@@ -153,10 +154,65 @@ def _register_resolvers() -> None:
         OmegaConf.register_new_resolver("pb_data", lambda name: str(REPO_ROOT / "data" / name))
 
 
+def input_paths(cfg: DictConfig, registry: Registry) -> dict[str, str]:
+    """``key → path`` of every path-valued setting of the run (dataset root, the plugins' path keys)."""
+    from framework.validation import path_keys
+
+    paths = {"dataset.root": str(cfg.dataset.root)}
+    for kind, table in (("detector", registry.detectors), ("tracker", registry.trackers)):
+        spec = table.get(str(OmegaConf.select(cfg, f"{kind}.name", default="")))
+        if spec is None:
+            continue
+        for key in path_keys(spec.params):
+            value = OmegaConf.select(cfg, f"{kind}.{key}", default=None)
+            if isinstance(value, str) and value:
+                paths[f"{kind}.{key}"] = value
+    return paths
+
+
+def run_variant(cfg: DictConfig, task_overrides: list[str], row_overrides: list[str] | None,
+                registry: Registry) -> str:
+    """The run's variant: :func:`variant_name` of its overrides, plus ``inputs=<digest>`` when any path
+    setting points outside the embedded data, so runs on different inputs never share a directory."""
+    from framework.identity import input_token
+
+    detector = str(OmegaConf.select(cfg, "detector.name", default=""))
+    tracker = str(OmegaConf.select(cfg, "tracker.name", default=""))
+    name = variant_name(run_overrides(task_overrides, row_overrides), plugin_defaults(registry, detector, tracker))
+    token = input_token(input_paths(cfg, registry))
+    if token:
+        name = f"{name},inputs={token}" if name else f"inputs={token}"
+    return name
+
+
+def check_results_dir(value: Any) -> str:
+    """``results_dir`` must name a usable directory (not empty, not a file): one line otherwise."""
+    text = "" if value is None else str(value)
+    if not text.strip():
+        raise ConfigError(f"results_dir={value!r}: expected a directory path (an empty value would write to /runs)")
+    path = Path(text).expanduser()
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"results_dir={text}: expected a directory, found a file")
+    for parent in (path, *path.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"results_dir={text}: {parent} is a file, not a directory")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ConfigError(f"results_dir={text}: {parent} is not writable")
+            break
+    return text
+
+
 def register_variant_resolver(registry: Registry) -> None:
-    """``${pb_suffix:overrides,detector,tracker}`` → ``-<variant>`` or "" for the run directory."""
-    def suffix(overrides: list[str], detector: str, tracker: str, row_overrides: list[str] | None = None) -> str:
-        name = variant_name(run_overrides(overrides, row_overrides), plugin_defaults(registry, detector, tracker))
+    """``${pb_suffix:overrides,detector,tracker,row}`` → ``-<variant>`` or "" for the run directory.
+
+    It also checks ``results_dir`` (Hydra creates the run directory from it before any of our code
+    runs, so this resolver is the first place that can refuse an empty or unusable one).
+    """
+    def suffix(overrides: list[str], detector: str, tracker: str, row_overrides: list[str] | None = None, *,
+               _root_: DictConfig) -> str:
+        check_results_dir(OmegaConf.select(_root_, "results_dir", default=None))
+        name = run_variant(_root_, overrides, row_overrides, registry)
         return f"-{name}" if name else ""
 
     OmegaConf.register_new_resolver("pb_suffix", suffix, replace=True)
@@ -172,8 +228,15 @@ def _plain(node: Any) -> Any:
 def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> RunSettings:
     """Turn the composed config into the runner's settings."""
     seed = cfg.seed
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ConfigError(f"seed must be an integer, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise ConfigError(f"seed={seed!r}: expected an integer in [0, 2^63) (numpy's SeedSequence takes no "
+                          "negative seed)")
+    for key in ("root", "lidar_cache"):
+        value = cfg.dataset.get(key)
+        if not isinstance(value, str) or (key == "root" and not value.strip()):
+            if key == "lidar_cache" and value is None:
+                continue
+            raise ConfigError(f"dataset.{key}={value!r}: expected a folder path")
     eval_values = _plain(cfg.eval)
     eval_values["scored_classes"] = tuple(eval_values.get("scored_classes", ("Car",)))
     return RunSettings(

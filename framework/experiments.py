@@ -27,6 +27,28 @@ from omegaconf import DictConfig, OmegaConf
 log = logging.getLogger("persistbench")
 CONF_ROW = Path(__file__).resolve().parents[1] / "conf" / "row"
 TOTAL_ENV = "PERSISTBENCH_MULTIRUN_TOTAL"
+#: Names this grid (set when it starts, inherited by workers): a failed run records it in its
+#: ``failed.json``, and only this grid's failures decide its exit status.
+GRID_ENV = "PERSISTBENCH_GRID_ID"
+
+
+def grid_id() -> str:
+    """The running grid's id ("" outside a multirun)."""
+    return os.environ.get(GRID_ENV, "")
+
+
+def failures_of_grid(sweep_dir: Path, grid: str) -> list[Path]:
+    """``failed.json`` files below ``sweep_dir`` written by the grid ``grid`` (stale ones of earlier grids,
+    and unreadable ones, are left out)."""
+    out = []
+    for path in sorted(Path(sweep_dir).rglob("failed.json")):
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            continue
+        if isinstance(record, dict) and record.get("grid") == grid:
+            out.append(path)
+    return out
 
 
 def count_jobs(sweep: dict[str, str], row_dir: Path = CONF_ROW) -> int | None:
@@ -83,6 +105,7 @@ class MultirunReport(Callback):
         marks.mkdir(parents=True, exist_ok=True)
         for old in marks.glob("*"):
             old.unlink()
+        os.environ[GRID_ENV] = f"{os.getpid()}-{time.time_ns()}"
         total = count_jobs(_sweep_of(config))
         os.environ[TOTAL_ENV] = "" if total is None else str(total)  # inherited by launched workers
         print(f"multirun: {total if total is not None else '?'} runs to do (finished runs with the same config "
@@ -106,7 +129,7 @@ class MultirunReport(Callback):
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         seconds = time.perf_counter() - getattr(self, "_start", time.perf_counter())
-        failed = sorted(Path(config.hydra.sweep.dir).rglob("failed.json"))
+        failed = failures_of_grid(Path(config.hydra.sweep.dir), grid_id())
         print(f"multirun: finished in {seconds:.0f} s, {len(failed)} failed run(s)", flush=True)
         overrides = [str(o) for o in OmegaConf.select(config, "hydra.overrides.task") or []]
         if any(o.lstrip("+") == "experiment=paper_table" for o in overrides):

@@ -27,6 +27,7 @@ import pluggy
 
 from framework import hookspecs
 from framework.errors import ConfigError
+from framework.validation import validate_plugin_config
 
 #: Modules registered before entry points are loaded (names equal their entry-point names).
 BUILTIN_PLUGINS = {
@@ -71,11 +72,12 @@ class PluginSpec:
             raise ConfigError(f"plugin {self.name!r}: params must be a dataclass type, got {self.params!r}")
 
     def build(self, values: dict[str, Any]) -> Any:
-        """Build the plugin from config values (unknown keys fail with a one-line message)."""
+        """Build the plugin from config values (unknown keys and values outside a declared range fail in one line)."""
         known = {f.name for f in dataclasses.fields(self.params)}
         unknown = sorted(set(values) - known - {"name"})
         if unknown:
             raise ConfigError(f"{self.name}: unknown config key(s) {unknown}; known: {sorted(known)}")
+        validate_plugin_config(self, values, "detector" if isinstance(self, DetectorSpec) else "tracker")
         return self.factory(self.params(**{k: v for k, v in values.items() if k in known}))
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ from framework.kitti.poses import ego_poses_path, load_ego_poses
 from framework.plugins import Registry, build_registry
 from framework.reports.plots import four_panel
 from framework.tables import EstimateTable
+from framework.timing import CompileClock, Stopwatch
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
 
 log = logging.getLogger(__name__)
@@ -102,120 +102,259 @@ def frame_inputs(info: SequenceInfo, frame: int, first: int, horizon: int, motio
     return FrameInputs(frame=frame, ego_from_previous=ego,
                        future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)),
                        lidar=None if lidar is None else lidar.sweep(info.sequence, frame),
-                       lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in))
+                       lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in_for(info.sequence)))
 
 
 def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,
-              horizon: int, progress: bool = False, lidar: Any = None
-              ) -> tuple[list[TrackEstimates], float, int, float]:
+              horizon: int, progress: bool = False, lidar: Any = None, tracker_watch: Stopwatch | None = None,
+              detector_watch: Stopwatch | None = None) -> tuple[list[TrackEstimates], int]:
     """Run one scene frame by frame.
 
-    Returns the estimates, the seconds spent in ``Tracker.step``, the number of frames timed and
-    the seconds spent detecting (tile selection + ``Detector.detect``) on those frames: the first
-    frame of a scene is not timed, because numba compiles (or loads) kernels there.
+    Returns the estimates and the number of frames timed. ``tracker_watch`` accumulates the time
+    of ``Tracker.step`` and ``detector_watch`` that of detecting (tile selection +
+    ``Detector.detect``), both without numba compilation; the first frame of a scene is not
+    timed, because kernels are loaded from numba's cache there.
     """
+    clock = tracker_watch.clock if tracker_watch else detector_watch.clock if detector_watch else CompileClock()
+    tracker_watch = tracker_watch or Stopwatch(clock)
+    detector_watch = detector_watch or Stopwatch(clock)
     detector.start_sequence(info)
     tracker.start_sequence(info)
     motions = scene_motions(info, first)
     estimates = []
-    seconds = detect_seconds = 0.0
     frames = range(first, end)
     for frame in tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress):
         inputs = frame_inputs(info, frame, first, horizon, motions, lidar)
-        detect_start = time.perf_counter()
-        if isinstance(detector, TileSelectingDetector) and isinstance(tracker, PrioritisingTracker):
-            mask = detector.select_tiles(inputs, tracker.detection_priorities())
-            if mask is not None:
-                inputs = dataclasses.replace(inputs, tile_mask=mask)
-        batches = _batches(detector.detect(inputs))
-        if frame != first:
-            detect_seconds += time.perf_counter() - detect_start
-        start = time.perf_counter()
-        est = tracker.step(inputs, batches)
-        if frame != first:
-            seconds += time.perf_counter() - start
+        with detector_watch.timing(counted=frame != first):
+            if isinstance(detector, TileSelectingDetector) and isinstance(tracker, PrioritisingTracker):
+                mask = detector.select_tiles(inputs, tracker.detection_priorities())
+                if mask is not None:
+                    inputs = dataclasses.replace(inputs, tile_mask=mask)
+            batches = _batches(detector.detect(inputs))
+        with tracker_watch.timing(counted=frame != first):
+            est = tracker.step(inputs, batches)
         if est.frame != frame:
             raise InputError(None, f"tracker returned estimates for frame {est.frame} at frame {frame}")
         estimates.append(est)
-    return estimates, seconds, max(end - first - 1, 0), detect_seconds
+    return estimates, max(end - first - 1, 0)
 
 
-def _needs_lidar(det_spec: Any, tracker_values: dict[str, Any]) -> bool:
+def needs_lidar(det_spec: Any, tracker_values: dict[str, Any]) -> bool:
+    """Whether the detector or the tracker reads lidar sweeps."""
     return "lidar" in det_spec.requires or tracker_values.get("visibility") == "lidar"
 
 
-def _resolve_lidar(setting: str, root: KittiTrackingRoot, needed: bool) -> str:
-    """``dataset.lidar=auto``: real sweeps when the tree has them, else the simulator when something needs lidar."""
-    if setting != "auto":
-        return setting
-    if (root.root / "training" / "velodyne").is_dir():
-        return "real"
-    if needed:
-        print(f"lidar: no real sweeps under {root.root / 'training' / 'velodyne'}; using the SIMULATED stand-in "
-              "(results are marked as such)")
-        return "simulated"
-    return "none"
+def lidar_for(settings: RunSettings, root: KittiTrackingRoot, scenes: list[tuple[int, int, int]],
+              needed: bool) -> Any:
+    """The run's lidar source (``dataset.lidar``), resolved per scene; None when no scene has lidar.
 
-
-def _lidar_source(settings: RunSettings, root: KittiTrackingRoot, setting: str) -> Any:
-    """Where ``FrameInputs.lidar`` comes from (``dataset.lidar``), or None without lidar."""
-    if setting == "none":
-        return None
-    if setting not in ("real", "simulated"):
-        raise InputError(None, f"dataset.lidar must be auto, real, simulated or none; got {setting!r}")
-    from framework.lidar.simulator import SimulatorParams, source_for
+    ``auto`` takes real sweeps only for a scene whose folder has every frame's sweep, else the
+    simulator when something needs lidar, else none (:func:`framework.lidar.sources.source_for`).
+    """
+    if settings.lidar not in ("auto", "real", "simulated", "none"):
+        raise InputError(None, f"dataset.lidar must be auto, real, simulated or none; got {settings.lidar!r}")
+    from framework.lidar.simulator import SimulatorParams
+    from framework.lidar.sources import source_for
 
     cache = settings.lidar_cache or settings.output_dir / "lidar_cache"
-    source = source_for(setting, root.root, cache, SimulatorParams(seed=settings.seed))
-    if source.is_stand_in:
-        log.warning("lidar: SIMULATED sweeps (stand-in for KITTI tracking lidar), cached in %s", cache)
+    source = source_for(settings.lidar, root.root, cache, SimulatorParams(seed=settings.seed), needed=needed,
+                        scenes=scenes)
+    kinds = {source.kind(sequence) for sequence, _, _ in scenes}
+    if kinds == {"none"}:
+        return None
+    if "simulated" in kinds:
+        log.warning("lidar: SIMULATED sweeps (stand-in for KITTI tracking lidar) for scene(s) %s, cached in %s",
+                    ", ".join(f"{s:04d}" for s, _, _ in scenes if source.kind(s) == "simulated"), cache)
     return source
 
 
-def _lidar_provenance(source: Any, settings: RunSettings) -> str:
+def _lidar_provenance(source: Any, settings: RunSettings, scenes: list[tuple[int, int, int]]) -> str:
+    from framework.lidar.sources import NO_PROVENANCE, REAL_PROVENANCE, simulated_provenance
+
     if source is None:
-        return "none"
-    if source.is_stand_in:
-        return f"simulated [STAND-IN]: PersistBench HDL-64E simulator, seed {settings.seed}"
-    return "real: KITTI velodyne sweeps"
+        return NO_PROVENANCE
+    kinds = {source.kind(s) for s, _, _ in scenes}
+    if kinds == {"real"}:
+        return REAL_PROVENANCE
+    if kinds <= {"simulated", "none"}:
+        return simulated_provenance(settings.seed)
+    return (f"mixed: real KITTI velodyne sweeps for some scenes, simulated [STAND-IN] (seed {settings.seed}) for "
+            "the others (per scene in lidar_per_scene)")
 
 
-def data_provenance(detector: Detector, pose_sources: set[str], lidar: Any, settings: RunSettings) -> dict[str, Any]:
-    """What every input of a run was, with the stand-ins listed (``metrics.json["data"]``)."""
+def _user_paths(spec: Any, values: dict[str, Any]) -> dict[str, str]:
+    """Path-valued settings of a plugin that point outside the embedded data (key → path)."""
+    from framework.identity import is_embedded_path
+    from framework.validation import path_keys
+
+    out = {}
+    for key in path_keys(spec.params):
+        value: Any = values
+        for part in key.split("."):  # nested keys, e.g. fusion's camera_params.path
+            value = value.get(part) if isinstance(value, dict) else None
+        if isinstance(value, str) and value and not is_embedded_path(value):
+            out[key] = value
+    return out
+
+
+def data_provenance(detector: Detector, pose_sources: set[str], lidar: Any, settings: RunSettings,
+                    scenes: list[tuple[int, int, int]] | None = None, det_spec: Any = None,
+                    input_files: dict[str, str] | None = None) -> dict[str, Any]:
+    """What every input of a run was, with the stand-ins listed (``metrics.json["data"]``).
+
+    Provenance follows the data: detections read from a user path name that path instead of the
+    plugin's description of its embedded data, a user KITTI tree is named, and ``embedded`` says
+    whether every file the run read is an unmodified embedded file (only then do reports put the
+    paper's value beside the run).
+    """
+    from framework.identity import embedded_status, is_embedded_path
+
+    scenes = scenes or []
+    detections = detector.provenance + (" [STAND-IN]" if detector.is_stand_in else "")
+    user_paths = _user_paths(det_spec, settings.detector) if det_spec is not None else {}
+    if user_paths:
+        where = ", ".join(f"detector.{key}={path}" for key, path in sorted(user_paths.items()))
+        detections = f"user-supplied detections from {where} (read by the {settings.detector['name']} reader)"
+    labels = "real: KITTI tracking training label_02"
+    if not is_embedded_path(str(settings.dataset_root)):
+        labels = f"KITTI tracking label_02 from the user tree {Path(settings.dataset_root).resolve()}"
+    embedded, foreign = embedded_status(input_files) if input_files is not None else (False, ["(not recorded)"])
+    kinds = {f"{s:04d}": (lidar.kind(s) if lidar is not None else "none") for s, _, _ in scenes}
+    per_scene = lidar.summary() if lidar is not None else dict.fromkeys(kinds, "none")
     return {
-        "labels": "real: KITTI tracking training label_02",
-        "detections": detector.provenance + (" [STAND-IN]" if detector.is_stand_in else ""),
+        "labels": labels,
+        "detections": detections,
         "ego_motion": "real: " + ", ".join(sorted(pose_sources)),
-        "lidar": _lidar_provenance(lidar, settings),
+        "lidar": _lidar_provenance(lidar, settings, scenes),
+        "lidar_per_scene": per_scene,
         "stand_ins": [name for name, flag in (("detections", detector.is_stand_in),
-                                              ("lidar", lidar is not None and lidar.is_stand_in)) if flag],
+                                              ("lidar", "simulated" in kinds.values())) if flag],
+        "embedded": embedded,
+        "not_embedded": foreign[:20] + ([f"... and {len(foreign) - 20} more"] if len(foreign) > 20 else []),
     }
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What a run will do, resolved before any work: plugins, scenes, lidar per scene, identity.
+
+    ``identity`` is everything but the input files' contents that decides the numbers (config
+    hash, code, lidar source per scene); with the input ledger of a finished run it makes the
+    cache key (:func:`cached_result`).
+    """
+
+    settings: RunSettings
+    det_spec: Any
+    trk_spec: Any
+    root: KittiTrackingRoot
+    scenes: list[tuple[int, int, int]]
+    lidar: Any
+    identity: dict[str, Any]
+
+
+def plan_run(settings: RunSettings, registry: Registry | None = None) -> RunPlan:
+    """Resolve plugins (their values validated), scenes and lidar sources; nothing is read or written."""
+    from framework.identity import code_identity
+    from framework.plugins import make_plugin_manager
+
+    registry = registry or build_registry()
+    det_spec = registry.get("detector", settings.detector["name"])
+    trk_spec = registry.get("tracker", settings.tracker["name"])
+    from framework.validation import validate_plugin_config
+
+    validate_plugin_config(det_spec, settings.detector, "detector")
+    validate_plugin_config(trk_spec, settings.tracker, "tracker")
+    root = KittiTrackingRoot(settings.dataset_root)
+    scenes = resolve_scenes(settings.scenes, root)
+    lidar = lidar_for(settings, root, scenes, needs_lidar(det_spec, settings.tracker))
+    identity = {
+        "config_hash": settings.config_hash,
+        "code": code_identity(make_plugin_manager().get_plugins()),
+        "lidar_per_scene": {f"{s:04d}": (lidar.kind(s) if lidar is not None else "none") for s, _, _ in scenes},
+    }
+    return RunPlan(settings, det_spec, trk_spec, root, scenes, lidar, identity)
+
+
+def cached_result(plan: RunPlan) -> tuple[dict[str, Any] | None, str]:
+    """The finished run's metrics when its directory holds a result with the same cache key, and why not.
+
+    Same key = same config hash, same code identity, same lidar source per scene, and every input
+    file the run read (``metrics.json["inputs"]["files"]``) still has the recorded sha256.
+    """
+    import json
+
+    from framework.inputs import changed_inputs
+
+    path = plan.settings.output_dir / "metrics.json"
+    if not path.is_file():
+        return None, "no finished run"
+    try:
+        metrics = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None, f"{path} is unreadable"
+    if not isinstance(metrics, dict) or not isinstance(metrics.get("inputs"), dict):
+        return None, f"{path} is not a PersistBench result"
+    stored = metrics.get("identity")
+    if stored != json.loads(json.dumps(plan.identity, default=str)):
+        if not isinstance(stored, dict):
+            return None, "no cache key"
+        differs = sorted(k for k in set(stored) | set(plan.identity) if stored.get(k) != plan.identity.get(k))
+        return None, f"{', '.join(differs)} changed"
+    files = metrics["inputs"].get("files")
+    if not isinstance(files, dict):
+        return None, "no input digests"
+    changed = changed_inputs(files)
+    if changed:
+        return None, f"{len(changed)} input file(s) changed, e.g. {changed[0]}"
+    return metrics, "same config, code and inputs"
 
 
 def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, Any]:
     """Run the detector and tracker on every scene, write the outputs, evaluate, return the metrics."""
-    registry = registry or build_registry()
-    det_spec = registry.get("detector", settings.detector["name"])
-    trk_spec = registry.get("tracker", settings.tracker["name"])
+    return execute(plan_run(settings, registry))
+
+
+def execute(plan: RunPlan) -> dict[str, Any]:
+    """Run a planned run; its results appear in the output directory only once all are written."""
+    from framework.inputs import digest_of, recording
+    from framework.run_dir import StagedRun
+
+    staged = StagedRun(plan.settings.output_dir)
+    stage = staged.open()
+    try:
+        with recording(exclude=(stage,)) as ledger, CompileClock().installed() as clock:
+            metrics = _run_into(plan, stage, ledger, clock)
+            files = ledger.finish()
+        metrics["inputs"] = {"files": files, "n_files": len(files), "sha256": digest_of(files),
+                             "note": "sha256 of every file the run read; a rerun is cached only if the config "
+                                     "hash, the code identity, the lidar source per scene and every one of these "
+                                     "files are unchanged"}
+        metrics["data"] = data_provenance(metrics.pop("_detector"), metrics.pop("_pose_sources"), plan.lidar,
+                                          plan.settings, plan.scenes, plan.det_spec, files)
+        atomic_write_json(stage / "metrics.json", metrics)
+        staged.commit()
+    except BaseException:
+        staged.discard()
+        raise
+    return metrics
+
+
+def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dict[str, Any]:
+    settings, det_spec, trk_spec = plan.settings, plan.det_spec, plan.trk_spec
     detector = det_spec.build(settings.detector)
     tracker = trk_spec.build(settings.tracker)
-    root = KittiTrackingRoot(settings.dataset_root)
-    scenes = resolve_scenes(settings.scenes, root)
-    lidar = _lidar_source(settings, root, _resolve_lidar(settings.lidar, root, _needs_lidar(det_spec,
-                                                                                             settings.tracker)))
-    out = settings.output_dir
+    root, scenes, lidar = plan.root, plan.scenes, plan.lidar
     (out / "estimates").mkdir(parents=True, exist_ok=True)
     (out / "predictions").mkdir(parents=True, exist_ok=True)
 
-    scene_data, tracker_seconds, detector_seconds, frames_done, pose_sources = [], 0.0, 0.0, 0, set()
+    scene_data, frames_done, pose_sources = [], 0, set()
+    tracker_watch, detector_watch = Stopwatch(clock), Stopwatch(clock)
     for sequence, first, end in tqdm(scenes, desc="scenes", disable=not settings.progress):
         scene = load_scene(root, sequence, first, end, settings.seed)
         info, labels, calibration = scene.info, scene.labels, scene.info.calibration
         pose_sources.add(scene.pose_source)
-        estimates, seconds, timed, detect_seconds = run_scene(
-            detector, tracker, info, first, end, settings.prediction_frames, settings.progress, lidar)
-        tracker_seconds += seconds
-        detector_seconds += detect_seconds
+        estimates, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
+                                     settings.progress, lidar, tracker_watch, detector_watch)
         frames_done += timed
         table = EstimateTable.from_estimates(estimates)
         pred = EstimateTable.from_estimates(estimates, horizon=settings.prediction_frames)
@@ -228,20 +367,28 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
             EstimateTable.read_kitti_text(out / "predictions" / f"{sequence:04d}.txt") if len(pred) else None,
         ))
 
-    metrics, curves, pred_curves = evaluate_scenes(scene_data, settings.eval)
-    data = data_provenance(detector, pose_sources, lidar, settings)
+    eval_watch = Stopwatch(clock)
+    with eval_watch.timing():
+        metrics, curves, pred_curves = evaluate_scenes(scene_data, settings.eval)
+    tracker_seconds = tracker_watch.seconds
     metrics.update({
         "detector": det_spec.name,
         "tracker": trk_spec.name,
         "variant": settings.variant,
         "config_hash": settings.config_hash,
+        "identity": plan.identity,
         "scenes": [[s, a, b] for s, a, b in scenes],
         "tracker_seconds": tracker_seconds,
         "tracker_fps": frames_done / tracker_seconds if tracker_seconds > 0 else float("inf"),
-        "detector_ms_per_frame": 1000.0 * detector_seconds / max(frames_done, 1),
+        "detector_ms_per_frame": 1000.0 * detector_watch.seconds / max(frames_done, 1),
+        "compile_seconds": clock.seconds,
+        "compilations": clock.compilations,
+        "evaluation_seconds": eval_watch.seconds,
         "timing_note": "tracker_fps times Tracker.step only (no detection, I/O or evaluation), first frame of "
-                       "each scene excluded (JIT compilation)",
-        "data": data,
+                       "each scene excluded; numba compilation is measured apart (compile_seconds, every "
+                       "numba:compile event of the run) and subtracted from every timed section",
+        "_detector": detector,
+        "_pose_sources": pose_sources,
         "config": {"detector": settings.detector, "tracker": settings.tracker, "eval": settings.eval.__dict__,
                    "dataset_root": str(settings.dataset_root), "lidar": settings.lidar, "seed": settings.seed},
     })
@@ -250,5 +397,4 @@ def run(settings: RunSettings, registry: Registry | None = None) -> dict[str, An
     label = f"{trk_spec.name}{'-' + settings.variant if settings.variant else ''}"
     four_panel({label: (curves, pred_curves)}, out / "four_panel.png",
                title=f"{det_spec.name}: {detector.provenance}")
-    atomic_write_json(out / "metrics.json", metrics)
     return metrics

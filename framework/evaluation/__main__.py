@@ -49,7 +49,7 @@ def main() -> None:
     try:
         metrics = rescore(args.run_dir)
         stored = json.loads((args.run_dir / "metrics.json").read_text())
-    except (PersistBenchError, FileNotFoundError, KeyError, json.JSONDecodeError) as error:
+    except (PersistBenchError, OSError, KeyError, TypeError, ValueError) as error:  # ValueError: bad JSON
         print(f"error: {args.run_dir}: {error}", file=sys.stderr)
         sys.exit(2)
     differ = [k for k in KEYS if metrics[k] != stored.get(k)]

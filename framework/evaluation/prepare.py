@@ -22,7 +22,7 @@ Policy, every item a documented config value of :class:`EvalParams`:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,27 +32,34 @@ from framework.geometry.bev import project_to_image
 from framework.geometry.iou import bev_iou_matrix
 from framework.tables import EstimateTable
 from framework.types import CAR, DONTCARE, VAN, Boxes, Calibration, GroundTruth
+from framework.validation import param, validate_params
 
 
 @dataclass(frozen=True)
 class EvalParams:
     """Evaluation policy (``conf/eval/paper.yaml``); defaults are the paper's (SPEC §2)."""
 
-    iou_threshold: float = 0.3  #: "ok" match, paper panels 1 and 3 and MOTA
-    close_fit_iou: float = 0.7  #: "good" match, panel 2 (KITTI detection benchmark's car IoU)
-    prediction_iou: float = 0.1  #: panel 4 (paper text; the authors' code hard-codes 0.3)
-    prediction_frames: int = 10  #: 1 s at 10 Hz
-    max_truncation: float = 0.5  #: KITTI "hard"
-    max_occlusion: int = 2  #: KITTI "hard"
-    min_height_px: float = 25.0  #: KITTI "hard"
-    fov_slope: float = 0.9  #: drop estimates with |y| > slope·x + offset
-    fov_offset: float = 3.0
-    max_image_truncation: float = 0.4  #: drop estimates more than 40 % outside the image
-    min_estimate_height_px: float = 22.0
-    dontcare_overlap: float = 0.6  #: fraction of the estimate's image box inside a DontCare box
-    camera_height: float = 1.65  #: flat ground below the camera (no lidar ground planes here)
-    box_height: float = 1.7  #: height of the evaluation box (SPEC §2.3)
-    scored_classes: tuple[str, ...] = field(default=("Car",))
+    iou_threshold: float = param(0.3, gt=0, le=1)  #: "ok" match, paper panels 1 and 3 and MOTA
+    close_fit_iou: float = param(0.7, gt=0, le=1)  #: "good" match, panel 2 (KITTI detection benchmark's car IoU)
+    prediction_iou: float = param(0.1, gt=0, le=1)  #: panel 4 (paper text; the authors' code hard-codes 0.3)
+    prediction_frames: int = param(10, ge=1, le=1000)  #: 1 s at 10 Hz
+    max_truncation: float = param(0.5, ge=0, le=1)  #: KITTI "hard"
+    max_occlusion: int = param(2, ge=0, le=3)  #: KITTI "hard"
+    min_height_px: float = param(25.0, ge=0)  #: KITTI "hard"
+    fov_slope: float = param(0.9, ge=0)  #: drop estimates with |y| > slope·x + offset
+    fov_offset: float = param(3.0)
+    max_image_truncation: float = param(0.4, ge=0, le=1)  #: drop estimates more than 40 % outside the image
+    min_estimate_height_px: float = param(22.0, ge=0)
+    dontcare_overlap: float = param(0.6, ge=0, le=1)  #: fraction of the estimate's image box inside a DontCare box
+    camera_height: float = param(1.65, gt=0)  #: flat ground below the camera (no lidar ground planes here)
+    box_height: float = param(1.7, gt=0)  #: height of the evaluation box (SPEC §2.3)
+    #: only Car is scored: matching, difficulty and the paper's counts are defined for cars
+    scored_classes: tuple[str, ...] = param(("Car",), choices=("Car",), min_length=1)
+
+    def __post_init__(self) -> None:
+        # A frozen dataclass built from the config (framework.config) or a run's metrics.json: an impossible
+        # threshold or horizon stops here, before any scene is loaded.
+        validate_params(self, "eval")
 
 
 def scored_and_ignored(gt: GroundTruth, params: EvalParams) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:

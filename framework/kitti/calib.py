@@ -62,12 +62,14 @@ def read_calibration(path: str | Path, image_size: tuple[int, int] = (1242, 375)
     Raises
     ------
     InputError
-        Missing file, a required key missing (message names it), a key given twice, or a known key
-        with the wrong number count, a non-number or NaN/inf (message names the line).
+        Missing file, a required key missing (message names it), a key given twice, a known key
+        with the wrong number count, a non-number or NaN/inf, or a degenerate P2 / singular
+        R0_rect / non-invertible Tr_velo_to_cam or Tr_imu_to_velo (message names the line).
     """
     path = Path(path)
     text = read_text(path)
     found: dict[str, np.ndarray] = {}
+    where: dict[str, tuple[str, int]] = {}  # key → (spelling in the file, 1-based line)
     for number, raw in enumerate(text.split("\n"), 1):
         stripped = raw.strip()
         if not stripped:
@@ -90,12 +92,14 @@ def read_calibration(path: str | Path, image_size: tuple[int, int] = (1242, 375)
         if key in found:
             raise InputError(path, f"expected {key} once, found it again", number)
         found[key] = values
+        where[key] = (spelling, number)
     if not text.strip():
         raise InputError(path, f"empty file: expected calibration rows {', '.join(REQUIRED_KEYS)}")
     missing = [key for key in REQUIRED_KEYS if key not in found]
     if missing:
         names = ", ".join(" or ".join(CALIBRATION_KEYS[k][1]) for k in missing)
         raise InputError(path, f"missing calibration key {names}")
+    _check_invertible(path, found, where)
     return Calibration(
         P2=found["P2"].reshape(3, 4),
         R0_rect=found["R0_rect"].reshape(3, 3),
@@ -103,6 +107,48 @@ def read_calibration(path: str | Path, image_size: tuple[int, int] = (1242, 375)
         Tr_imu_to_velo=found["Tr_imu_to_velo"].reshape(3, 4),
         image_size=image_size,
     )
+
+
+#: Below this, a 3×3 block counts as singular: |det| relative to the product of its row norms (1 for a
+#: rotation, 0.74 for KITTI's camera matrices), so the test does not depend on units or focal length.
+SINGULAR_TOLERANCE = 1e-6
+
+#: Key → (what the row must be, what a singular one is), for the keys a run projects with or inverts.
+_INVERTIBLE = {
+    "P2": ("a camera projection (left 3x3 block invertible)", "a singular left 3x3 block"),
+    "R0_rect": ("an invertible rotation", "a singular 3x3 matrix"),
+    "Tr_velo_to_cam": ("a rigid transform (rotation block invertible)", "a singular rotation block"),
+    "Tr_imu_to_velo": ("a rigid transform (rotation block invertible)", "a singular rotation block"),
+}
+
+
+def relative_determinant(block: np.ndarray) -> float:
+    """|det| of a 3×3 block divided by the product of its row norms: in [0, 1], 0 when singular.
+
+    Why relative: a projection's determinant is ~f² (5·10⁵ for KITTI), a rotation's 1; dividing by
+    the row norms (Hadamard's bound) makes one tolerance fit both. Each row is first scaled by its
+    largest entry, so values near the float limits neither overflow nor underflow.
+    """
+    rows = np.asarray(block, np.float64).reshape(3, 3)
+    scale = np.max(np.abs(rows), axis=1)
+    if not np.all(scale > 0):
+        return 0.0
+    rows = rows / scale[:, None]
+    return float(abs(np.linalg.det(rows)) / np.prod(np.linalg.norm(rows, axis=1)))
+
+
+def _check_invertible(path: Path, found: dict[str, np.ndarray], where: dict[str, tuple[str, int]]) -> None:
+    """Reject a degenerate P2 (left 3×3 singular, e.g. all zeros) and non-invertible R0_rect / Tr_* rows.
+
+    Why: such a file parses, and used to give a run with MOTA 0.0 (nothing projects into the image)
+    that ``mode=check`` passed; the projection and the ego-motion transforms are inverted downstream.
+    """
+    for key, (expected, singular) in _INVERTIBLE.items():
+        values = found[key]
+        if relative_determinant(values.reshape(3, -1)[:, :3]) < SINGULAR_TOLERANCE:
+            spelling, line = where[key]
+            detail = "all zeros" if not np.any(values) else singular
+            raise InputError(path, f"expected {expected} after {spelling}; got {detail}", line)
 
 
 def _is_float(text: str) -> bool:

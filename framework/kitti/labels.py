@@ -42,6 +42,30 @@ def _category_codes(lines: Lines, types: np.ndarray) -> np.ndarray:
     return codes[inverse.reshape(-1)]
 
 
+def _unique_track_ids(lines: Lines, frame: np.ndarray, track_id: np.ndarray, real: np.ndarray) -> None:
+    """Raise on the first line (in file order) that repeats the (frame, track id) of an earlier real object.
+
+    Why at parse time: the evaluation needs each ground-truth id at most once per frame and would
+    otherwise fail only after every scene has been tracked, naming neither the file nor the line (a
+    duplicated line is the usual cause: a merge or a copy-paste). DontCare rows all carry id -1 and
+    are exempt.
+    """
+    rows = np.flatnonzero(real)
+    if len(rows) < 2:
+        return
+    order = np.lexsort((rows, track_id[rows], frame[rows]))  # by frame, then id, then file order
+    f, t, r = frame[rows][order], track_id[rows][order], rows[order]
+    repeat = (f[1:] == f[:-1]) & (t[1:] == t[:-1])
+    if not repeat.any():
+        return
+    k = 1 + int(np.argmin(np.where(repeat, r[1:], np.iinfo(np.int64).max)))  # the earliest repeating line
+    first = k
+    while first > 0 and f[first - 1] == f[k] and t[first - 1] == t[k]:
+        first -= 1
+    raise lines.error(int(r[k]), f"expected each track id once per frame, got track id {int(t[k])} again in "
+                                 f"frame {int(f[k])} (first on line {int(lines.line[r[first]])})")
+
+
 def read_tracking_labels(path: str | Path) -> dict[int, GroundTruth]:
     """Read one KITTI tracking label file.
 
@@ -61,7 +85,8 @@ def read_tracking_labels(path: str | Path) -> dict[int, GroundTruth]:
     ------
     InputError
         Missing or empty file, a line with a wrong number of columns, a non-number or NaN/inf, a
-        non-integer frame/track id/occlusion, an unknown type, or negative box sizes on a real object.
+        non-integer frame/track id/occlusion, an unknown type, negative box sizes on a real object, or
+        a track id given twice in one frame (reported on the second line).
     """
     path = Path(path)
     lines = split_lines(path, read_text(path), (17, 18), LABEL_COLUMNS, _DESCRIPTION)
@@ -76,6 +101,7 @@ def read_tracking_labels(path: str | Path) -> dict[int, GroundTruth]:
 
     real = category != DONTCARE
     lines.nonnegative(hwl, real, "box sizes h, w, l")
+    _unique_track_ids(lines, frame, track_id, real)
     hwl = np.where(real[:, None], hwl, 0.0)
     xyz = np.where(real[:, None], xyz, 0.0)
     rot_y = np.where(real, rot_y, 0.0)

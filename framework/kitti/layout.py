@@ -128,6 +128,36 @@ def _parse_item(item: object) -> tuple[int, int | None, int | None]:
     raise InputError(None, f"scene {item!r}: {_SPEC_HELP}")
 
 
+def _scene_items(spec: object, tree: KittiTrackingRoot) -> list[object]:
+    """The items of a scene specification (``"paper"``, ``"train"`` and ``"all"`` expanded), not yet checked.
+
+    Raises
+    ------
+    InputError
+        A specification of the wrong form, an empty list, or ``train``/``all`` without label files.
+    """
+    available = set(tree.sequences())
+    if isinstance(spec, str) and spec.strip() == "paper":
+        return [list(scene) for scene in PAPER_SCENES]
+    if isinstance(spec, str) and spec.strip() == "train":
+        items: list[object] = [s for s in TRAIN_SEQUENCES if s in available]
+        if not items:
+            raise InputError(tree.training / "label_02", "expected label files 0010.txt .. 0020.txt for scenes=train")
+        return items
+    if isinstance(spec, str) and spec.strip() == "all":
+        items = sorted(available)
+        if not items:
+            raise InputError(tree.training / "label_02", "expected at least one NNNN.txt label file")
+        return items
+    if isinstance(spec, str | Integral):
+        return [spec]
+    if isinstance(spec, Sequence):
+        if not spec:
+            raise InputError(None, f"scenes: empty list; {_SPEC_HELP}")
+        return list(spec)
+    raise InputError(None, f"scenes {spec!r}: {_SPEC_HELP}")
+
+
 def resolve_scenes(spec: object, root: KittiTrackingRoot | str | Path) -> list[tuple[int, int, int]]:
     """Turn a scene specification into ``(sequence, first_frame, end_frame_exclusive)`` triples.
 
@@ -149,40 +179,65 @@ def resolve_scenes(spec: object, root: KittiTrackingRoot | str | Path) -> list[t
         ``0 .. num_frames`` or empty, or two overlapping ranges of one sequence (they would count
         the same ground truth twice).
     """
-    tree = root if isinstance(root, KittiTrackingRoot) else KittiTrackingRoot(root)
-    available = set(tree.sequences())
-    if isinstance(spec, str) and spec.strip() == "paper":
-        items: list[object] = [list(scene) for scene in PAPER_SCENES]
-    elif isinstance(spec, str) and spec.strip() == "train":
-        items = [s for s in TRAIN_SEQUENCES if s in available]
-        if not items:
-            raise InputError(tree.training / "label_02", "expected label files 0010.txt .. 0020.txt for scenes=train")
-    elif isinstance(spec, str) and spec.strip() == "all":
-        items = sorted(available)
-        if not items:
-            raise InputError(tree.training / "label_02", "expected at least one NNNN.txt label file")
-    elif isinstance(spec, str | Integral):
-        items = [spec]
-    elif isinstance(spec, Sequence):
-        items = list(spec)
-        if not items:
-            raise InputError(None, f"scenes: empty list; {_SPEC_HELP}")
-    else:
-        raise InputError(None, f"scenes {spec!r}: {_SPEC_HELP}")
+    scenes, problems = check_scenes(spec, root)
+    if problems:
+        raise problems[0]
+    return [(s, a, b) for s, a, b in scenes if b is not None]
 
-    scenes: list[tuple[int, int, int]] = []
+
+def check_scenes(spec: object, root: KittiTrackingRoot | str | Path
+                 ) -> tuple[list[tuple[int, int, int | None]], list[InputError]]:
+    """:func:`resolve_scenes` that goes on past a bad item, for ``mode=check``.
+
+    Why: a check must list every problem of the selected scenes in one pass, and it must still know
+    which files a scene whose labels are missing would need (its calibration, poses and sweeps).
+
+    Returns
+    -------
+    tuple
+        ``(scenes, problems)``: one ``(sequence, first, end)`` per item whose sequence is known, in
+        spec order (an item overlapping an earlier scene is left out: its frames are that scene's;
+        ``end`` is None when the range is refused, or when only the label file, unreadable, could
+        tell it), and the :class:`InputError` of every item that :func:`resolve_scenes` would refuse.
+        A specification of the wrong form as a whole is the single problem.
+    """
+    tree = root if isinstance(root, KittiTrackingRoot) else KittiTrackingRoot(root)
+    try:
+        items = _scene_items(spec, tree)
+    except InputError as error:
+        return [], [error]
+    available = set(tree.sequences())
+    resolved: list[tuple[int, int, int]] = []
+    scenes: list[tuple[int, int, int | None]] = []
+    problems: list[InputError] = []
     for item in items:
-        sequence, first, end = _parse_item(item)
-        if sequence not in available:
-            raise InputError(tree.label_path(sequence), f"scene {item!r}: sequence {sequence:04d} has no label file")
-        n = tree.num_frames(sequence)
-        first = 0 if first is None else first
-        end = n if end is None else end
-        if not 0 <= first < end <= n:
-            raise InputError(tree.label_path(sequence), f"scene {item!r}: expected frames 0 <= first < end <= {n} "
-                                                        f"(sequence {sequence:04d} has {n} frames), got {first}-{end}")
-        for s, a, b in scenes:
-            if s == sequence and first < b and a < end:
-                raise InputError(None, f"scene {item!r} overlaps scene {s}:{a}-{b}; each frame may be evaluated once")
-        scenes.append((sequence, first, end))
-    return scenes
+        try:
+            sequence, first, end = _parse_item(item)
+        except InputError as error:
+            problems.append(error)
+            continue
+        start = 0 if first is None else first
+        try:
+            if sequence not in available:
+                raise InputError(tree.label_path(sequence),
+                                 f"scene {item!r}: sequence {sequence:04d} has no label file")
+            n = tree.num_frames(sequence)
+        except InputError as error:  # the label file cannot tell: the spec's range is all there is
+            problems.append(error)
+            scenes.append((sequence, start, end))
+            continue
+        stop = n if end is None else end
+        if not 0 <= start < stop <= n:
+            problems.append(InputError(tree.label_path(sequence), f"scene {item!r}: expected frames 0 <= first < end "
+                                       f"<= {n} (sequence {sequence:04d} has {n} frames), got {start}-{stop}"))
+            scenes.append((sequence, start, None))  # a refused range is no range at all
+            continue
+        overlap = [(s, a, b) for s, a, b in resolved if s == sequence and start < b and a < stop]
+        if overlap:
+            s, a, b = overlap[0]
+            problems.append(InputError(None, f"scene {item!r} overlaps scene {s}:{a}-{b}; each frame may be "
+                                             "evaluated once"))
+            continue  # its frames are another scene's
+        resolved.append((sequence, start, stop))
+        scenes.append((sequence, start, stop))
+    return scenes, problems

@@ -9,6 +9,8 @@ the first bad cell and say what is wrong with it.
 
 from __future__ import annotations
 
+import os
+import stat
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,6 +21,7 @@ from numpy.typing import NDArray
 
 from framework.errors import InputError
 from framework.geometry.bev import camera_to_bev
+from framework.inputs import record_input
 from framework.types import Boxes
 
 #: Largest frame number accepted. KITTI tracking sequences have at most 1,106 frames; a frame
@@ -28,16 +31,78 @@ MAX_FRAME = 99_999
 #: Largest magnitude of any integer column (exactly representable as float64).
 MAX_INTEGER = 2**53
 
+#: Largest text input read (labels, calibration, poses, OXTS, detections, tracker output). The
+#: largest KITTI tracking text file, ``label_02/0019.txt``, is 1.5 MB (1,594,388 bytes) and a whole
+#: sequence of detections is under 1 MB, so 200 MB leaves two orders of magnitude of headroom; a
+#: file beyond it is a mistake (a wrong path, a concatenation, a runaway export), and reading it
+#: would take several times its size in memory (bytes, text, line lists) before any line is checked.
+MAX_TEXT_BYTES = 200 * 2**20
+
+_TEXT_LIMIT_WHY = "expected a KITTI text file; the largest, label_02/0019.txt, is 1.5 MB"
+
+
+def format_size(size: int) -> str:
+    """A byte count for messages: ``"1.0 GB"``, ``"300 MB"``, ``"1.5 MB"``, ``"512 bytes"``."""
+    if size >= 2**30:
+        return f"{size / 2**30:.1f} GB"
+    if size >= 2**20:
+        mb = size / 2**20
+        return f"{mb:.0f} MB" if mb == int(mb) or mb >= 100 else f"{mb:.1f} MB"
+    if size >= 2**10:
+        return f"{size / 2**10:.0f} KB"
+    return f"{size} bytes"
+
+
+def input_size(path: Path, limit: int, what: str, why: str) -> int:
+    """Byte size of the regular file ``path``, refused before any read when it is over ``limit``.
+
+    Why stat first: a corrupt or mistaken input (a 1 GB file where a label file belongs, a FIFO that
+    never ends) must fail in one line and at once, not after the reader has pulled all of it into
+    memory. Every ``OSError`` (missing file, broken symlink, symlink loop, no permission, a parent
+    that is a file) becomes an :class:`InputError` naming ``path``.
+
+    Parameters
+    ----------
+    limit
+        Largest accepted size in bytes.
+    what
+        The kind of input, plural, for the message (``"text inputs"``).
+    why
+        What a real input of that kind weighs, for the message.
+    """
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        if path.is_symlink():
+            raise InputError(path, f"file not found (broken symbolic link to {os.readlink(path)})") from None
+        raise InputError(path, "file not found") from None
+    except OSError as err:  # ELOOP (symlink loop), EACCES, ENOTDIR (a parent is a file), ...
+        raise InputError(path, f"cannot read file ({err.strerror})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError(path, "expected a file, found a directory")
+    if not stat.S_ISREG(info.st_mode):
+        raise InputError(path, "expected a regular file, found a device, FIFO or socket (cannot read it safely)")
+    if info.st_size > limit:
+        raise InputError(path, f"file is {format_size(info.st_size)}; {what} are limited to {format_size(limit)} "
+                               f"({why})")
+    return info.st_size
+
 
 def read_text(path: str | Path) -> str:
-    """Whole file as text; a missing, unreadable or non-text file becomes an :class:`InputError`.
+    """Whole file as text; a missing, unreadable, oversized or non-text file becomes an :class:`InputError`.
 
-    A leading UTF-8 byte-order mark (what some Windows editors write) is dropped: it is not part of
-    the first cell.
+    A file over :data:`MAX_TEXT_BYTES` is refused before it is read. A leading UTF-8 byte-order mark
+    (what some Windows editors write) is dropped: it is not part of the first cell.
     """
     path = Path(path)
+    input_size(path, MAX_TEXT_BYTES, "text inputs", _TEXT_LIMIT_WHY)
     try:
-        return path.read_text(encoding="utf-8-sig")
+        with path.open("rb") as handle:
+            data = handle.read(MAX_TEXT_BYTES + 1)  # bounded: the file may have grown since the stat
+        if len(data) > MAX_TEXT_BYTES:
+            raise InputError(path, f"file grew past {format_size(MAX_TEXT_BYTES)} while being read; text inputs "
+                                   f"are limited to {format_size(MAX_TEXT_BYTES)} ({_TEXT_LIMIT_WHY})")
+        text = data.decode("utf-8-sig").replace("\r\n", "\n").replace("\r", "\n")  # as universal newlines
     except FileNotFoundError:
         raise InputError(path, "file not found") from None
     except IsADirectoryError:
@@ -46,6 +111,8 @@ def read_text(path: str | Path) -> str:
         raise InputError(path, f"expected a UTF-8 text file, found an undecodable byte at offset {err.start}") from None
     except OSError as err:
         raise InputError(path, f"cannot read file ({err.strerror})") from None
+    record_input(path, data)
+    return text
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,40 +1,37 @@
-"""Simulated HDL-64E sweeps of KITTI tracking and object frames, their disk cache, and lidar sources.
+"""Simulated HDL-64E sweeps of KITTI tracking and object frames (a stand-in for missing tracking lidar).
 
-Why a cache keyed by a settings hash: a sweep costs tens of milliseconds but a paper run touches a
-few thousand frames per configuration; the cache stores the same ``.bin`` format as a KITTI
-download under ``<cache_dir>/<settings hash>/NNNN/NNNNNN.bin`` so a rerun reads instead of
-simulating, and any change of a simulator constant (or of :attr:`SimulatorParams.version`) gives a
-new directory instead of silently reusing stale sweeps. Each sequence directory also records a
-digest of the label/calib/pose files it was simulated from (``inputs.sha256``): a different tree
-with the same sequence number re-simulates.
+The sweeps are cached on disk by :mod:`framework.lidar.cache` and handed to runs by
+:mod:`framework.lidar.sources` (``dataset.lidar``). This module also names the simulator's code
+(:func:`simulator_code_digest`), which is part of the cache's directory key, so a changed kernel
+never reuses sweeps simulated by the old one.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
+import logging
 import math
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from framework.errors import InputError
-from framework.io import atomic_path, atomic_write_text
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot
-from framework.kitti.lidar import POINT_BYTES, read_velodyne, velodyne_path
-from framework.kitti.poses import ego_poses_path, load_ego_poses
+from framework.kitti.poses import load_ego_poses
 from framework.lidar import scene as sc
 from framework.lidar.objects import object_paths, read_object_calibration, read_object_labels
 from framework.lidar.raycast import cast_sweep
 from framework.lidar.sensor import SensorParams
 
 FloatArray = NDArray[np.float64]
+log = logging.getLogger(__name__)
 
 #: Sequence key of KITTI object frame ``i`` in seeds (keeps object frames apart from tracking sequences).
 OBJECT_SEQUENCE_BASE = 100_000
@@ -73,7 +70,8 @@ class SimulatorParams:
     cabin_transparency, ground_reflectivity, ground_roughness, ground_slope
         Scene constants, see :class:`~framework.lidar.scene.SceneParams`.
     version
-        Bumped whenever the simulator's code changes its output, so old caches are not reused.
+        Names the simulator's behaviour in reports; the cache no longer depends on bumping it, because
+        the directory key also holds :func:`simulator_code_digest`.
     """
 
     seed: int = 0
@@ -102,9 +100,16 @@ class SimulatorParams:
                          self.random_loss, s.min_range, s.max_range], dtype=np.float64)
 
     def settings_hash(self) -> str:
-        """16 hex digits of SHA-256 over every setting (the cache directory name)."""
+        """16 hex digits of SHA-256 over every setting (the first half of the cache directory name)."""
         text = json.dumps(asdict(self), sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def cache_key(self) -> str:
+        """Cache directory name: ``<settings hash>-<first 12 hex digits of the simulator code digest>``.
+
+        Two readable halves, so a directory says whether settings or code differ from another.
+        """
+        return f"{self.settings_hash()}-{simulator_code_digest()[:12]}"
 
 
 def _sweep_seed(seed: int, sequence: int, frame: int) -> int:
@@ -224,128 +229,88 @@ def simulate_object_frame(object_root: str | Path, index: int, params: Simulator
 
 
 # ---------------------------------------------------------------------------------------------------
-# Cache and sources
+# Simulator code digest
 # ---------------------------------------------------------------------------------------------------
 
-def _inputs_digest(root: Path, sequence: int) -> str:
-    tree = KittiTrackingRoot(root)
-    h = hashlib.sha256()
-    for path in (tree.label_path(sequence), tree.calib_path(sequence), ego_poses_path(root, sequence)):
-        h.update(path.name.encode())
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # the ``framework`` package
+_SIMULATOR_MODULE = "framework.lidar.simulator"
+
+
+def _module_file(module: str) -> Path | None:
+    """Source file of a ``framework`` module (``None`` for other packages and for names that are not modules)."""
+    parts = module.split(".")
+    if parts[0] != "framework":
+        return None
+    base = _PACKAGE_DIR.joinpath(*parts[1:])
+    for candidate in ((base.with_suffix(".py"),) if len(parts) > 1 else ()) + (base / "__init__.py",):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _imported_names(path: Path, module: str) -> set[str]:
+    """Every module name ``path`` imports anywhere (also inside functions), plus ``from X import y`` as ``X.y``."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".")
+                parts = parts[:len(parts) - node.level + 1]
+                target = ".".join(parts + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            names.add(target)
+            names.update(f"{target}.{alias.name}" for alias in node.names)
+    return names
+
+
+def simulator_modules() -> list[Path]:
+    """The ``framework`` source files a simulated sweep is computed by: the static import closure of this module.
+
+    Why the closure and not "every file of ``framework/lidar``": a sweep also depends on code outside
+    that folder (the label, calib and pose readers of ``framework/kitti``, the box geometry constants
+    of ``framework/types``), and the plotting and validation modules in the folder do not change a
+    sweep. The closure is found by parsing the sources (no list to keep up to date: a new module is
+    included as soon as the simulator imports it); package ``__init__`` files along the way are in it.
+    """
+    seen: dict[str, Path] = {}
+    todo = [_SIMULATOR_MODULE]
+    while todo:
+        module = todo.pop()
+        parts = module.split(".")
+        for depth in range(1, len(parts) + 1):  # a module imports its parent packages
+            name = ".".join(parts[:depth])
+            path = _module_file(name)
+            if path is None or name in seen:
+                continue
+            seen[name] = path
+            todo.extend(_imported_names(path, name))
+    return sorted(set(seen.values()))
+
+
+@lru_cache(maxsize=1)
+def simulator_code_digest() -> str:
+    """sha256 over the simulator's source files (:func:`simulator_modules`) and the numpy and numba versions.
+
+    Computed once per process (~15 files, a few milliseconds). The library versions are in it because
+    the ray caster's random draws and float rounding come from numba-compiled numpy code: sweeps are
+    promised bit-identical for one key, so a new numba must not reuse sweeps of the old one.
+    """
+    import numba
+
+    h = hashlib.sha256(f"numpy {np.__version__}; numba {numba.__version__}\n".encode())
+    for path in simulator_modules():
+        h.update(f"{path.relative_to(_PACKAGE_DIR.parent).as_posix()}\0".encode())
         h.update(path.read_bytes())
+        h.update(b"\0")
     return h.hexdigest()
 
 
-class LidarCache:
-    """Simulated sweeps on disk: ``<cache_dir>/<settings hash>/NNNN/NNNNNN.bin`` (KITTI ``.bin`` format).
+# ---------------------------------------------------------------------------------------------------
+# Cache
+# ---------------------------------------------------------------------------------------------------
 
-    Attributes
-    ----------
-    directory
-        ``<cache_dir>/<settings hash>``.
-    simulated
-        Number of sweeps this object had to simulate (cache misses); tests use it.
-    """
-
-    def __init__(self, cache_dir: str | Path, params: SimulatorParams | None = None) -> None:
-        self.params = params or SimulatorParams()
-        self.directory = Path(cache_dir) / self.params.settings_hash()
-        self.simulated = 0
-        self._checked: dict[tuple[str, int], bool] = {}
-
-    def path(self, sequence: int, frame: int) -> Path:
-        """Cache file of one tracking frame."""
-        return self.directory / f"{sequence:04d}" / f"{frame:06d}.bin"
-
-    def _check_inputs(self, root: Path, sequence: int) -> None:
-        key = (str(root), sequence)
-        if key in self._checked:
-            return
-        digest = _inputs_digest(root, sequence)
-        stamp = self.directory / f"{sequence:04d}" / "inputs.sha256"
-        if not stamp.is_file() or stamp.read_text().strip() != digest:
-            for stale in stamp.parent.glob("*.bin"):
-                stale.unlink()
-            atomic_write_text(stamp, digest + "\n")
-        self._checked[key] = True
-
-    def sweep(self, root: str | Path, sequence: int, frame: int) -> NDArray[np.float32]:
-        """The cached sweep of ``sequence``/``frame`` under ``root``, simulated and stored on a miss."""
-        root = Path(root).resolve()
-        self._check_inputs(root, sequence)
-        path = self.path(sequence, frame)
-        if path.is_file() and path.stat().st_size % POINT_BYTES == 0 and path.stat().st_size > 0:
-            return read_velodyne(path)
-        points = simulate_tracking_frame(root, sequence, frame, self.params)
-        self.simulated += 1
-        with atomic_path(path) as tmp:
-            points.astype("<f4").tofile(tmp)
-        return points
-
-
-class LidarSource(Protocol):
-    """What the runner asks for a frame's sweep."""
-
-    is_stand_in: bool
-
-    def sweep(self, sequence: int, frame: int) -> NDArray[np.float32] | None: ...
-
-
-class RealLidar:
-    """Sweeps of a full KITTI download (``training/velodyne/NNNN/NNNNNN.bin`` under ``root``)."""
-
-    is_stand_in = False
-
-    def __init__(self, root: str | Path) -> None:
-        self.root = Path(root)
-
-    def sweep(self, sequence: int, frame: int) -> NDArray[np.float32]:
-        """Read one sweep; a missing file is an :class:`InputError` naming it."""
-        path = velodyne_path(self.root, sequence, frame)
-        if not path.is_file():
-            raise InputError(path, f"velodyne sweep not found (dataset.lidar=real needs "
-                                   f"{self.root}/training/velodyne/NNNN/NNNNNN.bin; use dataset.lidar=simulated "
-                                   f"for the stand-in)")
-        return read_velodyne(path)
-
-
-class SimulatedLidar:
-    """Simulated, disk-cached stand-in sweeps."""
-
-    is_stand_in = True
-
-    def __init__(self, root: str | Path, cache_dir: str | Path, params: SimulatorParams | None = None) -> None:
-        self.root = Path(root)
-        self.cache = LidarCache(cache_dir, params)
-
-    def sweep(self, sequence: int, frame: int) -> NDArray[np.float32]:
-        """Cached or freshly simulated sweep."""
-        return self.cache.sweep(self.root, sequence, frame)
-
-
-class NoLidar:
-    """No lidar: every sweep is ``None``."""
-
-    is_stand_in = False
-
-    def sweep(self, sequence: int, frame: int) -> None:
-        """Always ``None``."""
-        return None
-
-
-def source_for(setting: Literal["real", "simulated", "none"], root: str | Path, cache_dir: str | Path,
-               params: SimulatorParams | None = None) -> LidarSource:
-    """The lidar source of ``dataset.lidar`` = ``setting``.
-
-    Raises
-    ------
-    InputError
-        An unknown setting.
-    """
-    if setting == "real":
-        return RealLidar(root)
-    if setting == "simulated":
-        return SimulatedLidar(root, cache_dir, params)
-    if setting == "none":
-        return NoLidar()
-    raise InputError(None, f"dataset.lidar: expected real, simulated or none, got {setting!r}")
+#: File name of a sequence directory's manifest (JSON lines, one entry per simulated sweep).

@@ -14,7 +14,7 @@ what they mean in every metric of the project:
 Detections are matched with their calibrated *probability* as the score (the matcher prefers the
 more probable of two candidates), and the batches of a multi-sensor detector are stacked first.
 The tracker's lidar needs are not consulted: no tracker runs, so lidar is resolved for the detector
-alone (``_needs_lidar(spec, {})``), otherwise exactly as :func:`framework.runner.run` resolves it.
+alone (``needs_lidar(spec, {})``), otherwise exactly as :func:`framework.runner.run` resolves it.
 """
 
 from __future__ import annotations
@@ -33,12 +33,11 @@ from framework.plugins import Registry, build_registry
 from framework.runner import (
     RunSettings,
     _batches,
-    _lidar_source,
-    _needs_lidar,
-    _resolve_lidar,
     data_provenance,
     frame_inputs,
+    lidar_for,
     load_scene,
+    needs_lidar,
     scene_motions,
 )
 from framework.types import Boxes, Detections
@@ -112,12 +111,25 @@ class Collected:
 def collect(settings: RunSettings, registry: Registry | None = None, iou_threshold: float = MATCH_IOU
             ) -> Collected:
     """Run ``settings.detector`` on ``settings.scenes`` and match every frame (module docstring)."""
+    from framework.inputs import recording
+
+    with recording() as ledger:
+        collected = _collect(settings, registry, iou_threshold)
+        files = ledger.finish()
+    from framework.identity import embedded_status
+
+    embedded, foreign = embedded_status(files)
+    collected.data.update({"embedded": embedded, "not_embedded": foreign[:20]})
+    return collected
+
+
+def _collect(settings: RunSettings, registry: Registry | None, iou_threshold: float) -> Collected:
     registry = registry or build_registry()
     det_spec = registry.get("detector", settings.detector["name"])
     detector = det_spec.build(settings.detector)
     root = KittiTrackingRoot(settings.dataset_root)
     scenes = resolve_scenes(settings.scenes, root)
-    lidar = _lidar_source(settings, root, _resolve_lidar(settings.lidar, root, _needs_lidar(det_spec, {})))
+    lidar = lidar_for(settings, root, scenes, needs_lidar(det_spec, {}))
     records, pose_sources, n_raw = [], set(), 0
     for sequence, first, end in scenes:
         scene = load_scene(root, sequence, first, end, settings.seed)
@@ -162,5 +174,5 @@ def collect(settings: RunSettings, registry: Registry | None = None, iou_thresho
             np.concatenate(det_cols["ign"]).astype(bool), np.concatenate(det_cols["dup"]).astype(bool),
             np.concatenate(det_cols["sensor"]).astype(str),
         ))
-    data = data_provenance(detector, pose_sources, lidar, settings)
+    data = data_provenance(detector, pose_sources, lidar, settings, scenes, det_spec)
     return Collected(det_spec.name, records, data, n_raw)

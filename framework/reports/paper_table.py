@@ -69,7 +69,8 @@ def build_paper_table(results_dir: Path) -> pd.DataFrame:
     runs = collect_runs(results_dir)
     metrics_of = {str(p.relative_to(results_dir)) if p.is_relative_to(results_dir) else str(p): m for p, m in runs}
     ours = build_table(runs, results_dir)
-    ours = ours[ours["scenes"] == "paper"]
+    # Only runs on the paper's scenes whose inputs are the unmodified embedded data stand beside the paper.
+    ours = ours[(ours["scenes"] == "paper") & ours["embedded"].astype(bool)]
     rows: dict[str, dict] = {}
     for paper in paper_values().itertuples(index=False):
         key = (paper.detector, paper.tracker, paper.variant)

@@ -24,7 +24,11 @@ PAPER_SCENES = [[0, 0, 153], [1, 181, 447], [2, 0, 233], [3, 0, 144], [4, 0, 314
                 [7, 0, 799], [8, 0, 390], [9, 0, 802]]
 COLUMNS = ["detector", "tracker", "variant", "scenes", "paper_row", "paper_mota", "mota", "motp", "hota", "idf1",
            "id_switches", "clear_id_switches", "recall", "precision", "threshold", "n_gt", "tracker_fps", "data",
-           "run_dir"]
+           "embedded", "run_dir"]
+
+
+#: Keys every finished run's metrics.json has; a file without them is skipped with a warning.
+REQUIRED_KEYS = ("detector", "tracker", "mota", "scenes")
 
 
 def paper_values() -> pd.DataFrame:
@@ -38,10 +42,18 @@ def collect_runs(results_dir: Path) -> list[tuple[Path, dict]]:
     """Every finished run below ``results_dir`` (sorted by path, so reports are deterministic)."""
     runs = []
     for path in sorted(Path(results_dir).rglob("metrics.json")):
+        if any(part.startswith(".staging-") for part in path.parts):
+            continue  # a run still being written (framework.run_dir)
         try:
-            runs.append((path.parent, json.loads(path.read_text())))
-        except json.JSONDecodeError as error:
+            metrics = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
             log.warning("skipping unreadable %s: %s", path, error)
+            continue
+        missing = [key for key in REQUIRED_KEYS if not isinstance(metrics, dict) or key not in metrics]
+        if missing:
+            log.warning("skipping %s: not a PersistBench result (no %s)", path, ", ".join(missing))
+            continue
+        runs.append((path.parent, metrics))
     return runs
 
 
@@ -49,6 +61,8 @@ def _data_label(metrics: dict) -> str:
     data = metrics.get("data", {})
     stand_ins = data.get("stand_ins", [])
     label = data.get("detections", "")
+    if data.get("embedded") is not True:
+        label += " [NOT the embedded data]"
     if data.get("lidar", "none") != "none":
         label += f"; lidar {data['lidar']}"
     return label + (f" (stand-ins: {', '.join(stand_ins)})" if stand_ins else "")
@@ -62,7 +76,9 @@ def build_table(runs: list[tuple[Path, dict]], results_dir: Path) -> pd.DataFram
         key = (m["detector"], m["tracker"], m.get("variant", ""))
         on_paper_scenes = m.get("scenes") == PAPER_SCENES
         paper_row, paper_mota = "", float("nan")
-        if on_paper_scenes and key in paper.index:
+        # The paper's value only beside a run on the paper's scenes whose every input file is an unmodified
+        # embedded one (metrics.json["data"]["embedded"], framework.identity.embedded_status).
+        if on_paper_scenes and key in paper.index and m.get("data", {}).get("embedded") is True:
             paper_row, paper_mota = paper.loc[key, "paper_row"], float(paper.loc[key, "paper_mota"])
         rows.append({
             **{k: m.get(k) for k in COLUMNS if k in m},
@@ -70,6 +86,7 @@ def build_table(runs: list[tuple[Path, dict]], results_dir: Path) -> pd.DataFram
             "scenes": "paper" if on_paper_scenes else f"{len(m.get('scenes', []))} custom",
             "paper_row": paper_row, "paper_mota": paper_mota,
             "data": _data_label(m),
+            "embedded": m.get("data", {}).get("embedded") is True,
             "run_dir": str(run_dir.relative_to(results_dir)) if run_dir.is_relative_to(results_dir) else str(run_dir),
         })
     table = pd.DataFrame(rows, columns=COLUMNS)
@@ -78,7 +95,7 @@ def build_table(runs: list[tuple[Path, dict]], results_dir: Path) -> pd.DataFram
 
 def to_markdown(table: pd.DataFrame) -> str:
     """A readable markdown table (numbers rounded as the paper prints them)."""
-    shown = table.drop(columns=["run_dir"]).copy()
+    shown = table.drop(columns=["run_dir", "embedded"]).copy()
     for col in ("paper_mota", "mota", "motp", "hota", "idf1"):
         shown[col] = shown[col].map(lambda v: "" if pd.isna(v) else f"{v:.1f}")
     for col in ("recall", "precision", "threshold"):

@@ -15,7 +15,7 @@ batches are named ``camera``, so a user's own monocular detector fuses without c
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from framework.errors import ConfigError
@@ -23,15 +23,18 @@ from framework.hookspecs import hookimpl
 from framework.interfaces import Detector
 from framework.plugins import DetectorSpec
 from framework.types import Detections, FrameInputs, SequenceInfo
+from framework.validation import param, validate_plugin_config
 
 
 @dataclass
 class FusionParams:
     """Config keys ``detector.*`` of ``fusion`` (``conf/detector/fusion.yaml``)."""
 
-    camera: str = "mono3d"  #: camera detector plugin: mono3d (embedded stand-in) or monogrnet
-    camera_params: dict[str, Any] = field(default_factory=dict)  #: that detector's keys (e.g. path)
-    lidar_params: dict[str, Any] = field(default_factory=dict)  #: keys of sparse_lidar (e.g. rings)
+    camera: str = param("mono3d", allow_empty=False)  #: camera detector plugin: mono3d (embedded stand-in) or monogrnet
+    #: that detector's keys (e.g. path)
+    camera_params: dict[str, Any] = param({}, nested_paths=("path",))
+    #: keys of sparse_lidar (e.g. rings)
+    lidar_params: dict[str, Any] = param({})
 
 
 class Fusion(Detector):
@@ -44,8 +47,12 @@ class Fusion(Detector):
         if params.camera in ("fusion", "sparse_lidar"):
             raise ConfigError(f"detector.camera must be a camera detector (mono3d, monogrnet), got {params.camera!r}")
         self.params = params
-        self.camera: Detector = registry.get("detector", params.camera).build(dict(params.camera_params))
-        self.lidar: Detector = registry.get("detector", "sparse_lidar").build(dict(params.lidar_params))
+        camera, lidar = registry.get("detector", params.camera), registry.get("detector", "sparse_lidar")
+        # Checked here with their full keys, so a bad value reads detector.camera_params.<key>=..., not detector.<key>
+        validate_plugin_config(camera, dict(params.camera_params), "detector", prefix="detector.camera_params")
+        validate_plugin_config(lidar, dict(params.lidar_params), "detector", prefix="detector.lidar_params")
+        self.camera: Detector = camera.build(dict(params.camera_params))
+        self.lidar: Detector = lidar.build(dict(params.lidar_params))
         self.provenance = f"{self.camera.provenance} + {self.lidar.provenance}"
         self.is_stand_in = bool(self.camera.is_stand_in or self.lidar.is_stand_in)
 

@@ -26,7 +26,7 @@ Output batches have ``sensor="camera"`` (the fusion tracker's camera update) and
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +38,7 @@ from framework.interfaces import Detector
 from framework.kitti.detections import RawDetections, read_object_folder
 from framework.plugins import DetectorSpec
 from framework.types import Boxes, Detections, FrameInputs, SequenceInfo
+from framework.validation import param
 from plugins.detectors.mono3d.geometry import radial_covariance
 
 SENSOR = "camera"
@@ -51,16 +52,19 @@ _NOT_EMBEDDED = ("MonoGRNet outputs are not embedded in PersistBench: set detect
 class MonoGRNetParams:
     """Config keys ``detector.*`` of ``monogrnet`` (defaults: the authors' fusion code, SPEC §1.3–1.4)."""
 
-    path: str = ""  #: folder of per-frame MonoGRNet files (required: they are not embedded)
-    along_variance: float = 4.0  #: position variance along the line of sight [m²]
-    across_variance: float = 0.4  #: position variance across the line of sight [m²]
-    noise_std: list[float] = field(default_factory=lambda: [0.3, 0.6, 0.3])  #: heading, half length, half width
-    half_length_bounds: list[float] = field(default_factory=lambda: [1.45, 2.45])  #: clamp [m]
-    half_width_bounds: list[float] = field(default_factory=lambda: [0.65, 1.2])  #: clamp [m]
-    min_probability: float = 0.0  #: keep p > this (the authors apply no cut: 0)
-    min_x: float = -3.0  #: region of interest, m: min_x < x < max_x, |y| < max_abs_y
-    max_x: float = 57.0
-    max_abs_y: float = 48.0
+    path: str = param("", path=True)  #: folder of per-frame MonoGRNet files (required: they are not embedded)
+    along_variance: float = param(4.0, gt=0)  #: position variance along the line of sight [m²]
+    across_variance: float = param(0.4, gt=0)  #: position variance across the line of sight [m²]
+    #: heading, half length, half width
+    noise_std: list[float] = param([0.3, 0.6, 0.3], gt=0, length=3)
+    #: clamp [m]
+    half_length_bounds: list[float] = param([1.45, 2.45], gt=0, length=2)
+    #: clamp [m]
+    half_width_bounds: list[float] = param([0.65, 1.2], gt=0, length=2)
+    min_probability: float = param(0.0, ge=0, lt=1)  #: keep p > this (the authors apply no cut: 0)
+    min_x: float = param(-3.0)  #: region of interest, m: min_x < x < max_x, |y| < max_abs_y
+    max_x: float = param(57.0)
+    max_abs_y: float = param(48.0, ge=0)
 
 
 def score_to_probability(score: NDArray) -> NDArray[np.float64]:

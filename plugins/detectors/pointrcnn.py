@@ -19,7 +19,7 @@ without them and its files are not public. Results are real detections, but not 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,19 +30,21 @@ from framework.interfaces import Detector
 from framework.kitti.detections import RawDetections, read_detections
 from framework.plugins import DetectorSpec
 from framework.types import Detections, FrameInputs, SequenceInfo
+from framework.validation import param
 
 
 @dataclass
 class PointRCNNParams:
     """Config keys ``detector.*`` of ``pointrcnn`` (``conf/detector/pointrcnn.yaml``)."""
 
-    path: str = ""  #: folder of saved detections; empty = ``<dataset.root>/detections/pointrcnn``
-    score_offset: float = 3.0  #: p = sigmoid(score − offset)  (SPEC §1.4)
-    max_probability: float = 0.99
-    min_probability: float = 0.03  #: keep p > this
-    max_x: float = 57.0  #: region of interest, m
-    max_abs_y: float = 48.0
-    noise_std: list[float] = field(default_factory=lambda: [0.4, 0.4, 0.2, 0.5, 0.25])  #: x, y, θ, l/2, w/2
+    path: str = param("", path=True)  #: folder of saved detections; empty = ``<dataset.root>/detections/pointrcnn``
+    score_offset: float = param(3.0)  #: p = sigmoid(score − offset)  (SPEC §1.4)
+    max_probability: float = param(0.99, gt=0, le=1)
+    min_probability: float = param(0.03, ge=0, lt=1)  #: keep p > this
+    max_x: float = param(57.0)  #: region of interest, m
+    max_abs_y: float = param(48.0, ge=0)
+    #: x, y, θ, l/2, w/2
+    noise_std: list[float] = param([0.4, 0.4, 0.2, 0.5, 0.25], gt=0, length=5)
 
 
 def score_to_probability(score: np.ndarray, offset: float = 3.0, cap: float = 0.99) -> np.ndarray:

@@ -101,6 +101,7 @@ from framework.interfaces import Tracker
 from framework.plugins import TrackerSpec
 from framework.tracking.common import concatenate_batches, future_motion, move_boxes, positive_score
 from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates, wrap_angle
+from framework.validation import param
 
 METRICS = ("iou_3d", "giou_3d", "dist_3d")
 ALGORITHMS = ("hungarian", "greedy")
@@ -184,14 +185,14 @@ class AB3DMOTParams:
         Horizon [frames] of the reported prediction (10 = 1 s at 10 Hz); 0 disables it.
     """
 
-    preset: str = "2019"
-    metric: str | None = None
-    algorithm: str | None = None
-    threshold: float | None = None
-    min_hits: int | None = None
-    max_age: int | None = None
-    ego_compensation: bool | None = None
-    predict_frames: int = 10
+    preset: str = param("2019", choices=tuple(PRESETS))
+    metric: str | None = param(None, choices=METRICS)
+    algorithm: str | None = param(None, choices=ALGORITHMS)
+    threshold: float | None = param(None, doc="an affinity (IoU, GIoU) or a distance: any finite number")
+    min_hits: int | None = param(None, ge=0, le=1000)
+    max_age: int | None = param(None, ge=1, le=1000)
+    ego_compensation: bool | None = param(None)
+    predict_frames: int = param(10, ge=0, le=1000)
 
     def __post_init__(self) -> None:
         self.resolve()  # fail when the config is built, not at the first frame

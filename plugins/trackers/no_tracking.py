@@ -23,6 +23,7 @@ from framework.interfaces import Tracker
 from framework.plugins import TrackerSpec
 from framework.tracking.common import concatenate_batches, future_motion, move_boxes, positive_score
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
+from framework.validation import param
 
 
 @dataclass
@@ -35,7 +36,7 @@ class NoTrackingParams:
         Horizon [frames] of the reported prediction (10 = 1 s at KITTI's 10 Hz); 0 disables it.
     """
 
-    predict_frames: int = 10
+    predict_frames: int = param(10, ge=0, le=1000)
 
     def __post_init__(self) -> None:
         if int(self.predict_frames) != self.predict_frames or self.predict_frames < 0:

@@ -101,7 +101,7 @@ def test_kill_minus_9_then_rerun_completes_without_redoing_or_duplicating(tmp_pa
     rerun = _smoke(tmp_path)
     out, _ = rerun.communicate(timeout=300)
     assert rerun.returncode == 0, out
-    assert out.count("cached (same config hash") == len(finished)
+    assert out.count(": cached (same config, code and inputs") == len(finished)
     after = sorted(runs.glob("*/metrics.json"))
     assert [p.parent.name for p in after] == ["ab3dmot", "none", "pdfmht"]  # nothing missing, nothing doubled
     for path, mtime in finished.items():

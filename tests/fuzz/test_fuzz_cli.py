@@ -53,7 +53,7 @@ def _tracking_tree(root: Path) -> None:
                 "detections/rrc_2d_car"):
         (root / sub).mkdir(parents=True)
         shutil.copy(KITTI / sub / "0000.txt", root / sub / "0000.txt")
-    for sub in ("training/label_02", "training/calib"):
+    for sub in ("training/label_02", "training/calib", "detections/pointrcnn", "detections/rrc_2d_car"):
         shutil.copy(KITTI / sub / "0003.txt", root / sub / "0003.txt")
     (root / "training" / "oxts").mkdir()
     (root / "training" / "oxts" / "0003.txt").write_text("\n".join(_oxts_lines(3)) + "\n")
@@ -153,7 +153,9 @@ def cli(tmp_path_factory: pytest.TempPathFactory) -> dict:
     _tracking_tree(root / "kitti")
     common = ["progress=false", f"results_dir={root / 'results'}"]
     procs = _start(root, {
-        "check": [*RUN, "mode=check", f"dataset.root={root / 'kitti'}", *common, f"hydra.run.dir={root / 'h1'}"],
+        # The scenes of the tree (the default, the paper's scenes, would also report the missing sequences).
+        "check": [*RUN, "mode=check", f"dataset.root={root / 'kitti'}", "dataset.scenes=[0,3]", *common,
+                  f"hydra.run.dir={root / 'h1'}"],
         "monogrnet": [*RUN, "detector=monogrnet", f"detector.path={_monogrnet_folder(root)}", "tracker=none",
                       "dataset.scenes=['0:0-6']", *common, f"hydra.run.dir={root / 'h2'}"],
         "evaluation": [sys.executable, "-m", "framework.evaluation", str(_run_dir(root))],

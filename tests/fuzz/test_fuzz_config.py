@@ -159,24 +159,16 @@ test_config_fast_path_matches_compose = fuzz_test(_same_as_compose, [overrides()
 def test_seed_that_is_not_an_integer_is_a_config_error() -> None:
     """``seed=abc`` used to compose and then escape ``settings_from_config`` as a bare ValueError."""
     for value in ("abc", "1.5", "true"):
-        with pytest.raises(PersistBenchError, match="seed must be an integer"):
+        with pytest.raises(PersistBenchError, match=r"seed=.*expected an integer"):
             use(apply("pointrcnn", "none", [f"seed={value}"]), Path("unused-output-dir"))
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason=(
-    "framework/config.py settings_from_config does Path(cfg.dataset.root) (and Path(cfg.dataset.lidar_cache)) "
-    "on untyped keys: dataset.root=[1,2], =5 or =null escape as a bare TypeError (config.py is outside this "
-    "change)"))
 @pytest.mark.parametrize("value", ["[1,2]", "5", "null"])
 def test_dataset_root_that_is_not_a_path_is_a_config_error(value: str) -> None:
     with pytest.raises(PersistBenchError):
         use(apply("pointrcnn", "none", [f"dataset.root={value}"]), Path("unused-output-dir"))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "settings_from_config accepts seed=-1, and the run then fails in np.random.SeedSequence([seed, sequence]) "
-    "with a bare ValueError (expected non-negative integer); the seed check in framework/config.py could "
-    "require seed >= 0"))
 def test_negative_seed_is_a_config_error() -> None:
     with pytest.raises(PersistBenchError):
         use(apply("pointrcnn", "none", ["seed=-1"]), Path("unused-output-dir"))

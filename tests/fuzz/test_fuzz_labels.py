@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from fuzz_support import (
     KITTI,
@@ -29,7 +31,8 @@ OBJECT = [real_lines(p) for p in sorted((KITTI_OBJECT / "training" / "label_2").
 
 
 def tracking_cases() -> st.SearchStrategy[TextCase]:
-    return st.sampled_from(TRACKING).flatmap(lambda lines: text_cases(lines, start_limit=300, whole_file=False))
+    return st.sampled_from(TRACKING).flatmap(
+        lambda lines: text_cases(lines, start_limit=300, whole_file=False, duplicates_dirty=True))
 
 
 def object_cases() -> st.SearchStrategy[TextCase]:
@@ -61,8 +64,29 @@ def sane_object(result: tuple) -> None:
     assert np.all(boxes.bev[:, 3:5] >= 0)
 
 
+def _key(line: str) -> tuple[float, float] | None:
+    """(frame, track id) of a label line as numbers, None when they are not two numbers."""
+    cells = line.split()
+    try:
+        return float(cells[0]), float(cells[1])
+    except (IndexError, ValueError):
+        return None
+
+
+def _with_repeats(case: TextCase) -> TextCase:
+    """A repeated (frame, track id) is reported on its second line, which may be the untouched one of the pair:
+    every line sharing the (frame, track id) of a mutated line counts as touched."""
+    if case.dirty is None or case.data is None:
+        return case
+    text = case.data.decode("utf-8", errors="replace").replace("\r\n", "\n").replace("\r", "\n")
+    keys = {n: _key(line.lstrip("\ufeff")) for n, line in enumerate(text.split("\n"), 1)}
+    touched = {keys[n] for n in case.dirty if keys.get(n) is not None}
+    return dataclasses.replace(case, dirty=case.dirty | {n for n, key in keys.items() if key in touched})
+
+
 def _tracking(case: TextCase) -> None:
-    run_text_case("labels (tracking label_02)", read_tracking_labels, case, "0042.txt", sane_tracking)
+    run_text_case("labels (tracking label_02)", read_tracking_labels, _with_repeats(case), "0042.txt",
+                  sane_tracking)
 
 
 def _object(case: TextCase) -> None:

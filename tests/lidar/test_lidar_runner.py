@@ -55,6 +55,6 @@ def test_real_lidar_is_read_from_the_tree_and_gives_the_same_result_as_the_same_
     assert real["mota"] == simulated["mota"] and real["hota"] == simulated["hota"]
 
 
-def test_real_lidar_missing_from_the_tree_names_the_file(tmp_path: Path) -> None:
-    with pytest.raises(InputError, match=r"velodyne.0000.000000\.bin"):
+def test_real_lidar_missing_from_the_tree_names_the_folder_before_any_work(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match=r"velodyne.0000: dataset\.lidar=real needs a sweep for every frame"):
         run(settings(tmp_path, default_root(), "real"))

@@ -12,16 +12,11 @@ import pytest
 from framework.errors import InputError
 from framework.kitti.layout import default_root
 from framework.lidar import scene as sc
+from framework.lidar.cache import LidarCache
 from framework.lidar.raycast import BOX, PRIM_COLUMNS
 from framework.lidar.sensor import SensorParams, rings_by_elevation
-from framework.lidar.simulator import (
-    LidarCache,
-    SimulatorParams,
-    cast,
-    simulate_object_frame,
-    simulate_tracking_frame,
-    source_for,
-)
+from framework.lidar.simulator import SimulatorParams, cast, simulate_object_frame, simulate_tracking_frame
+from framework.lidar.sources import source_for
 
 OBJECT_ROOT = Path(__file__).resolve().parents[2] / "data" / "kitti_object"
 
@@ -112,7 +107,7 @@ def test_cache_hit_returns_identical_bytes_without_simulating(tmp_path: Path) ->
     a = first.sweep(default_root(), 0, 3)
     assert first.simulated == 1
     path = first.path(0, 3)
-    assert path == tmp_path / SimulatorParams().settings_hash() / "0000" / "000003.bin"
+    assert path == tmp_path / SimulatorParams().cache_key() / "0000" / "000003.bin"
     assert path.read_bytes() == a.astype("<f4").tobytes()
     second = LidarCache(tmp_path)
     b = second.sweep(default_root(), 0, 3)

@@ -70,6 +70,7 @@ from framework.kitti.layout import default_root
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import velodyne_to_bev
 from framework.types import Boxes, Calibration, Detections, FrameInputs, SequenceInfo
+from framework.validation import param
 from plugins.detectors.mono3d.geometry import (
     SOURCE_NONE,
     Truncation,
@@ -100,42 +101,48 @@ class Mono3DParams:
     ground, RRC boxes matched to labelled Car/Van boxes at image IoU ≥ 0.5); rounded values.
     """
 
-    path: str = ""  #: folder of NNNN.txt RRC files; empty = <embedded dataset root>/detections/rrc_2d_car
-    ground: str = "auto"  #: flat | lidar | auto (lidar planes when the frame has lidar, else flat)
-    range_method: str = "fused"  #: fused | ground | height (module docstring)
-    fusion_gate: float = 3.0  #: |r_g − r_h| beyond this many σ of the difference: height range alone (not fitted)
-    camera_height: float = 1.65  #: flat ground lies this far below the camera [m]
-    truncation_margin: float = 6.0  #: a box within this many px of the image border is "cut" (geometry.truncation)
+    #: folder of NNNN.txt RRC files; empty = <embedded dataset root>/detections/rrc_2d_car
+    path: str = param("", path=True)
+    #: flat | lidar | auto (lidar planes when the frame has lidar, else flat)
+    ground: str = param("auto", choices=GROUND_CHOICES)
+    range_method: str = param("fused", choices=RANGE_METHODS)  #: fused | ground | height (module docstring)
+    #: |r_g − r_h| beyond this many σ of the difference: height range alone (not fitted)
+    fusion_gate: float = param(3.0, gt=0)
+    camera_height: float = param(1.65, gt=0)  #: flat ground lies this far below the camera [m]
+    #: a box within this many px of the image border is "cut" (geometry.truncation)
+    truncation_margin: float = param(6.0, ge=0)
     # --- fitted: the values printed by `python -m plugins.detectors.mono3d.calibrate` (scenes 10-20 only),
     # rounded; tests/detectors/test_mono3d.py refits them and checks these defaults. ---
-    probability_slope: float = 0.596  #: p = sigmoid(slope·logit(score) + intercept)
-    probability_intercept: float = 1.441
-    car_height: float = 1.504  #: effective car height H of the height range Z = f_y·H/(y2 − y1) [m]
-    height_centre_offset: float = 2.47  #: car centre beyond the height range's near-face point [m]
-    height_std_floor: float = 0.261  #: height range std = √(floor² + (ratio·r)² + (quadratic·r²)²) [m]
-    height_std_ratio: float = 0.0564
-    height_std_quadratic: float = 0.00066  #: [1/m]
-    centre_offset: float = 0.96  #: car centre beyond the bottom-edge ground point, along the line of sight [m]
-    range_std_floor: float = 0.0  #: ground range std, the same form [m] (floor and ratio fit to 0: pure r²)
-    range_std_ratio: float = 0.0
-    range_std_quadratic: float = 0.00713  #: [1/m]
-    lateral_std: float = 0.121  #: std across the line of sight = lateral_std + bearing_std·range [m]
-    bearing_std: float = 0.0  #: [rad]
-    truncated_centre_offset: float = -0.17  #: boxes cut at the image bottom: offset [m] (every car weighted once) ...
-    truncated_range_std: float = 1.91  #: ... and constant std along the line of sight [m]
-    truncated_lateral_std: float = 0.68  #: boxes cut at any image edge: constant std across [m]
-    heading_std: float = 0.3927  #: measurement heading is 0; std [rad] (≥ π/8, see module docstring)
-    half_length: float = 1.93  #: measured half length [m] (clamped to [1.45, 2.45])
-    half_length_std: float = 0.20
-    half_width: float = 0.82  #: measured half width [m] (clamped to [0.65, 1.2])
-    half_width_std: float = 0.053
-    half_height: float = 0.76  #: box half height [m]; the box stands on the ground
+    probability_slope: float = param(0.596, gt=0)  #: p = sigmoid(slope·logit(score) + intercept)
+    probability_intercept: float = param(1.441)
+    car_height: float = param(1.504, gt=0)  #: effective car height H of the height range Z = f_y·H/(y2 − y1) [m]
+    height_centre_offset: float = param(2.47)  #: car centre beyond the height range's near-face point [m]
+    height_std_floor: float = param(0.261, ge=0)  #: height range std = √(floor² + (ratio·r)² + (quadratic·r²)²) [m]
+    height_std_ratio: float = param(0.0564, ge=0)
+    height_std_quadratic: float = param(0.00066, ge=0)  #: [1/m]
+    centre_offset: float = param(0.96)  #: car centre beyond the bottom-edge ground point, along the line of sight [m]
+    #: ground range std, the same form [m] (floor and ratio fit to 0: pure r²)
+    range_std_floor: float = param(0.0, ge=0)
+    range_std_ratio: float = param(0.0, ge=0)
+    range_std_quadratic: float = param(0.00713, ge=0)  #: [1/m]
+    lateral_std: float = param(0.121, gt=0)  #: std across the line of sight = lateral_std + bearing_std·range [m]
+    bearing_std: float = param(0.0, ge=0)  #: [rad]
+    #: boxes cut at the image bottom: offset [m] (every car weighted once) ...
+    truncated_centre_offset: float = param(-0.17)
+    truncated_range_std: float = param(1.91, gt=0)  #: ... and constant std along the line of sight [m]
+    truncated_lateral_std: float = param(0.68, gt=0)  #: boxes cut at any image edge: constant std across [m]
+    heading_std: float = param(0.3927, gt=0)  #: measurement heading is 0; std [rad] (≥ π/8, see module docstring)
+    half_length: float = param(1.93, gt=0)  #: measured half length [m] (clamped to [1.45, 2.45])
+    half_length_std: float = param(0.20, gt=0)
+    half_width: float = param(0.82, gt=0)  #: measured half width [m] (clamped to [0.65, 1.2])
+    half_width_std: float = param(0.053, gt=0)
+    half_height: float = param(0.76, ge=0)  #: box half height [m]; the box stands on the ground
     # --- region and probability cut (as the paper's sensors) ---
-    max_probability: float = 0.99
-    min_probability: float = 0.03  #: keep p > this
-    min_x: float = -3.0  #: region of interest, m: min_x < x < max_x, |y| < max_abs_y
-    max_x: float = 57.0
-    max_abs_y: float = 48.0
+    max_probability: float = param(0.99, gt=0, le=1)
+    min_probability: float = param(0.03, ge=0, lt=1)  #: keep p > this
+    min_x: float = param(-3.0)  #: region of interest, m: min_x < x < max_x, |y| < max_abs_y
+    max_x: float = param(57.0)
+    max_abs_y: float = param(48.0, ge=0)
 
 
 def logit_feature(score: NDArray) -> NDArray[np.float64]:

@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -64,6 +64,7 @@ from framework.interfaces import Detector
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import N_RINGS, laser_rings, velodyne_to_bev
 from framework.types import RECT_TO_BEV, Boxes, Calibration, Detections, FrameInputs, SequenceInfo
+from framework.validation import param
 from plugins.detectors.sparse_lidar.rectangle import (
     MAX_UNSEEN,
     MIN_EDGE,
@@ -101,27 +102,31 @@ CAR_HALF_HEIGHT = 0.85
 class SparseLidarParams:
     """Config keys ``detector.*`` of ``sparse_lidar`` (SPEC §5.2; every default cites its source)."""
 
-    rings: list[int] = field(default_factory=lambda: list(PAPER_RINGS))  #: lasers used, 0 = highest
-    segment_gap: float = SEGMENT_GAP  #: [m] paper 0.4 (authors' code 0.45)
-    min_segment_points: int = MIN_SEGMENT_POINTS  #: fewest returns per segment
-    concave_split: float = CONCAVE_SPLIT  #: [m] split depth behind the chord
-    fov_margin_angle: float = FOV_MARGIN_ANGLE  #: [rad] added to the image half-angle
-    fov_margin: float = FOV_MARGIN  #: [m] lateral margin of the view test
-    min_point_height: float = MIN_POINT_HEIGHT  #: [m] returns lower above ground are dropped
-    ground_max_height: float = GROUND_MAX_HEIGHT  #: [m] segment below this everywhere = ground
-    max_mean_height: float = MAX_MEAN_HEIGHT  #: [m] segments with a higher mean are not cars
-    min_edge: float = MIN_EDGE  #: [m] smallest rectangle edge
-    car_length: list[float] = field(default_factory=lambda: [2.95, 4.9])  #: [m] mold length range
-    car_width: list[float] = field(default_factory=lambda: [1.35, 1.9])  #: [m] mold width range
-    mold_max_factor: float = 1.2  #: the mold's maxima are multiplied by this
-    min_box_length: float = 1.0  #: [m] largest seen extent needed for a box (mindetectedlength4box)
-    max_unseen: float = MAX_UNSEEN  #: [m] unbounded sides end this far beyond the seen edge
-    fragment_min_extent: float = 0.4  #: [m] smaller segments give no fragment
-    fragment_min_separation: float = 0.4  #: [m] a fragment this close to the previous one is skipped
-    fragment_position_std_min: float = 0.3  #: [m] floor of a fragment's position standard deviation
-    fragment_body_std: float | None = None  #: [m] car centre vs fragment spread; None = from the mold (≈0.97)
-    heading_std: float = 0.1  #: [rad] box heading standard deviation (ours, see the module doc)
-    probability: float = 0.5  #: score and probability of every row (lidar segments carry no score)
+    #: lasers used, 0 = highest
+    rings: list[int] = param(list(PAPER_RINGS), ge=0, lt=N_RINGS, min_length=1)
+    segment_gap: float = param(SEGMENT_GAP, gt=0)  #: [m] paper 0.4 (authors' code 0.45)
+    min_segment_points: int = param(MIN_SEGMENT_POINTS, ge=2, le=1000)  #: fewest returns per segment
+    concave_split: float = param(CONCAVE_SPLIT, gt=0)  #: [m] split depth behind the chord
+    fov_margin_angle: float = param(FOV_MARGIN_ANGLE, ge=0, le=0.8)  #: [rad] added to the image half-angle
+    fov_margin: float = param(FOV_MARGIN, ge=0)  #: [m] lateral margin of the view test
+    min_point_height: float = param(MIN_POINT_HEIGHT)  #: [m] returns lower above ground are dropped
+    ground_max_height: float = param(GROUND_MAX_HEIGHT)  #: [m] segment below this everywhere = ground
+    max_mean_height: float = param(MAX_MEAN_HEIGHT)  #: [m] segments with a higher mean are not cars
+    min_edge: float = param(MIN_EDGE, gt=0)  #: [m] smallest rectangle edge
+    #: [m] mold length range
+    car_length: list[float] = param([2.95, 4.9], gt=0, length=2)
+    #: [m] mold width range
+    car_width: list[float] = param([1.35, 1.9], gt=0, length=2)
+    mold_max_factor: float = param(1.2, gt=0)  #: the mold's maxima are multiplied by this
+    min_box_length: float = param(1.0, ge=0)  #: [m] largest seen extent needed for a box (mindetectedlength4box)
+    max_unseen: float = param(MAX_UNSEEN, ge=0)  #: [m] unbounded sides end this far beyond the seen edge
+    fragment_min_extent: float = param(0.4, ge=0)  #: [m] smaller segments give no fragment
+    fragment_min_separation: float = param(0.4, ge=0)  #: [m] a fragment this close to the previous one is skipped
+    fragment_position_std_min: float = param(0.3, gt=0)  #: [m] floor of a fragment's position standard deviation
+    #: [m] car centre vs fragment spread; None = from the mold (≈0.97)
+    fragment_body_std: float | None = param(None, ge=0)
+    heading_std: float = param(0.1, gt=0)  #: [rad] box heading standard deviation (ours, see the module doc)
+    probability: float = param(0.5, ge=0, le=1)  #: score and probability of every row (lidar segments carry no score)
 
 
 class SparseLidar(Detector):

@@ -42,7 +42,7 @@ unnoticed.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -53,6 +53,7 @@ from framework.interfaces import Detector
 from framework.lidar.ground import fit_ground, ground_height
 from framework.lidar.points import velodyne_to_bev
 from framework.types import Boxes, Calibration, Detections, FrameInputs, SequenceInfo
+from framework.validation import param
 from plugins.detectors.voxeljones.cascade import DIRECTION_HEADING, OUT_SCORE, run_tiles, windows_to_bev
 from plugins.detectors.voxeljones.model import Cascade, load_model, resolve_model_path
 from plugins.detectors.voxeljones.nms import EMPTY, GLOBAL_BUFFER, global_nms
@@ -71,10 +72,13 @@ SENSOR = "voxeljones"
 class VoxelJonesParams:
     """Config keys ``detector.*`` of ``voxeljones``."""
 
-    model: str = "bt630"  #: model name (bt630 → data/voxeljones/BT630.npz) or path to an npz
-    subselect: float = 0.0  #: fraction of check tiles to process (0 = all); the tracker supplies the mask
-    min_probability: float = 0.03  #: keep p > this (SPEC §1.4)
-    noise_std: list[float] = field(default_factory=lambda: [0.6, 0.6, 0.3, 0.6, 0.3])  #: x, y, θ, l/2, w/2
+    #: model name (bt630 → data/voxeljones/BT630.npz) or path to an npz
+    model: str = param("bt630", path=True, allow_empty=False)
+    #: fraction of check tiles to process (0 = all); the tracker supplies the mask
+    subselect: float = param(0.0, ge=0, le=1)
+    min_probability: float = param(0.03, ge=0, lt=1)  #: keep p > this (SPEC §1.4)
+    #: x, y, θ, l/2, w/2
+    noise_std: list[float] = param([0.6, 0.6, 0.3, 0.6, 0.3], gt=0, length=5)
 
 
 def voxeljones_check_tiles(spec: GridSpec, border: int = 2) -> NDArray[np.bool_]:

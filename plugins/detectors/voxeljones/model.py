@@ -15,6 +15,7 @@ always "absent"); training writes such boxes for nodes with too few samples (SPE
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from framework.errors import InputError
+from framework.inputs import record_input
 
 #: Anchor box extent in voxels: u (forward, 6 m), v (left, 4 m), z (height, 2.5 m).
 ANCHOR_U, ANCHOR_V, ANCHOR_Z = 48, 32, 20
@@ -120,8 +122,11 @@ def load_model(model: str | Path) -> Cascade:
     if not path.is_file():
         raise InputError(path, "VoxelJones model not found")
     try:
-        # Our own handle: np.load leaks the one it opens when the zip directory is corrupt.
-        with open(path, "rb") as handle:
+        # Our own buffer: np.load leaks the handle it opens when the zip directory is corrupt; the bytes read
+        # go to the run's input ledger (framework.inputs), so a changed model is a new cache key.
+        raw = path.read_bytes()
+        record_input(path, raw)
+        with io.BytesIO(raw) as handle:
             loaded = np.load(handle, allow_pickle=False)
             if not isinstance(loaded, np.lib.npyio.NpzFile):  # a lone .npy array loads as an ndarray
                 raise InputError(path, "expected a VoxelJones npz model (arrays 'splits' and 'leaves'), "

@@ -27,8 +27,9 @@ from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot
 from framework.kitti.lidar import read_velodyne
+from framework.lidar.cache import LidarCache
 from framework.lidar.objects import object_paths, read_object_calibration
-from framework.lidar.simulator import LidarCache, SimulatorParams
+from framework.lidar.simulator import SimulatorParams
 from framework.types import Boxes, Calibration, FrameInputs, GroundTruth, SequenceInfo
 from plugins.detectors.voxeljones.ap import bev_average_precision, frame_from_labels
 from plugins.detectors.voxeljones.check import read_object_frame_labels

@@ -50,7 +50,8 @@ from framework.io import atomic_path, atomic_write_json
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot, default_root
-from framework.lidar.simulator import LidarCache, SimulatorParams, simulate_tracking_frame, tracking_drive
+from framework.lidar.cache import LidarCache
+from framework.lidar.simulator import SimulatorParams, simulate_tracking_frame, tracking_drive
 from plugins.detectors.voxeljones import training_data as td
 
 FloatArray = NDArray[np.float64]

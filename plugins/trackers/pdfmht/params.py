@@ -8,68 +8,89 @@ unless its comment says otherwise. The paper's two ablations are plain switches:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass
+
+from framework.validation import param
+
+#: ``visibility`` choices (the tracker's ``VISIBILITY_MODES``; lidar arrives with the lidar issue).
+VISIBILITY_MODES = ("tracks", "constant", "lidar")
 
 
 @dataclass
 class PDFMHTParams:
     """Config keys of tracker ``pdfmht`` (``conf/tracker/pdfmht.yaml``)."""
 
-    calibration: str = ""  #: fitted.yaml of mode=persistence: its detectability and false_survival replace these
+    #: fitted.yaml of mode=persistence: its detectability and false_survival replace these
+    calibration: str = param("", path=True)
     # --- ablations (paper Table II) ---
-    genuity: bool = True  #: model persistent false positives (genuity); false = "w/o genuity"
-    detectability: bool = True  #: model persistent misses (detectability); false = "w/o detectability"
-    no_genuity_min_probability: float = 0.15  #: with genuity=false, ignore detections with p ≤ this (authors' note)
+    genuity: bool = param(True)  #: model persistent false positives (genuity); false = "w/o genuity"
+    detectability: bool = param(True)  #: model persistent misses (detectability); false = "w/o detectability"
+    #: with genuity=false, ignore detections with p ≤ this (authors' note)
+    no_genuity_min_probability: float = param(0.15, ge=0, le=1)
     # --- association (SPEC §1.7, §1.9) ---
-    hypotheses: int = 1  #: 1 = single hypothesis (Hungarian, authors' v2); N > 1 = MHT with Murty k-best (v1)
-    n_objects: int = 120  #: object slots kept after pruning (v2: 120; v1 MHT: 400 with 100 hypotheses)
-    match_nll_offset: float = -6.0  #: log-likelihood offset of the "new or false" hypothesis (v1 used -2)
-    gate_sigma: float = 4.0  #: per-dimension gate, d² > gate² (P + R) → forbidden
-    flip_tolerance: float = 0.8  #: rad; a detection facing the opposite way within this is a flipped match
-    flip_cost: float = 2.0  #: NLL penalty of a flipped-heading match
+    #: 1 = single hypothesis (Hungarian, authors' v2); N > 1 = MHT with Murty k-best (v1)
+    hypotheses: int = param(1, ge=1, le=1000, doc="memory and time grow with hypotheses × n_objects")
+    #: object slots kept after pruning (v2: 120; v1 MHT: 400 with 100 hypotheses)
+    n_objects: int = param(120, ge=1, le=10000)
+    match_nll_offset: float = param(-6.0)  #: log-likelihood offset of the "new or false" hypothesis (v1 used -2)
+    gate_sigma: float = param(4.0, gt=0)  #: per-dimension gate, d² > gate² (P + R) → forbidden
+    #: rad; a detection facing the opposite way within this is a flipped match
+    flip_tolerance: float = param(0.8, ge=0, le=math.pi / 2,
+                                   doc="beyond π/2 a detection facing the same way would count as flipped")
+    flip_cost: float = param(2.0, ge=0)  #: NLL penalty of a flipped-heading match
     # --- motion model (SPEC §1.2) ---
-    dt: float = 0.1  #: s, KITTI 10 Hz
-    process_noise: list[float] = field(default_factory=lambda: [0.4, 0.4, 0.1, 0.2, 0.15, 1.7, 0.3])
+    dt: float = param(0.1, gt=0)  #: s, KITTI 10 Hz
+    process_noise: list[float] = param([0.4, 0.4, 0.1, 0.2, 0.15, 1.7, 0.3], ge=0, length=7)
     #: ^ per √s for x, y, θ, l/2, w/2, v, ω
-    turn_damping_variance: float = 6.69  #: pseudo-measurement ω = 0 (keeps std ω ≈ 0.5 rad/s)
-    new_speed_variance: float = 25.0  #: Var(v) of a new object (std 5 m/s)
-    new_turn_variance: float = 0.25  #: Var(ω) of a new object
-    recycle_std: float = 8.0  #: m; objects more uncertain than this go back to the occupancy grid
+    turn_damping_variance: float = param(6.69, gt=0)  #: pseudo-measurement ω = 0 (keeps std ω ≈ 0.5 rad/s)
+    new_speed_variance: float = param(25.0, gt=0)  #: Var(v) of a new object (std 5 m/s)
+    new_turn_variance: float = param(0.25, gt=0)  #: Var(ω) of a new object
+    recycle_std: float = param(8.0, gt=0)  #: m; objects more uncertain than this go back to the occupancy grid
     # --- existence, genuity, detectability (SPEC §1.5) ---
-    survival: float = 0.997  #: per step, all objects
-    false_survival: float = 0.997  #: per step, a persistent false object (= survival: no difference, the authors')
-    detectability_steady_state: float = 0.99
-    detectability_timestep_ratio: float = 0.75  #: d ← d·(1 − a) + d*·a per step
-    no_detectability_ratio: float = 0.9999  #: a used when detectability=false (misses independent in time)
-    exist_object_ratio: float = 0.65  #: new-object existence 0.65·o / (0.65·o + 0.35)
-    stationary_speed: float = 3.5  #: m/s; genuity motion rule s = 3.5 / max(|v|, 3.5)
-    min_stationaryness: float = 0.3
-    rms_window: int = 10  #: running RMS of scores for the first N detections, then exponential 0.9/0.1
-    report_cutoff: float = 0.1  #: report objects with existence·genuity above this
+    survival: float = param(0.997, gt=0, le=1)  #: per step, all objects
+    #: per step, a persistent false object (= survival: no difference, the authors')
+    false_survival: float = param(0.997, ge=0, le=1)
+    detectability_steady_state: float = param(0.99, gt=0, le=1)
+    detectability_timestep_ratio: float = param(0.75, gt=0, le=1)  #: d ← d·(1 − a) + d*·a per step
+    #: a used when detectability=false (misses independent in time)
+    no_detectability_ratio: float = param(0.9999, gt=0, le=1)
+    exist_object_ratio: float = param(0.65, gt=0, lt=1)  #: new-object existence 0.65·o / (0.65·o + 0.35)
+    stationary_speed: float = param(3.5, gt=0)  #: m/s; genuity motion rule s = 3.5 / max(|v|, 3.5)
+    min_stationaryness: float = param(0.3, ge=0, le=1)
+    #: running RMS of scores for the first N detections, then exponential 0.9/0.1
+    rms_window: int = param(10, ge=0, le=1000)
+    report_cutoff: float = param(0.1, ge=0, lt=1)  #: report objects with existence·genuity above this
     # --- region of interest (SPEC §1.5 prediction step 2) ---
-    roi_slope: float = 0.87
-    roi_inner: list[float] = field(default_factory=lambda: [0.0, 55.0, 1.87])  #: x_min, x_max, |y| offset: r halved
-    roi_outer: list[float] = field(default_factory=lambda: [-5.0, 63.0, 6.0])  #: outside: r = 0
+    roi_slope: float = param(0.87, ge=0)
+    #: x_min, x_max, |y| offset: r halved
+    roi_inner: list[float] = param([0.0, 55.0, 1.87], length=3)
+    #: outside: r = 0
+    roi_outer: list[float] = param([-5.0, 63.0, 6.0], length=3)
     # --- occupancy grid and visibility (SPEC §1.6) ---
-    visibility: str = "tracks"  #: tracks | constant | lidar (lidar arrives with the lidar issue)
-    constant_visibility: float = 1.0  #: tile visibility when visibility=constant (and unshadowed with tracks)
-    min_visibility: float = 0.05  #: floor of a shadowed check tile's visibility
-    occupancy_entry: float = 0.05  #: expected new untracked vehicles per tile per step
+    #: tracks | constant | lidar (lidar arrives with the lidar issue)
+    visibility: str = param("tracks", choices=VISIBILITY_MODES)
+    #: tile visibility when visibility=constant (and unshadowed with tracks)
+    constant_visibility: float = param(1.0, ge=0, le=1)
+    min_visibility: float = param(0.05, ge=0, le=1)  #: floor of a shadowed check tile's visibility
+    occupancy_entry: float = param(0.05, ge=0)  #: expected new untracked vehicles per tile per step
     # --- output ---
-    predict_frames: int = 10  #: 1-second prediction horizon (frames)
-    prediction_heading_variance_scale: float = 0.25  #: θ variance ÷ 4 before predicting ahead (authors')
+    predict_frames: int = param(10, ge=0, le=1000)  #: 1-second prediction horizon (frames)
+    prediction_heading_variance_scale: float = param(0.25, ge=0)  #: θ variance ÷ 4 before predicting ahead (authors')
     # --- camera + sparse lidar fusion (SPEC §5.3–5.6; used when laser batches arrive) ---
-    fusion_laser_detectability: float = 0.98  #: each laser's steady-state detectability
-    fusion_box_log_rate: float = -2.0  #: + log laser occupancy: a lidar box is clutter
-    fusion_fragment_log_rate: float = 0.5  #: the same for a position-only fragment
-    fusion_laser_evidence: float = 0.5  #: laser grid += this per lidar return, then × decay
-    fusion_laser_decay: float = 0.5
-    fusion_laser_occupancy_range: list[float] = field(default_factory=lambda: [0.05, 1.0])  #: clip of the laser grid
-    fusion_bias_gain: float = 0.2  #: steady-state gain of the camera range-bias feature
-    fusion_bias_range: list[float] = field(default_factory=lambda: [0.45, 2.1])  #: bounds of the bias (authors' check)
-    fusion_lidar_height: float = 1.73  #: m, velodyne above the road (KITTI)
-    fusion_beam_heights: list[float] = field(default_factory=lambda: [0.2, 1.1, 1.5, 2.0])
+    fusion_laser_detectability: float = param(0.98, ge=0, le=1)  #: each laser's steady-state detectability
+    fusion_box_log_rate: float = param(-2.0)  #: + log laser occupancy: a lidar box is clutter
+    fusion_fragment_log_rate: float = param(0.5)  #: the same for a position-only fragment
+    fusion_laser_evidence: float = param(0.5, ge=0)  #: laser grid += this per lidar return, then × decay
+    fusion_laser_decay: float = param(0.5, ge=0, le=1)
+    #: clip of the laser grid
+    fusion_laser_occupancy_range: list[float] = param([0.05, 1.0], gt=0, le=1, length=2)
+    fusion_bias_gain: float = param(0.2, ge=0, le=1)  #: steady-state gain of the camera range-bias feature
+    #: bounds of the bias (authors' check)
+    fusion_bias_range: list[float] = param([0.45, 2.1], gt=0, length=2)
+    fusion_lidar_height: float = param(1.73, gt=0)  #: m, velodyne above the road (KITTI)
+    fusion_beam_heights: list[float] = param([0.2, 1.1, 1.5, 2.0], min_length=1)
     #: ^ beam height above the road at the object's near edge: below the first or above the last → factor 0.1
-    fusion_beam_factors: list[float] = field(default_factory=lambda: [1.0, 0.7, 0.3, 0.1])
+    fusion_beam_factors: list[float] = param([1.0, 0.7, 0.3, 0.1], ge=0, le=1, min_length=1)
     #: ^ laser visibility factor for heights in [h0, h1), [h1, h2), [h2, h3), else the last
 

@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from framework.errors import ConfigError, InputError
+from framework.inputs import record_input
 from framework.interfaces import Tracker
 from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates
 from plugins.trackers.pdfmht import mht, motion
@@ -108,14 +109,17 @@ def apply_calibration(params: PDFMHTParams, path: str | Path) -> PDFMHTParams:
     """``params`` with the fitted detectability chain and false-object survival of ``path`` (issue 8).
 
     The file is ``results/persistence/<detector>/fitted.yaml``; its ``source`` block (what it was
-    fitted on) is informational. Any other key, or a value outside (0, 1], is refused in one line.
+    fitted on) is informational. Any other key, or a value that is not a number in (0, 1] (a boolean,
+    a string, NaN, inf), is refused in one line naming the file, the key and its line.
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "calibration file not found (make one with: python run.py mode=persistence "
                                "detector=<name> dataset.scenes=train)")
     try:
-        values = yaml.safe_load(path.read_text()) or {}
+        text = path.read_text()
+        record_input(path, text)  # the run's input ledger: a refitted file is a new cache key
+        values = yaml.safe_load(text) or {}
     except yaml.YAMLError as error:
         line = getattr(getattr(error, "problem_mark", None), "line", None)
         raise InputError(path, "a YAML mapping of fitted PDFMHT parameters",
@@ -129,8 +133,17 @@ def apply_calibration(params: PDFMHTParams, path: str | Path) -> PDFMHTParams:
     for key in CALIBRATED_KEYS:
         if key in values:
             value = values[key]
-            if not isinstance(value, int | float) or not 0.0 < float(value) <= 1.0:
-                raise InputError(path, f"{key} must be a number in (0, 1], got {value!r}")
+            # bool is an int to Python and YAML reads "true" as one (it became 1.0); NaN fails 0 < value
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value <= 1:
+                kind = {bool: " (a boolean)", str: " (a string)", type(None): " (empty)"}.get(type(value), "")
+                line = None
+                try:  # the key's line, for the message
+                    node = yaml.compose(path.read_text())
+                    line = next((k.start_mark.line + 1 for k, _ in node.value if getattr(k, "value", None) == key),
+                                None) if isinstance(node, yaml.MappingNode) else None
+                except yaml.YAMLError:
+                    pass
+                raise InputError(path, f"{key} must be a number in (0, 1], got {value!r}{kind}", line)
             fitted[key] = float(value)
     return dataclasses.replace(params, **fitted)
 
