@@ -12,11 +12,14 @@ Modes (``mode=``):
   with ``fitted.yaml`` for ``tracker.calibration=``.
 * ``paper_table``: the paper's Table II beside ours, one row per paper row, from the finished
   runs (``results/paper_table.md``, ``.csv``, ``.tex``); ``+experiment=paper_table`` runs them.
+* ``tune``: choose a block's detection cutoff on scenes 10–20 (``tune.block=<block>``, ``tune.values=[...]``;
+  framework/tuning.py) → ``results/tune/<block>.{md,csv,yaml}`` and rows ``conf/row/<block>-cutoff_*.yaml``.
 * ``report``: gather every ``metrics.json`` under ``results/`` into ``results/table.md`` / ``.csv``
   and one four-panel figure per detector.
-* ``lidar_check``: simulate the six embedded real KITTI object frames and compare the simulated
+* ``lidar_check``: simulate the eight embedded real KITTI object frames (and, when the tree has them, the real
+  tracking sweeps of sequence 0000) and compare the simulated
   sweeps with the real ones (exit status 1 when a statistic is out of tolerance).
-* ``detector_check``: run a lidar detector (``detector=voxeljones``) on the six real KITTI object
+* ``detector_check``: run a lidar detector (``detector=voxeljones``) on the eight real KITTI object
   frames and write recall, false positives and timing to ``results/detector_check/<name>/``.
 * ``train_detector``: train VoxelJones with xgboost on simulated sweeps of scenes 10–20
   (``train.out=<path.npz>``, ``train.frames_step=N``).
@@ -82,7 +85,8 @@ def main(cfg: DictConfig) -> None:
 
             scenes = cfg.dataset.scenes
             report = check_tree(Path(cfg.dataset.root),
-                                scenes if isinstance(scenes, str) else OmegaConf.to_container(scenes, resolve=True))
+                                scenes if isinstance(scenes, str) else OmegaConf.to_container(scenes, resolve=True),
+                                lidar=str(cfg.dataset.lidar))
             print(format_report(report, cfg.dataset.root))
             sys.exit(0 if report.ok else 1)
         if cfg.mode == "persistence":
@@ -103,12 +107,31 @@ def main(cfg: DictConfig) -> None:
             print(f"{int(table['mota'].notna().sum())} of {len(table)} paper rows reproduced -> "
                   f"{Path(cfg.results_dir) / 'paper_table.md'}")
             return
+        if cfg.mode == "tune":
+            from framework.tuning import tune_from_config
+
+            tune_from_config(cfg, list(hc.overrides.task))
+            return
         if cfg.mode == "lidar_check":
+            from framework.lidar.tracking_check import TRACKING_FRAMES, tracking_check
+            from framework.lidar.tracking_stats import frames_with_real_sweeps
             from framework.lidar.validation import lidar_check
 
             table, passed = lidar_check(Path(cfg.lidar_check.object_root), Path(cfg.lidar_check.out_dir))
             print(table.to_string(index=False))
-            print(f"lidar check {'PASSED' if passed else 'FAILED'} -> {cfg.lidar_check.out_dir}")
+            print(f"lidar check, object frames: {'PASSED' if passed else 'FAILED'} -> {cfg.lidar_check.out_dir}")
+            wanted = OmegaConf.select(cfg, "lidar_check.tracking_frames", default=None)
+            frames = frames_with_real_sweeps(cfg.dataset.root, TRACKING_FRAMES if wanted is None else list(wanted))
+            if frames:  # the tree has real tracking sweeps of sequence 0000
+                out_dir = Path(cfg.lidar_check.out_dir) / "tracking"
+                tracking, tracking_passed = tracking_check(Path(cfg.dataset.root), out_dir, frames=frames,
+                                                           cache_dir=Path(cfg.dataset.lidar_cache))
+                print(tracking.to_string(index=False))
+                print(f"lidar check, tracking sequence 0000 ({len(frames)} frames, held-out frames decide): "
+                      f"{'PASSED' if tracking_passed else 'FAILED'} -> {out_dir / 'tracking_check.md'}")
+                passed = passed and tracking_passed
+            else:
+                print(f"lidar check, tracking: no real sweeps of sequence 0000 under {cfg.dataset.root}, skipped")
             sys.exit(0 if passed else 1)
         if cfg.mode == "detector_check":
             from plugins.detectors.voxeljones.check import detector_check
@@ -142,7 +165,7 @@ def main(cfg: DictConfig) -> None:
             return
         if cfg.mode != "run":
             raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, check, report, paper_table, "
-                                    "persistence, lidar_check, detector_check, detector_table, train_detector")
+                                    "persistence, lidar_check, detector_check, detector_table, train_detector, tune")
         from framework.runner import cached_result, execute, plan_run
 
         row = OmegaConf.select(cfg, "row.overrides", default=None)

@@ -1,11 +1,19 @@
-"""VoxelJones milliseconds per frame on one core: full and subselected, real and simulated frames.
+"""VoxelJones milliseconds per frame on one core: full and subselected, on real and simulated frames.
 
     NUMBA_NUM_THREADS=1 python bench/bench_voxeljones.py [--repeats 3] [--frames N] [--json OUT]
 
-Real frames: the six embedded KITTI object sweeps. Simulated: frames of tracking scene 7 (cached
-simulator sweeps). "Subselected" processes a third of the check tiles chosen by random priorities
-plus the free empty tiles, as the track-before-detect mode does; the time includes the tile choice.
-Each figure is the median over repeats of the mean per frame, with min and max.
+Sets (JSON keys ``real``, ``tracking``, ``simulated``):
+
+* ``real``: every embedded KITTI object sweep (eight; 000134 is cut to the camera's field of view,
+  19 k points instead of ~115 k, so it is cheap);
+* ``tracking``: the real tracking sweeps of scene 0 (154 frames, the front half of each sweep,
+  |azimuth| ≤ 90°, ~62 k points), the row "real tracking sweeps, scene 0";
+* ``simulated``: frames of tracking scene 7 (cached simulator sweeps).
+
+"Subselected" processes a third of the check tiles chosen by random priorities plus the free empty
+tiles, as the track-before-detect mode does; the time includes the tile choice. Each figure is the
+median over repeats of the mean per frame, with min and max, and the 1-minute load average before
+and after (the machine may be shared: a load above the core count inflates the figure).
 
 ``--json OUT`` also writes every repeat's mean (``bench/run.py`` runs this file in a subprocess with
 ``NUMBA_NUM_THREADS=1`` and reads that file, so the calling process keeps its own thread count);
@@ -15,6 +23,7 @@ Each figure is the median over repeats of the mean per frame, with min and max.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -25,11 +34,17 @@ import numpy as np
 from framework.io import atomic_write_json
 from framework.kitti.calib import read_calibration
 from framework.kitti.layout import default_root
+from framework.kitti.lidar import read_velodyne, velodyne_path
 from framework.lidar.cache import LidarCache
 from framework.lidar.simulator import SimulatorParams
 from framework.types import FrameInputs
+from plugins.detectors.voxeljones.check import object_frame_indices
 from plugins.detectors.voxeljones.detector import VoxelJones, VoxelJonesParams
 from plugins.detectors.voxeljones.table import real_object_frames
+
+#: Display names of the sets (JSON keys stay short).
+SET_NAMES = {"real": "real object frames", "tracking": "real tracking sweeps, scene 0",
+             "simulated": "simulated, scene 7"}
 
 
 def frame_means(detector: VoxelJones, frames: list, subselect: bool, repeats: int) -> list[float]:
@@ -57,33 +72,57 @@ def time_frames(detector: VoxelJones, frames: list, subselect: bool, repeats: in
     return statistics.median(means), min(means), max(means)
 
 
+def tracking_sweeps(root: Path, sequence: int = 0, max_frames: int | None = None) -> list:
+    """The real tracking sweeps of ``sequence`` under ``root`` as ``(FrameInputs, calibration)`` pairs."""
+    calibration = read_calibration(root / "training" / "calib" / f"{sequence:04d}.txt")
+    out = []
+    frame = 0
+    while (max_frames is None or len(out) < max_frames) and velodyne_path(root, sequence, frame).is_file():
+        lidar = read_velodyne(velodyne_path(root, sequence, frame))
+        out.append((FrameInputs(frame, np.eye(4), np.zeros((0, 4, 4)), lidar), calibration))
+        frame += 1
+    return out
+
+
 def load_frames(cache_dir: Path, max_frames: int | None = None) -> dict[str, list]:
-    """The real and the simulated frame sets as ``(FrameInputs, calibration)`` pairs.
+    """The object, real tracking and simulated frame sets as ``(FrameInputs, calibration)`` pairs.
 
     Simulated sweeps come from ``cache_dir`` when it exists (the runs' shared cache), else they are
-    simulated into a temporary cache (slower, same sweeps).
+    simulated into a temporary cache (slower, same sweeps). The tracking set is left out when the
+    tree holds no real sweeps of scene 0.
     """
     root = default_root()
-    real = [(inputs, calibration) for _, inputs, calibration in real_object_frames(root.parent / "kitti_object")]
+    object_root = root.parent / "kitti_object"
+    real = [(inputs, calibration) for _, inputs, calibration in
+            real_object_frames(object_root, object_frame_indices(object_root))]
+    tracking = tracking_sweeps(root, 0, max_frames)
     calibration = read_calibration(root / "training" / "calib" / "0007.txt")
     simulated_frames = list(range(0, 300, 30))[:max_frames]
     with tempfile.TemporaryDirectory() as tmp:
         cache = LidarCache(cache_dir if cache_dir.is_dir() else tmp, SimulatorParams())
         simulated = [(FrameInputs(f, np.eye(4), np.zeros((0, 4, 4)), cache.sweep(root, 7, f), True), calibration)
                      for f in simulated_frames]
-    return {"real": real[:max_frames], "simulated": simulated}
+    sets = {"real": real[:max_frames], "tracking": tracking, "simulated": simulated}
+    return {name: frames for name, frames in sets.items() if frames}
 
 
 def measure(cache_dir: Path, repeats: int, max_frames: int | None = None) -> dict[str, dict]:
-    """Every figure: ``{"real/full": {"ms_per_frame": [per-repeat means], "frames": n}, ...}``."""
+    """Every figure: ``{"real/full": {"ms_per_frame": [per-repeat means], "frames": n, "load_average": ...}}``.
+
+    ``load_average`` is the (1, 5, 15)-minute load average before and after the figure's repeats.
+    """
     out = {}
     for name, frames in load_frames(cache_dir, max_frames).items():
         for subselect in (False, True):
             detector = VoxelJones(VoxelJonesParams(subselect=1 / 3 if subselect else 0.0))
             detector.set_calibration(frames[0][1])
             detector.detect(frames[0][0])  # load the numba kernels outside the timing
+            before = os.getloadavg()
+            means = frame_means(detector, frames, subselect, repeats)
             out[f"{name}/{'subselect' if subselect else 'full'}"] = {
-                "ms_per_frame": frame_means(detector, frames, subselect, repeats), "frames": len(frames)}
+                "ms_per_frame": means, "frames": len(frames), "set": SET_NAMES[name],
+                "point_frame": detector.point_frame,
+                "load_average": {"before": list(before), "after": list(os.getloadavg())}}
     return out
 
 
@@ -95,11 +134,14 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None, help="also write every repeat's figure here")
     args = parser.parse_args()
     figures = measure(args.cache, args.repeats, args.frames)
-    print(f"{'frames':10s} {'mode':12s} {'median ms':>10s} {'min':>7s} {'max':>7s}")
+    print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'unset')}, {os.cpu_count()} cores")
+    print(f"{'frames':32s} {'n':>4s} {'mode':10s} {'median ms':>10s} {'min':>7s} {'max':>7s}  load avg before/after")
     for key, figure in figures.items():
         name, mode = key.split("/")
         means = figure["ms_per_frame"]
-        print(f"{name:10s} {mode:12s} {statistics.median(means):10.1f} {min(means):7.1f} {max(means):7.1f}")
+        load = figure["load_average"]
+        print(f"{SET_NAMES[name]:32s} {figure['frames']:4d} {mode:10s} {statistics.median(means):10.1f} "
+              f"{min(means):7.1f} {max(means):7.1f}  {load['before'][0]:.2f} / {load['after'][0]:.2f}")
     if args.json is not None:
         atomic_write_json(args.json, figures)
 

@@ -6,7 +6,7 @@ defaults:
   - eval: paper             # the paper's evaluation policy (SPEC §2)
   - _self_
 
-mode: run                   # run | check | report | paper_table | persistence | lidar_check | detector_check | detector_table | train_detector
+mode: run                   # run | check | report | paper_table | persistence | lidar_check | detector_check | detector_table | train_detector | tune
 seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
 progress: true              # progress bars (tqdm); set false in logs
 results_dir: results        # where runs and reports go (relative to the working directory)
@@ -15,6 +15,7 @@ force: false                # true: rerun even when metrics.json exists for the 
 lidar_check:                # mode=lidar_check: the real KITTI object frames the simulator is validated on
   object_root: ${pb_data:kitti_object}
   out_dir: ${results_dir}/lidar
+  tracking_frames: null     # frames of sequence 0000 compared with their real sweeps (dataset.root); null = all 0-153
 
 hydra:
   run:
@@ -28,6 +29,12 @@ hydra:
   callbacks:
     progress:               # runs done / to do, and results/paper_table.* when a multirun ends
       _target_: framework.experiments.MultirunReport
+tune:                       # mode=tune: a detection cutoff chosen on scenes 10-20 for every row of a block
+  block: null               # pointrcnn | voxeljones | monogrnet (required)
+  values: [0, 0.08, 0.15, 0.25, 0.35, 0.5, 0.65, 0.8]
+  objective: wo_genuity     # the row whose train-scene MOTA picks the cutoff (or: mean)
+  n_jobs: 1
+  write_rows: true          # write conf/row/<block>-cutoff_<name>.yaml with the chosen cutoff
 train:                      # mode=train_detector (VoxelJones on simulated sweeps of scenes 10-20)
   out: ${pb_data:voxeljones}/persistbench_vj.npz   # our trained model (embedded)
   frames_step: 10           # use every 10th frame of each training scene

@@ -31,7 +31,7 @@ REPO_ROOT = Path(framework.__file__).resolve().parents[1]
 CONF_DIR = REPO_ROOT / "conf"
 #: Overrides that choose *what* runs, not a variant of it (they are already in the directory name).
 _NOT_VARIANT = re.compile(r"^(\+?experiment=|\+?row=|detector=|tracker=|mode=|force=|hydra[./]|dataset\.root=|"
-                          r"detector\.path=|dataset\.lidar_cache=|results_dir=|progress=|debug=)")
+                          r"detector\.path=|dataset\.lidar_cache=|results_dir=|progress=|debug=|\+?tune\.)")
 
 
 def _schema_of(params: type, name: str | None = None) -> type:
@@ -142,11 +142,21 @@ def config_hash(cfg: DictConfig) -> str:
 
 def plugin_defaults(registry: Registry, detector: str, tracker: str) -> dict[str, dict[str, Any]]:
     """Default config values of the chosen detector and tracker."""
-    out: dict[str, dict[str, Any]] = {}
+    out: dict[str, dict[str, Any]] = {"dataset": _dataset_defaults()}
     for kind, name, table in (("detector", detector, registry.detectors), ("tracker", tracker, registry.trackers)):
         if name in table:
             out[kind] = dataclasses.asdict(table[name].params())
     return out
+
+
+def _dataset_defaults() -> dict[str, Any]:
+    """``scenes`` and ``lidar`` of ``conf/dataset/kitti.yaml``: ``dataset.scenes=paper`` names the same run as no
+    override (the paper table's grid sweeps ``dataset.scenes: paper,train``)."""
+    try:
+        values = yaml.safe_load((CONF_DIR / "dataset" / "kitti.yaml").read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return {}
+    return {key: values[key] for key in ("scenes", "lidar") if key in values}
 
 
 def _register_resolvers() -> None:
@@ -253,4 +263,5 @@ def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> Run
         lidar=str(cfg.dataset.get("lidar", "auto")),
         lidar_cache=Path(cfg.dataset.lidar_cache) if cfg.dataset.get("lidar_cache") else None,
         config_hash=config_hash(cfg),
+        row=str(OmegaConf.select(cfg, "row.name", default="") or ""),
     )

@@ -59,14 +59,33 @@ def count_jobs(sweep: dict[str, str], row_dir: Path = CONF_ROW) -> int | None:
         if value.startswith("glob(") and value.endswith(")"):
             if key.lstrip("+") != "row":
                 return None
-            patterns = [p.strip() for p in value[5:-1].split(",")]
+            include, exclude = _glob_patterns(value[5:-1])
             names = [p.stem for p in row_dir.glob("*.yaml")]
-            total *= len({n for n in names for pat in patterns if fnmatch.fnmatch(n, pat)})
+            total *= len({n for n in names if any(fnmatch.fnmatch(n, pat) for pat in include)
+                          and not any(fnmatch.fnmatch(n, pat) for pat in exclude)})
         elif value.startswith(("range(", "interval(", "choice(")):
             return None
         else:
             total *= _top_level_items(value)
     return total
+
+
+def _glob_patterns(inner: str) -> tuple[list[str], list[str]]:
+    """Hydra's ``glob(include, exclude=...)`` arguments as pattern lists (each a name or ``[a,b]``)."""
+    args, depth, start = [], 0, 0
+    for i, char in enumerate(inner + ","):
+        depth += char == "["
+        depth -= char == "]"
+        if char == "," and depth == 0:
+            args.append(inner[start:i].strip())
+            start = i + 1
+    include: list[str] = []
+    exclude: list[str] = []
+    for position, arg in enumerate(args):
+        target = exclude if arg.startswith("exclude=") or position == 1 else include
+        arg = arg.removeprefix("exclude=").removeprefix("include=").strip()
+        target.extend(p.strip() for p in arg.strip("[]").split(",") if p.strip())
+    return include, exclude
 
 
 def _top_level_items(value: str) -> int:
@@ -132,6 +151,13 @@ class MultirunReport(Callback):
         failed = failures_of_grid(Path(config.hydra.sweep.dir), grid_id())
         print(f"multirun: finished in {seconds:.0f} s, {len(failed)} failed run(s)", flush=True)
         overrides = [str(o) for o in OmegaConf.select(config, "hydra.overrides.task") or []]
+        if any(o.lstrip("+") == "experiment=real_vs_sim" for o in overrides):
+            from framework.reports.real_vs_sim import to_markdown as real_vs_sim_markdown
+            from framework.reports.real_vs_sim import write_real_vs_sim
+
+            results_dir = Path(str(config.results_dir))
+            print(real_vs_sim_markdown(write_real_vs_sim(results_dir)), flush=True)
+            print(f"real vs simulated -> {results_dir / 'real_vs_sim' / 'scene0.md'} (.csv, figures)", flush=True)
         if any(o.lstrip("+") == "experiment=paper_table" for o in overrides):
             from framework.reports.paper_table import to_markdown, write_paper_table
 

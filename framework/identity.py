@@ -131,8 +131,14 @@ def embedded_status(files: dict[str, str]) -> tuple[bool, list[str]]:
 
 
 def is_embedded_path(value: str) -> bool:
-    """True for an empty value or a path inside the embedded ``data/`` folder."""
-    return not value or Path(value).expanduser().resolve().is_relative_to(EMBEDDED_DATA)
+    """True for an empty value, a path inside the embedded ``data/`` folder, or a bare name that is not a
+    file or folder here (a plugin's name for an embedded file, e.g. ``detector.model=bt630``)."""
+    if not value:
+        return True
+    path = Path(value).expanduser()
+    if "/" not in value and not path.exists():
+        return True
+    return path.resolve().is_relative_to(EMBEDDED_DATA)
 
 
 def input_token(paths: dict[str, str]) -> str:

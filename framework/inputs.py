@@ -29,6 +29,9 @@ class InputLedger:
     """Files read during one run: resolved path → sha256 (or None: digest at :meth:`finish`)."""
 
     files: dict[str, str | None] = field(default_factory=dict)
+    #: Files derived from other inputs by PersistBench itself (the simulated-lidar manifests): part of the
+    #: cache key, but not "user data" (a run on embedded inputs stays embedded when it simulates).
+    derived: set[str] = field(default_factory=set)
     #: Folders whose files are the run's own outputs (the runner re-reads what it wrote): not inputs.
     exclude: tuple[Path, ...] = ()
 
@@ -64,9 +67,15 @@ def record_input(path: str | Path, data: bytes | str | None = None) -> None:
     ledger.add(path, data)
 
 
-def record_path(path: str | Path) -> None:
-    """Record ``path`` to be digested when the run ends (for files that change during the run)."""
-    record_input(path, None)
+def record_path(path: str | Path, derived: bool = False) -> None:
+    """Record ``path`` to be digested when the run ends (for files that change during the run);
+    ``derived`` marks a file PersistBench made from other inputs (see :attr:`InputLedger.derived`)."""
+    ledger = _CURRENT.get()
+    if ledger is None:
+        return
+    ledger.add(path, None)
+    if derived:
+        ledger.derived.add(str(Path(path).resolve()))
 
 
 @contextlib.contextmanager

@@ -53,6 +53,7 @@ class RunSettings:
     lidar: str = "auto"  #: auto | real | simulated | none (``dataset.lidar``)
     lidar_cache: Path | None = None  #: where simulated sweeps are cached
     config_hash: str = ""  #: :func:`framework.config.config_hash` of the run's config (the cache key)
+    row: str = ""  #: the experiment row (``conf/row/<name>.yaml``) this run is, if any: a label, not part of the key
 
 
 def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...]:
@@ -325,12 +326,14 @@ def execute(plan: RunPlan) -> dict[str, Any]:
         with recording(exclude=(stage,)) as ledger, CompileClock().installed() as clock:
             metrics = _run_into(plan, stage, ledger, clock)
             files = ledger.finish()
-        metrics["inputs"] = {"files": files, "n_files": len(files), "sha256": digest_of(files),
+            derived = sorted(ledger.derived & set(files))
+        metrics["inputs"] = {"files": files, "n_files": len(files), "sha256": digest_of(files), "derived": derived,
                              "note": "sha256 of every file the run read; a rerun is cached only if the config "
                                      "hash, the code identity, the lidar source per scene and every one of these "
                                      "files are unchanged"}
+        user_files = {path: digest for path, digest in files.items() if path not in derived}
         metrics["data"] = data_provenance(metrics.pop("_detector"), metrics.pop("_pose_sources"), plan.lidar,
-                                          plan.settings, plan.scenes, plan.det_spec, files)
+                                          plan.settings, plan.scenes, plan.det_spec, user_files)
         atomic_write_json(stage / "metrics.json", metrics)
         staged.commit()
     except BaseException:
@@ -375,6 +378,7 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
         "detector": det_spec.name,
         "tracker": trk_spec.name,
         "variant": settings.variant,
+        "row": settings.row,
         "config_hash": settings.config_hash,
         "identity": plan.identity,
         "scenes": [[s, a, b] for s, a, b in scenes],

@@ -30,13 +30,13 @@ from framework.kitti.calib import read_calibration
 from framework.kitti.detections import read_2d_detections, read_detections
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot, check_scenes
-from framework.kitti.lidar import POINT_BYTES, sweep_size
+from framework.kitti.lidar import COMPRESSED_SUFFIX, POINT_BYTES, sweep_size
 from framework.kitti.poses import ego_poses_path, load_ego_poses, read_oxts, read_poses
 
 #: Malformed sweeps reported one by one per folder; the rest are counted in one line.
 SWEEPS_LISTED = 3
 
-_SWEEP = re.compile(r"^(\d{6})\.bin$")
+_SWEEP = re.compile(r"^(\d{6})\.bin(?:\.xz)?$")  # plain, or xz-compressed (the embedded sweeps)
 
 
 @dataclass
@@ -232,7 +232,8 @@ def _usable(path: Path) -> bool:
         info = path.stat()
     except OSError:
         return False
-    return stat.S_ISREG(info.st_mode) and info.st_size > 0 and info.st_size % POINT_BYTES == 0
+    whole = info.st_size % POINT_BYTES == 0 or path.name.endswith(COMPRESSED_SUFFIX)
+    return stat.S_ISREG(info.st_mode) and info.st_size > 0 and whole
 
 
 def _check_velodyne(root: KittiTrackingRoot, sequence: int, scenes: list[tuple[int, int | None]],
@@ -305,7 +306,7 @@ def _check_detections(folder: Path, sequence: int, scenes: list[tuple[int, int |
         cell[column] = f"{sum(1 for v in found.values() if len(v.score))} frames"
 
 
-def check_tree(root_path: str | Path, scenes: object = "paper") -> TreeReport:
+def check_tree(root_path: str | Path, scenes: object = "paper", lidar: str = "auto") -> TreeReport:
     """Check every sequence's files, and that the tree holds what a run of ``scenes`` reads.
 
     Parameters
@@ -315,6 +316,11 @@ def check_tree(root_path: str | Path, scenes: object = "paper") -> TreeReport:
     scenes
         ``dataset.scenes`` of the run to check for (see :func:`framework.kitti.layout.resolve_scenes`);
         the paper's scenes by default.
+    lidar
+        ``dataset.lidar`` of the run. With ``real`` a selected scene without a sweep folder is a
+        problem (the run refuses it); otherwise it is a note (``auto`` simulates it, or needs none).
+        A sequence folder that exists but lacks sweeps of a selected scene is a problem either way:
+        it looks like a broken download, and ``auto`` would quietly use the stand-in for it.
 
     Returns
     -------
@@ -370,9 +376,13 @@ def check_tree(root_path: str | Path, scenes: object = "paper") -> TreeReport:
     if unswept:
         velodyne = root.training / "velodyne"
         names = sorted({name.split(":")[0].zfill(4) for name in unswept})
-        tree_problems.add(f"{velodyne}: no NNNN sweep folder for scene{'s' if len(unswept) > 1 else ''} "
-                          f"{', '.join(unswept)}; " + _AUTO_FALLBACK.format(
-                              what=f"sequence{'s' if len(names) > 1 else ''} {', '.join(names)}"))
+        line = (f"{velodyne}: no NNNN sweep folder for scene{'s' if len(unswept) > 1 else ''} "
+                f"{', '.join(unswept)}; " + _AUTO_FALLBACK.format(
+                    what=f"sequence{'s' if len(names) > 1 else ''} {', '.join(names)}"))
+        if lidar == "real":
+            tree_problems.add(line)
+        else:
+            notes.append(f"lidar: {line}")
 
     if folders is not None:
         kinds = {kind: [c["sequence"] for c in rows if c["lidar (auto)"] == kind]

@@ -5,3 +5,5 @@ defaults:
   - _self_
 name: mono3d
 path: ${dataset.root}/detections/rrc_2d_car   # folder of NNNN.txt: frame,x1,y1,x2,y2,score
+# detector.oracle=range|range_heading (diagnostic only: true range / heading of matched boxes from these labels)
+label_path: ${dataset.root}/training/label_02

@@ -1,5 +1,5 @@
 # @package _global_
-# Paper Table II row "Voxel Jones / w/o Detectability". Data: VoxelJones (BT630) on simulated lidar.
+# Paper Table II row "Voxel Jones / w/o Detectability". Data: VoxelJones (BT630); lidar (dataset.lidar=auto): real for scene 0, simulated for scenes 1-9.
 # Equivalent command line: python run.py detector=voxeljones tracker=pdfmht tracker.detectability=false
 defaults:
   - override /detector: voxeljones
@@ -9,5 +9,5 @@ tracker:
 row:
   name: voxeljones-wo_detectability
   paper_row: "Voxel Jones / w/o Detectability"
-  data: "VoxelJones (BT630) on simulated lidar"
+  data: "VoxelJones (BT630); real lidar for scene 0, simulated for scenes 1-9"
   overrides: [tracker.detectability=false]   # the same settings as command-line overrides (run directory, cache key)

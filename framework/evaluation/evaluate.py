@@ -2,11 +2,22 @@
 
 ``python -m framework.evaluation RUN_DIR`` re-scores a finished run from its ``estimates/`` and
 ``predictions/`` files and its ``metrics.json`` scene list, without running any tracker.
+
+Besides the headline numbers, the metrics carry ``per_scene`` and ``per_block``: the sums behind MOTA and HOTA
+for each scene and each block of frames (:mod:`framework.evaluation.units`), from which
+:mod:`framework.reports.uncertainty` bootstraps intervals. They are computed from the same matches and at the
+same threshold, and do not change any headline number.
+
+``evaluate_scenes(..., threshold=τ)`` scores at a *fixed* threshold instead of the best one (the held-out
+protocol: τ chosen on scenes 10–20, :mod:`framework.tuning`); :func:`rescore_at` does it from a finished run's
+written estimates. Without ``threshold`` nothing changes.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -15,8 +26,9 @@ from framework.evaluation.metrics.clear import clear_metrics, combine_clear
 from framework.evaluation.metrics.data import SequenceMatches
 from framework.evaluation.metrics.hota import combine_hota, hota_metrics
 from framework.evaluation.metrics.identity import combine_identity, identity_metrics
-from framework.evaluation.paper import Records, best_operating_point, sequence_records, sweep
+from framework.evaluation.paper import Curves, Records, best_operating_point, sequence_records, sweep
 from framework.evaluation.prepare import EvalParams, FrameMatches, match_sequence
+from framework.evaluation.units import unit_counts
 from framework.tables import EstimateTable
 from framework.types import Calibration, GroundTruth
 
@@ -49,8 +61,41 @@ def _standard_inputs(matches: list[FrameMatches], threshold: float) -> SequenceM
     return SequenceMatches(gt_ids=gt_ids, tracker_ids=trk_ids, similarity=sims)
 
 
-def evaluate_scenes(scenes: list[SceneData], params: EvalParams) -> tuple[dict, pd.DataFrame, pd.DataFrame]:
-    """Score every scene; return (metrics, current-estimate curves, prediction curves)."""
+def operating_point_at(curves: Curves, n_gt: int, threshold: float) -> dict[str, float]:
+    """What :func:`~framework.evaluation.paper.best_operating_point` reports, at the fixed ``threshold``.
+
+    An estimate is kept when its score is ≥ ``threshold``. The sweep is evaluated at each distinct score,
+    highest first, and each point keeps every record scoring at least its own threshold, so the point with the
+    *smallest* threshold ≥ ``threshold`` keeps exactly the records ≥ ``threshold``. When no score reaches
+    ``threshold`` nothing is kept (MOTA 0, as reporting nothing). Unlike the best point, MOTA can be negative
+    here: a threshold chosen on other scenes may keep more false positives than true ones.
+    """
+    above = np.flatnonzero(curves.threshold >= threshold)
+    if len(above) == 0:
+        return {"mota": 0.0, "motp": 0.0, "threshold": float(threshold), "recall": 0.0, "precision": 1.0,
+                "id_switches": 0, "tp": 0, "fp": 0, "fn": int(n_gt)}
+    i = int(above[-1])
+    return {
+        "mota": 100.0 * float(curves.mota[i]),
+        "motp": 100.0 * float(curves.motp[i]),
+        "threshold": float(threshold),
+        "recall": float(curves.recall[i]),
+        "precision": float(curves.precision[i]),
+        "id_switches": int(curves.id_switches[i]),
+        "tp": int(curves.tp[i]),
+        "fp": int(curves.fp[i]),
+        "fn": int(n_gt - curves.tp[i]),
+    }
+
+
+def evaluate_scenes(scenes: list[SceneData], params: EvalParams, threshold: float | None = None
+                    ) -> tuple[dict, pd.DataFrame, pd.DataFrame]:
+    """Score every scene; return (metrics, current-estimate curves, prediction curves).
+
+    ``threshold=None`` (the default, the paper's protocol): every metric at the best threshold of the sweep.
+    ``threshold=τ``: every metric — MOTA, MOTP, HOTA, IDF1 and the per-unit counts — at τ instead
+    (:func:`operating_point_at`), with ``metrics["threshold_policy"] = "fixed"``; the curves are the same.
+    """
     matches, records = [], []
     pred_records = []
     for scene in scenes:
@@ -65,10 +110,14 @@ def evaluate_scenes(scenes: list[SceneData], params: EvalParams) -> tuple[dict, 
             pred_records.append(sequence_records(pm, params.close_fit_iou))
     all_records = Records.concatenate(records)
     curves = sweep(all_records)
-    best = best_operating_point(curves, all_records.n_gt)
+    if threshold is None:
+        best = best_operating_point(curves, all_records.n_gt)
+    else:
+        best = operating_point_at(curves, all_records.n_gt, float(threshold))
     standard = [_standard_inputs(m, best["threshold"]) for m in matches]
     clear = combine_clear([clear_metrics(s, params.iou_threshold) for s in standard])
-    hota = combine_hota([hota_metrics(s) for s in standard])
+    hota_parts = [hota_metrics(s) for s in standard]
+    hota = combine_hota(hota_parts)
     ident = combine_identity([identity_metrics(s, params.iou_threshold) for s in standard])
     metrics = {
         "n_gt": all_records.n_gt,
@@ -83,6 +132,13 @@ def evaluate_scenes(scenes: list[SceneData], params: EvalParams) -> tuple[dict, 
         "idf1": 100.0 * float(ident["IDF1"]),
         "frames": int(sum(s.end_frame - s.first_frame for s in scenes)),
     }
+    # Per-scene and per-block sums behind mota and hota, for the bootstrap intervals (framework.evaluation.units).
+    # best_operating_point reports nothing (tp = fp = 0) when no threshold gives a positive MOTA: keep nothing.
+    kept_threshold = best["threshold"] if best["tp"] + best["fp"] > 0 else math.inf
+    if threshold is not None:
+        kept_threshold = float(threshold)  # a fixed threshold keeps what it keeps, even nothing
+        metrics["threshold_policy"] = "fixed"
+    metrics.update(unit_counts(scenes, matches, records, standard, hota_parts, kept_threshold))
     curve_frame = pd.DataFrame({k: getattr(curves, k) for k in (
         "threshold", "recall", "precision", "close_fit_recall", "id_switches", "mota", "tp", "fp", "motp")})
     pred_frame = pd.DataFrame(columns=["threshold", "recall", "precision"])
@@ -93,3 +149,44 @@ def evaluate_scenes(scenes: list[SceneData], params: EvalParams) -> tuple[dict, 
         metrics["prediction_n_gt"] = pred.n_gt
         metrics["prediction_max_recall"] = float(pc.recall.max()) if len(pc.recall) else 0.0
     return metrics, curve_frame, pred_frame
+
+
+def load_run_scenes(run_dir: Path, predictions: bool = True) -> tuple[list[SceneData], EvalParams]:
+    """The scenes of a finished run, read from its ``metrics.json``, ``estimates/`` (and ``predictions/``).
+
+    The same reading as ``python -m framework.evaluation RUN_DIR`` (:func:`framework.evaluation.__main__.rescore`):
+    the scene list, evaluation policy and dataset root of the run's ``metrics.json``, the labels and calibration
+    of that root. ``predictions=False`` skips the prediction tables (nothing at a score threshold uses them).
+    """
+    import json
+
+    from framework.kitti.calib import read_calibration
+    from framework.kitti.labels import read_tracking_labels
+    from framework.kitti.layout import KittiTrackingRoot
+
+    run_dir = Path(run_dir)
+    stored = json.loads((run_dir / "metrics.json").read_text())
+    config = stored["config"]
+    params = EvalParams(**{**config["eval"], "scored_classes": tuple(config["eval"]["scored_classes"])})
+    root = KittiTrackingRoot(Path(config["dataset_root"]))
+    scenes = []
+    for sequence, first, end in stored["scenes"]:
+        pred = None
+        if predictions:
+            table = EstimateTable.read_kitti_text(run_dir / "predictions" / f"{sequence:04d}.txt")
+            pred = table if len(table) else None
+        scenes.append(SceneData(sequence, first, end, read_tracking_labels(root.label_path(sequence)),
+                                read_calibration(root.calib_path(sequence)),
+                                EstimateTable.read_kitti_text(run_dir / "estimates" / f"{sequence:04d}.txt"), pred))
+    return scenes, params
+
+
+def rescore_at(run_dir: Path, threshold: float) -> dict:
+    """The metrics of a finished run at the fixed score ``threshold``, from its written estimates.
+
+    Every number (MOTA, HOTA, the per-scene and per-block counts behind the bootstrap intervals) is what
+    :func:`evaluate_scenes` gives with ``threshold``; the prediction metrics are left out.
+    """
+    scenes, params = load_run_scenes(run_dir, predictions=False)
+    metrics, _, _ = evaluate_scenes(scenes, params, threshold=threshold)
+    return metrics

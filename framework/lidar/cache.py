@@ -231,7 +231,7 @@ class LidarCache:
         root = Path(root).resolve()
         sequence, frame = int(sequence), int(frame)
         manifest = self._manifest(root, sequence)
-        record_path(manifest.path)
+        record_path(manifest.path, derived=True)
         path = self.path(sequence, frame)
         points = self._verified(manifest, path, f"{frame:06d}")
         if points is not None:

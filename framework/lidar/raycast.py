@@ -13,10 +13,18 @@ Why this design:
   sweep byte for byte whatever the order of evaluation.
 
 Primitive rows (``(P, PRIM_COLUMNS)`` float64), velodyne frame (x forward, y left, z up):
-``kind, cx, cy, cz, yaw, hx, hy, hz, reflectivity, transmission, object_id, group``, where ``kind`` is
-:data:`BOX`, :data:`CYLINDER` (``hx`` is the radius) or :data:`ABSORBER` (a box that returns nothing:
-the recording car's own body). ``transmission`` is the probability that a beam passes through the
-primitive (car windows, foliage).
+``kind, cx, cy, cz, yaw, hx, hy, hz, reflectivity, transmission, object_id, group, free_path, dropout``,
+where ``kind`` is :data:`BOX`, :data:`CYLINDER` (``hx`` is the radius) or :data:`ABSORBER` (a box that
+returns nothing: the recording car's own body). ``transmission`` is the probability that a beam passes
+through the primitive (car windows, fence gaps). ``free_path`` > 0 makes the primitive a *volume*
+(foliage: crowns, hedges, shrubs): a beam entering it stops after an exponential free path of that mean
+length [m], so returns scatter through its depth and a beam whose path inside is short often passes
+(probability exp(−path/free_path)); a solid surface has 0. The free path is drawn once per *foliage
+cell* (a cube of side ``foliage_cell`` in the primitive's own frame, hashed from the primitive row and
+the cell, not from the sweep seed): neighbouring beams that enter through one cell meet the same leaf
+cluster, and a bush keeps its shape from frame to frame, as real foliage does. ``dropout`` is the
+probability that a beam stopped by the primitive returns nothing (dark or specular paint, glass at
+oblique incidence): unlike ``transmission`` the beam does not go on.
 
 Ground row (``(GROUND_COLUMNS + 4 K,)``): ``c, a, b, reflectivity, cos, sin, tx, ty, K`` then ``K``
 waves ``amplitude, kx, ky, phase``: z = c + a·x + b·y + Σ amplitude·sin(kx·X + ky·Y + phase) with
@@ -33,12 +41,16 @@ from numba import njit
 from numpy.typing import NDArray
 
 BOX, CYLINDER, ABSORBER = 0, 1, 2
-PRIM_COLUMNS = 12
+PRIM_COLUMNS = 14
+#: Columns of the two per-primitive beam properties added to the 12 geometric ones (see above).
+FREE_PATH, DROPOUT = 12, 13
 GROUND_COLUMNS = 9
 
 #: Indices into the ``model`` vector of :func:`cast_sweep`.
 MODEL_FIELDS = ("range_noise", "detect_range", "incidence_power", "detect_steepness", "random_loss",
-                "min_range", "max_range")
+                "min_range", "max_range", "foliage_cell")
+#: Seed of the foliage cells' depths: fixed, not the sweep's, so a bush keeps its shape from frame to frame.
+FOLIAGE_SEED = 0x5EED_F011
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -97,8 +109,8 @@ def _hit_ground(ground: NDArray, dx: float, dy: float, dz: float) -> float:
 
 
 @njit(cache=True)
-def _hit_box(p: NDArray, dx: float, dy: float, dz: float) -> tuple[float, float]:
-    """(distance, |cos incidence|) of the ray entering the yawed box ``p``, distance -1 if missed."""
+def _hit_box(p: NDArray, dx: float, dy: float, dz: float) -> tuple[float, float, float]:
+    """(entry distance, |cos incidence|, exit distance) of the ray through the yawed box ``p``; entry -1 if missed."""
     c, s = math.cos(p[4]), math.sin(p[4])
     ox, oy, oz = -p[1], -p[2], -p[3]
     lox, loy = c * ox + s * oy, -s * ox + c * oy
@@ -111,7 +123,7 @@ def _hit_box(p: NDArray, dx: float, dy: float, dz: float) -> tuple[float, float]
     for k in range(3):
         if abs(d[k]) < 1e-12:
             if abs(o[k]) > half[k]:
-                return -1.0, 0.0
+                return -1.0, 0.0, -1.0
             continue
         t1 = (-half[k] - o[k]) / d[k]
         t2 = (half[k] - o[k]) / d[k]
@@ -122,10 +134,10 @@ def _hit_box(p: NDArray, dx: float, dy: float, dz: float) -> tuple[float, float]
         if t2 < t_far:
             t_far = t2
         if t_near > t_far:
-            return -1.0, 0.0
+            return -1.0, 0.0, -1.0
     if t_near <= 1e-6 or axis < 0:
-        return -1.0, 0.0
-    return t_near, abs(d[axis])
+        return -1.0, 0.0, -1.0
+    return t_near, abs(d[axis]), t_far
 
 
 @njit(cache=True)
@@ -155,6 +167,39 @@ def _hit_cylinder(p: NDArray, dx: float, dy: float, dz: float) -> tuple[float, f
                 if hx * hx + hy * hy <= r * r:
                     best, cosi = t, abs(dz)
     return best, cosi
+
+
+@njit(cache=True)
+def _foliage_depth(p: NDArray, row: int, x: float, y: float, z: float, cell: float) -> float:
+    """Standard exponential depth of the foliage cell that contains the entry point (x, y, z) of row ``p``."""
+    c, s = math.cos(p[4]), math.sin(p[4])
+    px, py, pz = x - p[1], y - p[2], z - p[3]
+    lx, ly = c * px + s * py, -s * px + c * py
+    ix = int(math.floor(lx / cell)) + 100_000
+    iy = int(math.floor(ly / cell)) + 100_000
+    iz = int(math.floor(pz / cell)) + 100_000
+    return -math.log(1.0 - uniform(FOLIAGE_SEED + row, ix, iy, iz, 17))
+
+
+@njit(cache=True)
+def _exit_cylinder(p: NDArray, dx: float, dy: float, dz: float, entry: float) -> float:
+    """Distance at which a ray that entered the vertical cylinder ``p`` at ``entry`` leaves it."""
+    ox, oy = -p[1], -p[2]
+    r = p[5]
+    zlo, zhi = p[3] - p[7], p[3] + p[7]
+    out = 1e30
+    a = dx * dx + dy * dy
+    if a > 1e-12:
+        b = ox * dx + oy * dy
+        disc = b * b - a * (ox * ox + oy * oy - r * r)
+        if disc >= 0.0:
+            out = (-b + math.sqrt(disc)) / a
+    if abs(dz) > 1e-12:
+        for zc in (zlo, zhi):
+            t = zc / dz
+            if entry < t < out:
+                out = t
+    return max(out, entry)
 
 
 @njit(cache=True)
@@ -225,6 +270,7 @@ def cast_sweep(prims: NDArray, ground: NDArray, elevations: NDArray, az_start: f
     """
     sigma, r_detect, k_inc, steep, loss, r_min, r_max = (model[0], model[1], model[2], model[3], model[4],
                                                         model[5], model[6])
+    cell = model[7]
     n_lasers = elevations.shape[0]
     counts, items, elev = _columns(prims, n_columns, az_start, az_step, r_max)
     out = np.empty((n_lasers * n_columns, 4), np.float32)
@@ -252,17 +298,26 @@ def cast_sweep(prims: NDArray, ground: NDArray, elevations: NDArray, az_start: f
                 kind = int(p[0])
                 if kind == CYLINDER:
                     t, c = _hit_cylinder(p, dx, dy, dz)
+                    t_out = _exit_cylinder(p, dx, dy, dz, t) if t > 0.0 and p[FREE_PATH] > 0.0 else t
                 else:
-                    t, c = _hit_box(p, dx, dy, dz)
+                    t, c, t_out = _hit_box(p, dx, dy, dz)
                 if t <= 0.0 or t >= best:
                     continue
                 if p[9] > 0.0 and uniform(seed, laser, j, i, 3) < p[9]:
-                    continue  # the beam passes through (window, foliage)
+                    continue  # the beam passes through (window, gaps in a fence)
+                if p[FREE_PATH] > 0.0:  # foliage: the beam stops somewhere inside, or passes
+                    t = t + p[FREE_PATH] * _foliage_depth(p, i, t * dx, t * dy, t * dz, cell)
+                    if t > t_out or t >= best:
+                        continue
+                    c = 0.5  # leaves face every way: a mean incidence
                 best, cosi, refl, best_id = t, c, p[8], i
             if best >= r_max or best < r_min:
                 continue
             if best_id >= 0 and int(prims[best_id, 0]) == ABSORBER:
                 continue
+            if best_id >= 0 and prims[best_id, DROPOUT] > 0.0 and uniform(seed, laser, j, best_id, 19) < prims[
+                    best_id, DROPOUT]:
+                continue  # dark or specular surface: no echo
             # detection probability: a logistic in log(received power), power ∝ ρ·cos^k / r²
             power = refl * max(cosi, 1e-3) ** k_inc * (r_detect / best) ** 2
             p_det = (1.0 - loss) / (1.0 + power ** (-steep))

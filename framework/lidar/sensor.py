@@ -58,7 +58,11 @@ class SensorParams:
     mount_height
         Height of the sensor origin above the road [m] (KITTI setup: 1.73 m).
     max_range, min_range
-        Returns farther than ``max_range`` or nearer than ``min_range`` are not reported [m].
+        Returns farther than ``max_range`` or nearer than ``min_range`` are not reported [m]. 80 m
+        (issue 14; was 120 m): no real KITTI sweep we hold has a point beyond 80.0 m, whether the
+        sensor's or the recording's cut (checked on the tuning frames only: every 10th of frames 0-76
+        of tracking sequence 0000 and the 8 object frames, maxima 76.3-79.99 m), while with 120 m
+        3-13 % of the simulated upper-ring pixels of the object frames lay at 80-120 m.
     rate_hz
         Spin rate (one sweep per frame at KITTI's 10 Hz).
     ego_boxes
@@ -69,7 +73,7 @@ class SensorParams:
     azimuth_step_deg: float = 0.167
     azimuth_half_fov_deg: float = 71.0
     mount_height: float = 1.73
-    max_range: float = 120.0
+    max_range: float = 80.0
     min_range: float = 1.0
     rate_hz: float = 10.0
     ego_boxes: tuple[tuple[float, float, float, float, float, float], ...] = KITTI_EGO_BOXES

@@ -13,7 +13,7 @@ import hashlib
 import json
 import logging
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -69,6 +69,10 @@ class SimulatorParams:
         even on near walls; points per ring of the fully-hit lower lasers).
     cabin_transparency, ground_reflectivity, ground_roughness, ground_slope
         Scene constants, see :class:`~framework.lidar.scene.SceneParams`.
+    world
+        The rest of the world model's constants (car dropout, kerb band, foliage, shrubs, parked boxes;
+        :class:`~framework.lidar.scene.SceneParams`). Its five fields named above are not used: the flat
+        fields of these settings replace them (:meth:`scene_params`).
     version
         Names the simulator's behaviour in reports; the cache no longer depends on bumping it, because
         the directory key also holds :func:`simulator_code_digest`.
@@ -86,18 +90,22 @@ class SimulatorParams:
     ground_reflectivity: float = 0.15
     ground_roughness: float = 0.02
     ground_slope: float = 0.005
-    version: str = "lidar-sim-2"  # 2: the road plane follows the labelled objects' bottoms
+    world: sc.SceneParams = field(default_factory=sc.SceneParams)
+    # 2: the road plane follows the labelled objects' bottoms; 3: kerb band, shrubs, volumetric foliage,
+    # car dropout, 80 m range cut (issue 14)
+    version: str = "lidar-sim-3"
 
     def scene_params(self) -> sc.SceneParams:
-        """The scene part of these settings."""
-        return sc.SceneParams(self.clutter_density, self.cabin_transparency, self.ground_reflectivity,
-                              self.ground_roughness, self.ground_slope)
+        """The scene part of these settings (:attr:`world` with the five flat scene fields put in)."""
+        return replace(self.world, clutter_density=self.clutter_density, cabin_transparency=self.cabin_transparency,
+                       ground_reflectivity=self.ground_reflectivity, ground_roughness=self.ground_roughness,
+                       ground_slope=self.ground_slope)
 
     def model(self) -> FloatArray:
         """The physics vector of :func:`framework.lidar.raycast.cast_sweep`."""
         s = self.sensor
         return np.array([self.range_noise, self.detect_range, self.incidence_power, self.detect_steepness,
-                         self.random_loss, s.min_range, s.max_range], dtype=np.float64)
+                         self.random_loss, s.min_range, s.max_range, self.world.foliage_cell], dtype=np.float64)
 
     def settings_hash(self) -> str:
         """16 hex digits of SHA-256 over every setting (the first half of the cache directory name)."""
@@ -183,9 +191,9 @@ def tracking_drive(root: str, sequence: int, params: SimulatorParams) -> Trackin
         world = sc.labelled_world_boxes([(labels[f].category, labels[f].boxes)], [velo_to_world[f] @ b2v])
         sensors.append(np.repeat(trajectory[f:f + 1, :2], len(world), axis=0))
         targets.append(world[:, :2])
-    sight = sc.sight_samples(np.vstack(sensors), np.vstack(targets)) if sensors else None
+    sight = sc.sight_segments(np.vstack(sensors), np.vstack(targets)) if sensors else None
     world = sc.build_static_world(trajectory, obstacles, params.seed, sequence, params.sensor,
-                                  params.clutter_density, sight)
+                                  params.clutter_density, sight, params.scene_params())
     return TrackingDrive(sequence, labels, calib, world_to_velo, world, params)
 
 
@@ -210,9 +218,9 @@ def object_scene(object_root: str | Path, index: int, params: SimulatorParams) -
     trajectory = np.column_stack([np.linspace(-60.0, 130.0, 96), np.zeros(96), np.zeros(96)])
     b2v = sc.bev_to_velo(calib)
     obstacles = sc.labelled_world_boxes([(category, boxes)], [b2v])
-    sight = sc.sight_samples(np.zeros((len(obstacles), 2)), obstacles[:, :2])
+    sight = sc.sight_segments(np.zeros((len(obstacles), 2)), obstacles[:, :2])
     world = sc.build_static_world(trajectory, obstacles, params.seed, key, params.sensor, params.clutter_density,
-                                  sight)
+                                  sight, params.scene_params())
     labelled = sc.label_primitives(category, boxes, calib, np.arange(len(boxes)), params.seed, key,
                                    params.scene_params())
     ground = sc.ground_on_labels(sc.ground_row(params.seed, key, params.sensor, params.scene_params(), np.eye(4)),

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from framework.errors import InputError
-from framework.kitti.lidar import POINT_BYTES, read_velodyne, velodyne_path
+from framework.kitti.lidar import POINT_BYTES, read_velodyne, sweep_names, velodyne_path
 from framework.lidar.cache import LidarCache
 from framework.lidar.simulator import SimulatorParams
 
@@ -106,13 +106,16 @@ def velodyne_coverage(root: str | Path, sequence: int, first: int, end: int) -> 
         return VelodyneCoverage(folder, frames, 0, folder, "missing")
     found, first_bad, reason = 0, None, ""
     for frame in frames:
-        name = f"{frame:06d}.bin"
+        name, compressed = sweep_names(frame)
         entry = entries.get(name)
+        if entry is None and compressed in entries:  # an xz-compressed sweep (the embedded ones)
+            name, entry = compressed, entries[compressed]
         try:
             size = entry.stat().st_size if entry is not None and entry.is_file() else None
         except OSError:
             size = None
-        if size is not None and size > 0 and size % POINT_BYTES == 0:
+        whole = size is not None and size > 0 and (size % POINT_BYTES == 0 or name == compressed)
+        if whole:
             found += 1
         elif first_bad is None:
             first_bad = folder / name
@@ -235,9 +238,9 @@ class NoLidar(_SingleSource):
 class AutoLidar:
     """``dataset.lidar=auto``, decided per sequence before any work.
 
-    A sequence gets real sweeps only if ``training/velodyne/NNNN`` has a usable ``.bin`` for every
-    frame of every selected scene of it; otherwise simulated sweeps if a detector or tracker needs
-    lidar (``needed``), else none. Why per scene and complete: a partial download (one sequence
+    When nothing needs lidar (``needed`` false) every sequence gets none. Otherwise a sequence gets
+    real sweeps only if ``training/velodyne/NNNN`` has a usable ``.bin`` for every frame of every
+    selected scene of it, and simulated sweeps if not. Why per scene and complete: a partial download (one sequence
     unpacked, or a truncated archive) must neither break runs that need no lidar nor mix real and
     simulated sweeps within a scene; and the choice is recorded per scene (:meth:`summary`).
 
@@ -256,6 +259,10 @@ class AutoLidar:
         self.kinds: dict[int, LidarKind] = {}
         self._notes: dict[int, str] = {}
         for sequence in _sequences(scenes):
+            if not needed:  # nothing reads lidar: no sweep is read (nor decompressed) for nothing
+                self.kinds[sequence] = "none"
+                self._notes[sequence] = "nothing needs lidar"
+                continue
             coverages = [velodyne_coverage(root, s, a, b) for s, a, b in scenes if s == sequence]
             incomplete = [c for c in coverages if not c.complete]
             if not incomplete:

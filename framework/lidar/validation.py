@@ -1,16 +1,19 @@
-"""Validation of the sweep simulator against the six real KITTI object sweeps (``mode=lidar_check``).
+"""Validation of the sweep simulator against the real KITTI object sweeps (``mode=lidar_check``).
 
-Each of the six embedded KITTI object frames is simulated from its own labels and calibration and
-compared with its real sweep, both restricted to the simulated azimuth window (±71°). Statistics
-are pooled over the six frames: the static world of a real frame (which buildings, trees and
-parked cars stand where) is unknown and the simulator draws its own, so only scene-averaged
-quantities can honestly be expected to agree; per-frame numbers are reported for information.
+Each embedded KITTI object frame (eight: 000000–000005, 000050 and 000134) is simulated from its
+own labels and calibration and compared with its real sweep, both restricted to the simulated
+azimuth window (±71°). A real sweep that its source cut to the camera's field of view (000134:
+every point projects into the image) is compared with the simulated sweep cut the same way
+(:func:`camera_cut`), so the cut is not read as missing points. Statistics are pooled over the
+frames: the static world of a real frame (which buildings, trees and parked cars stand where) is
+unknown and the simulator draws its own, so only scene-averaged quantities can honestly be expected
+to agree; per-frame numbers are reported for information.
 
 Tolerances (column ``tolerance``, relative unless stated):
 
 * ±25 % for every count (points per sweep, per ring group, per range bin) — the issue's starting
   point; the frame-to-frame spread of the real counts in the far bins is larger than that, so
-  pooling six frames is what makes ±25 % meaningful.
+  pooling the frames is what makes ±25 % meaningful.
 * Rings are compared in 16 groups of four neighbouring lasers: points are assigned to rings by
   nearest table elevation (:func:`~framework.lidar.sensor.rings_by_elevation`), and the real
   lasers scatter by up to ~0.4° around the table in the upper block (more than one ring spacing),
@@ -20,7 +23,7 @@ Tolerances (column ``tolerance``, relative unless stated):
   over simulator seeds 0–7 the pooled ratio sim/real spans 0.97–1.31 (20–40 m) and 0.84–1.58
   (40–80 m), so ±25 % would test the seed's luck, not the model. (The default seed is within ±25 %.)
 * Fraction of ground returns: ±25 % of the real fraction.
-* Points on labelled cars: the six frames hold only six cars (one to two per distance bin) whose
+* Points on labelled cars: the frames hold only 13 cars (one to four per distance bin) whose
   real paint is unknown while the simulator draws a paint class per car; a single dark car halves a
   bin. The statistic is therefore a least-squares power law n(d) = a·d^−b fitted in log space to
   all cars of both sweeps, compared at 20 m (±40 %) and in its exponent (±1.0 absolute; real
@@ -38,14 +41,17 @@ from numpy.typing import NDArray
 
 from framework.io import atomic_write_text
 from framework.kitti.lidar import read_velodyne
+from framework.kitti.parsing import read_text
 from framework.lidar.objects import object_paths, read_object_calibration, read_object_labels
 from framework.lidar.scene import bev_to_velo
 from framework.lidar.sensor import SensorParams, in_azimuth_window, rings_by_elevation
 from framework.lidar.simulator import SimulatorParams, simulate_object_frame
-from framework.types import CATEGORY_CODES
+from framework.types import CATEGORY_CODES, Calibration
 
-#: The embedded KITTI object frames.
-OBJECT_FRAMES = (0, 1, 2, 3, 4, 5)
+#: The embedded KITTI object frames (000134 is cut to the camera's field of view by its source).
+OBJECT_FRAMES = (0, 1, 2, 3, 4, 5, 50, 134)
+#: A real sweep with at most this fraction of points outside the image was cut to the camera's view.
+CAMERA_CUT_OUTSIDE = 0.01
 RANGE_BINS = (0.0, 10.0, 20.0, 40.0, 80.0)
 RING_GROUP = 4
 COUNT_TOLERANCE = 0.25
@@ -88,14 +94,36 @@ def ground_fraction(points: NDArray) -> float:
     return float(np.mean(z < GROUND_MARGIN))
 
 
-def car_boxes_velo(object_root: str | Path, index: int) -> list[tuple[NDArray, float, NDArray]]:
-    """(centre, yaw, half sizes) in the velodyne frame of every Car and Van of object frame ``index``."""
-    category, boxes = read_object_labels(object_paths(object_root, index)["label"])
+def _label_difficulty(path: Path) -> list[tuple[float, int]]:
+    """(truncation, occlusion) of every non-DontCare row of a label_2 file, in file order."""
+    out = []
+    for line in read_text(path).splitlines():
+        cells = line.split()
+        if len(cells) >= 3 and cells[0] != "DontCare":
+            out.append((float(cells[1]), int(float(cells[2]))))
+    return out
+
+
+def car_boxes_velo(object_root: str | Path, index: int, moderate_only: bool = False
+                   ) -> list[tuple[NDArray, float, NDArray]]:
+    """(centre, yaw, half sizes) in the velodyne frame of every Car and Van of object frame ``index``.
+
+    ``moderate_only`` keeps the cars of KITTI's moderate difficulty (truncation ≤ 0.3, occlusion ≤ 1):
+    a mostly truncated or occluded car's label says little about how many points its surface returns
+    (frame 000050's car 99 % outside the image at 3.7 m, 000134's 43 %-truncated car), so the car-points
+    fit uses those only. The rule is KITTI's own, chosen when frames 000050 and 000134 joined the check.
+    """
+    label = object_paths(object_root, index)["label"]
+    category, boxes = read_object_labels(label)
+    difficulty = _label_difficulty(label)
     calib = read_object_calibration(object_root, index)
     t = bev_to_velo(calib)
     out = []
     for i in range(len(boxes)):
         if int(category[i]) not in (CATEGORY_CODES["Car"], CATEGORY_CODES["Van"]):
+            continue
+        truncation, occlusion = difficulty[i] if i < len(difficulty) else (0.0, 0)
+        if moderate_only and (truncation > 0.3 or occlusion > 1):
             continue
         c = t[:3, :3] @ np.array([boxes.bev[i, 0], boxes.bev[i, 1], boxes.z[i]]) + t[:3, 3]
         d = t[:3, :3] @ np.array([np.cos(boxes.bev[i, 2]), np.sin(boxes.bev[i, 2]), 0.0])
@@ -111,6 +139,22 @@ def points_in_box(points: NDArray, centre: NDArray, yaw: float, half: NDArray, m
     lx, ly = c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]
     inside = (np.abs(lx) <= half[0] + margin) & (np.abs(ly) <= half[1] + margin) & (np.abs(rel[:, 2]) <= half[2])
     return int(inside.sum())
+
+
+def in_image(points: NDArray, calib: Calibration) -> NDArray[np.bool_]:
+    """Mask of points in front of the camera whose projection lies inside the image."""
+    homogeneous = np.column_stack([np.asarray(points[:, :3], np.float64), np.ones(len(points))])
+    cam = (calib.velo_to_rect @ homogeneous.T)[:3]
+    pixel = calib.P2 @ np.vstack([cam, np.ones(cam.shape[1])])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, v = pixel[0] / pixel[2], pixel[1] / pixel[2]
+    width, height = calib.image_size
+    return (cam[2] > 0.1) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+
+
+def camera_cut(real: NDArray, calib: Calibration) -> bool:
+    """True when the real sweep holds (almost) only points inside the image: its source cut it to the camera."""
+    return bool(len(real)) and float(np.mean(~in_image(real, calib))) <= CAMERA_CUT_OUTSIDE
 
 
 def _power_law(distance: NDArray, counts: NDArray) -> tuple[float, float]:
@@ -152,15 +196,20 @@ def compare(object_root: str | Path, params: SimulatorParams | None = None,
     """
     params = params or SimulatorParams()
     sensor = params.sensor
-    rows, sweeps = [], {}
+    rows, sweeps, cut_frames = [], {}, []
     car_d, car_real, car_sim = [], [], []
+    frames = tuple(i for i in frames if object_paths(object_root, i)["velodyne"].is_file())
     for index in frames:
         real = read_velodyne(object_paths(object_root, index)["velodyne"])
         sim = simulate_object_frame(object_root, index, params)
+        calib = read_object_calibration(object_root, index)
+        if camera_cut(real, calib):  # compare like with like: the simulated sweep cut the same way
+            sim = sim[in_image(sim, calib)]
+            cut_frames.append(index)
         sweeps[index] = (real, sim)
         for kind, pts in (("real", real), ("simulated", sim)):
             rows.append({"frame": index, "source": kind, **sweep_statistics(pts, sensor)})
-        for centre, yaw, half in car_boxes_velo(object_root, index):
+        for centre, yaw, half in car_boxes_velo(object_root, index, moderate_only=True):
             car_d.append(float(np.hypot(centre[0], centre[1])))
             car_real.append(points_in_box(real, centre, yaw, half))
             car_sim.append(points_in_box(sim, centre, yaw, half))
@@ -174,7 +223,8 @@ def compare(object_root: str | Path, params: SimulatorParams | None = None,
             float(real_tot[name].sum()), float(sim_tot[name].sum()))
         tol = GROUND_TOLERANCE if name == "ground fraction" else BIN_TOLERANCES.get(name, COUNT_TOLERANCE)
         ratio = s / r if r else np.inf
-        table.append({"statistic": name + (" (mean of frames)" if name == "ground fraction" else " (6 frames)"),
+        pooled = f" ({len(frames)} frames)"
+        table.append({"statistic": name + (" (mean of frames)" if name == "ground fraction" else pooled),
                       "real": r, "simulated": s, "ratio": ratio, "tolerance": f"±{tol:.0%}",
                       "passed": bool(abs(ratio - 1.0) <= tol)})
     for d, nr, ns in zip(car_d, car_real, car_sim, strict=True):
@@ -189,6 +239,7 @@ def compare(object_root: str | Path, params: SimulatorParams | None = None,
         table.append({"statistic": "car points exponent b, n ∝ d^-b", "real": b_r, "simulated": b_s,
                       "ratio": b_s / b_r if b_r else np.inf, "tolerance": f"±{CAR_EXPONENT_TOLERANCE} absolute",
                       "passed": bool(abs(b_s - b_r) <= CAR_EXPONENT_TOLERANCE)})
+    per_frame["camera_cut"] = per_frame["frame"].isin(cut_frames)
     return pd.DataFrame(table), per_frame, sweeps
 
 
@@ -203,7 +254,7 @@ def _markdown(table: pd.DataFrame) -> str:
 
 def lidar_check(object_root: str | Path, out_dir: str | Path, params: SimulatorParams | None = None
                 ) -> tuple[pd.DataFrame, bool]:
-    """Run the six-frame comparison, write ``lidar_check.md``/``.csv`` and the pictures to ``out_dir``.
+    """Run the object-frame comparison, write ``lidar_check.md``/``.csv`` and the pictures to ``out_dir``.
 
     Returns
     -------
@@ -218,7 +269,10 @@ def lidar_check(object_root: str | Path, out_dir: str | Path, params: SimulatorP
     table, per_frame, sweeps = compare(object_root, params)
     passed = bool(table["passed"].all())
     atomic_write_text(out_dir / "lidar_check.csv", table.to_csv(index=False))
-    text = ["# Lidar simulator vs six real KITTI object sweeps", "",
+    cut = sorted(int(f) for f in per_frame.loc[per_frame["camera_cut"], "frame"].unique())
+    text = [f"# Lidar simulator vs {len(sweeps)} real KITTI object sweeps", "",
+            "Frames cut to the camera's field of view by their source (compared with the simulated sweep cut "
+            f"the same way): {', '.join(f'{i:06d}' for i in cut) or 'none'}.", "",
             f"Simulator settings hash `{params.settings_hash()}` (version {params.version}); azimuth window "
             f"±{params.sensor.azimuth_half_fov_deg:.0f}°. Counts pooled over frames "
             f"{', '.join(str(i) for i in sweeps)}. **{'PASSED' if passed else 'FAILED'}**.", "", _markdown(table),

@@ -115,7 +115,7 @@ def collect(settings: RunSettings, registry: Registry | None = None, iou_thresho
 
     with recording() as ledger:
         collected = _collect(settings, registry, iou_threshold)
-        files = ledger.finish()
+        files = {p: d for p, d in ledger.finish().items() if p not in ledger.derived}
     from framework.identity import embedded_status
 
     embedded, foreign = embedded_status(files)

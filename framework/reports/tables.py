@@ -2,7 +2,9 @@
 
 Reads only finished runs (``metrics.json`` is written last and atomically, so a crashed run is
 never half-counted). Each row carries the paper's MOTA where the paper has that row, and its data
-provenance, so stand-in results can never be read as real ones.
+provenance, so stand-in results can never be read as real ones. MOTA and HOTA carry their 95 % bootstrap
+interval (:mod:`framework.reports.uncertainty`: over scenes, or over blocks of frames for a run of fewer
+than five scenes); a run written before per-unit counts existed has none.
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ from pathlib import Path
 
 import pandas as pd
 
+from framework.evaluation.units import BLOCK_FRAMES, MIN_SCENES
 from framework.io import atomic_write_text
 from framework.reports.plots import four_panel
+from framework.reports.uncertainty import N_BOOT, SEED, interval
 
 log = logging.getLogger(__name__)
 
@@ -24,7 +28,7 @@ PAPER_SCENES = [[0, 0, 153], [1, 181, 447], [2, 0, 233], [3, 0, 144], [4, 0, 314
                 [7, 0, 799], [8, 0, 390], [9, 0, 802]]
 COLUMNS = ["detector", "tracker", "variant", "scenes", "paper_row", "paper_mota", "mota", "motp", "hota", "idf1",
            "id_switches", "clear_id_switches", "recall", "precision", "threshold", "n_gt", "tracker_fps", "data",
-           "embedded", "run_dir"]
+           "embedded", "run_dir", "mota_low", "mota_high", "hota_low", "hota_high", "ci_units"]
 
 
 #: Keys every finished run's metrics.json has; a file without them is skipped with a warning.
@@ -57,14 +61,35 @@ def collect_runs(results_dir: Path) -> list[tuple[Path, dict]]:
     return runs
 
 
+def lidar_label(data: dict) -> str:
+    """Which lidar each scene used, in a few words ("" without lidar): real, simulated [STAND-IN], or per scene."""
+    per_scene = data.get("lidar_per_scene") or {}
+    kinds = {scene: str(text).split(":")[0].split(" ")[0] for scene, text in per_scene.items()}
+    used = {k for k in kinds.values() if k != "none"}
+    if not used:
+        return ""
+    if used == {"real"} and set(kinds.values()) == {"real"}:
+        return "real lidar"
+    if used == {"simulated"} and set(kinds.values()) == {"simulated"}:
+        return "simulated lidar [STAND-IN]"
+
+    def scenes(kind: str) -> str:
+        names = sorted(s for s, k in kinds.items() if k == kind)
+        return ", ".join(names) if len(names) <= 3 else f"{len(names)} scenes"
+
+    parts = [f"{'simulated [STAND-IN]' if kind == 'simulated' else kind} lidar for {scenes(kind)}"
+             for kind in ("real", "simulated", "none") if kind in kinds.values()]
+    return "; ".join(parts)
+
+
 def _data_label(metrics: dict) -> str:
     data = metrics.get("data", {})
     stand_ins = data.get("stand_ins", [])
     label = data.get("detections", "")
     if data.get("embedded") is not True:
         label += " [NOT the embedded data]"
-    if data.get("lidar", "none") != "none":
-        label += f"; lidar {data['lidar']}"
+    if lidar_label(data):
+        label += f"; {lidar_label(data)}"
     return label + (f" (stand-ins: {', '.join(stand_ins)})" if stand_ins else "")
 
 
@@ -88,16 +113,33 @@ def build_table(runs: list[tuple[Path, dict]], results_dir: Path) -> pd.DataFram
             "data": _data_label(m),
             "embedded": m.get("data", {}).get("embedded") is True,
             "run_dir": str(run_dir.relative_to(results_dir)) if run_dir.is_relative_to(results_dir) else str(run_dir),
+            **_intervals(m),
         })
     table = pd.DataFrame(rows, columns=COLUMNS)
     return table.sort_values(["detector", "tracker", "variant", "run_dir"], kind="stable").reset_index(drop=True)
 
 
+def _intervals(metrics: dict) -> dict:
+    """``mota_low … hota_high`` (NaN without per-unit counts) and ``ci_units`` of one run."""
+    out: dict = {"ci_units": ""}
+    for key in ("mota", "hota"):
+        ci = interval(metrics, key)
+        out[f"{key}_low"], out[f"{key}_high"] = (ci.low, ci.high) if ci else (float("nan"), float("nan"))
+        if ci:
+            out["ci_units"] = f"{ci.n_units} {ci.units}"
+    return out
+
+
 def to_markdown(table: pd.DataFrame) -> str:
     """A readable markdown table (numbers rounded as the paper prints them)."""
-    shown = table.drop(columns=["run_dir", "embedded"]).copy()
+    shown = table.drop(columns=["run_dir", "embedded", "mota_low", "mota_high", "hota_low", "hota_high"]).copy()
     for col in ("paper_mota", "mota", "motp", "hota", "idf1"):
         shown[col] = shown[col].map(lambda v: "" if pd.isna(v) else f"{v:.1f}")
+    for col in ("mota", "hota"):
+        ci = [("" if pd.isna(lo) or pd.isna(hi) else f" [{lo:.1f}, {hi:.1f}]")
+              for lo, hi in zip(table[f"{col}_low"], table[f"{col}_high"], strict=True)]
+        shown[col] = [f"{v}{c}" if v else v for v, c in zip(shown[col], ci, strict=True)]
+    shown = shown.rename(columns={"ci_units": "CI over"})
     for col in ("recall", "precision", "threshold"):
         shown[col] = shown[col].map(lambda v: "" if pd.isna(v) else f"{v:.3f}")
     shown["tracker_fps"] = shown["tracker_fps"].map(lambda v: "" if pd.isna(v) else f"{v:.0f}")
@@ -106,6 +148,9 @@ def to_markdown(table: pd.DataFrame) -> str:
     return (
         "# PersistBench results\n\nMOTA and MOTP in percent, CLEAR at BEV IoU 0.3, best score threshold per run "
         "(as the paper). `paper_mota` is Table II of Motro & Ghosh 2019 where the run used the paper's scenes. "
+        f"MOTA and HOTA brackets: 95 % bootstrap interval (percentile, {N_BOOT} resamples, seed {SEED}) over the "
+        f"run's scenes, or over {BLOCK_FRAMES}-frame blocks within its scenes when it has fewer than {MIN_SCENES} "
+        "(`CI over`); a block interval only says which stretches of those scenes were scored and is optimistic. "
         "The `data` column says what each run's inputs are; stand-ins are marked.\n\n" + header + body
     )
 

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from hydra import compose, initialize_config_dir
@@ -49,6 +50,50 @@ def test_every_paper_row_has_a_row_config() -> None:
     assert set(table["paper_row"]) <= names
 
 
+def test_the_paper_table_grid_runs_every_row_on_the_test_and_the_training_scenes(composer) -> None:
+    """Scenes 10–20 give each row its held-out threshold (framework/tuning.py); realsim rows stay out."""
+    cfg = composer(["+experiment=paper_table"], return_hydra_config=True)
+    params = cfg.hydra.sweeper.params
+    assert params["dataset.scenes"] == "paper,train"
+    assert params["+row"].startswith("glob(*,exclude=realsim-*)")
+    train = composer(["+row=pointrcnn-wo_genuity", "dataset.scenes=train"])
+    assert train.tracker.genuity is False and train.dataset.scenes == "train"
+
+
+def _cutoff_rows() -> dict[str, list]:
+    from framework.tuning import row_configs
+
+    blocks: dict[str, list] = {}
+    for row in row_configs():
+        if row.base:
+            blocks.setdefault(row.block, []).append(row)
+    return blocks
+
+
+def test_a_tuned_cutoff_applies_to_every_row_of_its_block_and_says_so() -> None:
+    """The same cutoff policy for every row of a block; a row that uses a cutoff names it."""
+    from framework.tuning import TUNED, block_rows, cutoff_overrides, fmt_cutoff
+
+    for block, cut_rows in _cutoff_rows().items():
+        base = {r.name for r in block_rows(block)}
+        assert {r.base for r in cut_rows} == base, f"block {block}: a tuned cutoff must cover every row"
+        (value,) = {r.cutoff for r in cut_rows}
+        for row in cut_rows:
+            base_row = next(r for r in block_rows(block) if r.name == row.base)
+            assert row.overrides == (*base_row.overrides, *cutoff_overrides(base_row, value))
+            assert row.paper_row.endswith(f", cutoff {fmt_cutoff(value)} ({TUNED})")
+            assert (row.detector, row.tracker) == (base_row.detector, base_row.tracker)
+    for name in ("pointrcnn-wo_genuity", "voxeljones-wo_genuity", "monogrnet-fusion_wo_genuity"):
+        row = OmegaConf.load(CONF_ROW / f"{name}.yaml").row
+        assert row.paper_row.endswith(", cutoff 0.15 (authors' note)"), name
+
+
+def test_the_authors_cutoff_in_the_names_is_the_trackers_default(composer) -> None:
+    from framework.tuning import AUTHORS_CUTOFF
+
+    assert composer(["+row=pointrcnn-wo_genuity"]).tracker.no_genuity_min_probability == AUTHORS_CUTOFF
+
+
 def test_config_hash_ignores_where_and_how_a_run_is_shown(composer) -> None:
     base = config_hash(composer([]))
     assert config_hash(composer(["results_dir=elsewhere", "progress=false", "force=true"])) == base
@@ -57,26 +102,58 @@ def test_config_hash_ignores_where_and_how_a_run_is_shown(composer) -> None:
 
 
 def test_count_jobs() -> None:
-    assert count_jobs({"+row": "glob(pointrcnn-*)"}) == 4
+    pointrcnn = len([r for r in ROWS if r.startswith("pointrcnn-")])  # the paper's 4 and the tuned-cutoff rows
+    assert count_jobs({"+row": "glob(pointrcnn-*)"}) == pointrcnn
+    assert count_jobs({"+row": "glob(pointrcnn-*)", "dataset.scenes": "paper,train"}) == 2 * pointrcnn
     assert count_jobs({"+row": "glob(*)"}) == len(ROWS)
     assert count_jobs({"tracker.genuity": "true,false", "tracker.detectability": "true,false"}) == 4
     assert count_jobs({"seed": "range(3)"}) is None
 
 
+#: Scene-to-scene spread of the constructed runs (MOTA points around each row's mean), one pattern per row so
+#: that differences are noisy too; the patterns have mean 0.
+JITTER = {"PointRCNN / PDFMHT": [1, -2, 3, -1, -4, 2, 5, 0, -3, -1],
+          "PointRCNN / AB3DMOT": [0, -1, 2, 1, -3, 1, 3, -1, -1, -1],
+          "PointRCNN / w/o Genuity": [-2, -1, 4, 0, -5, 3, 4, 1, -2, -2],
+          "PointRCNN / w/o Detectability": [2, -2, 2, -1, -4, 3, 5, -1, -3, -1]}
+
+
+def _metrics(row: str, mota: float) -> dict:
+    """A run of the paper's ten scenes (n_gt 8307) whose per-scene MOTA is ``mota`` + the row's jitter."""
+    from framework.evaluation.units import recombine
+
+    n = np.array([830] * 9 + [837])
+    per_scene = mota + 0.5 * np.array(JITTER[row], float)
+    errors = np.round(n * (1 - per_scene / 100)).astype(int)
+    units = {"sequence": list(range(10)), "first_frame": [0] * 10, "end_frame": [100] * 10, "n_gt": n.tolist(),
+             "tp": (n - errors).tolist(), "fp": [0] * 10, "fn": errors.tolist(), "ids": [0] * 10}
+    return {"per_scene": units, "mota": recombine(units, "mota"), "hota": float("nan")}
+
+
 def _table(pdfmht: float, ab3dmot: float, no_genuity: float, no_detectability: float, n_gt: int = PAPER_N_GT):
+    from framework.reports.paper_table import build_differences
+
     rows = [("PointRCNN / PDFMHT", pdfmht), ("PointRCNN / AB3DMOT", ab3dmot), ("PointRCNN / w/o Genuity", no_genuity),
             ("PointRCNN / w/o Detectability", no_detectability)]
-    return pd.DataFrame({"block": "pointrcnn", "paper_row": [r for r, _ in rows], "mota": [m for _, m in rows],
-                         "n_gt": n_gt})
+    metrics = {r: _metrics(r, m) for r, m in rows if not np.isnan(m)}
+    table = pd.DataFrame({"block": "pointrcnn", "paper_row": [r for r, _ in rows],
+                          "paper_mota": [86.6, 82.5, 81.4, 86.4], "mota": [m for _, m in rows], "n_gt": n_gt})
+    table.attrs["differences"] = build_differences(table, metrics).to_dict("records")
+    return table
 
 
-def test_gap_check_passes_the_paper_and_fails_broken_gaps() -> None:
+def test_gap_check_fails_only_on_contradicted_claims() -> None:
+    """The paper's own values pass (detectability +0.2 is not significant); each reversed claim fails once."""
     assert check_gaps(_table(86.6, 82.5, 81.4, 86.4), "pointrcnn") == []
-    assert len(check_gaps(_table(86.6, 85.5, 81.4, 86.4), "pointrcnn")) == 1  # AB3DMOT too close
-    assert len(check_gaps(_table(86.6, 82.5, 85.0, 86.4), "pointrcnn")) == 1  # genuity no longer helps
-    assert len(check_gaps(_table(86.6, 82.5, 81.4, 84.0), "pointrcnn")) == 1  # detectability gap too large
+    assert check_gaps(_table(86.6, 86.0, 81.4, 86.4), "pointrcnn") == []  # AB3DMOT close: not significant, no failure
+    assert len(check_gaps(_table(86.6, 89.0, 81.4, 86.4), "pointrcnn")) == 1  # AB3DMOT clearly better: contradicted
+    assert len(check_gaps(_table(86.6, 82.5, 89.0, 86.4), "pointrcnn")) == 1  # genuity clearly hurts
+    assert len(check_gaps(_table(86.6, 82.5, 81.4, 83.0), "pointrcnn")) == 1  # "no impact" of detectability: +3.6
     assert len(check_gaps(_table(86.6, 82.5, 81.4, 86.4, n_gt=8000), "pointrcnn")) == 4
     assert check_gaps(_table(86.6, float("nan"), 81.4, 86.4), "pointrcnn")  # a missing row fails
+    no_claims = _table(86.6, 82.5, 81.4, 86.4)
+    no_claims.attrs.clear()
+    assert len(check_gaps(no_claims, "pointrcnn")) == 3  # without paired intervals nothing can pass
 
 
 def _smoke(results: Path, *extra: str) -> subprocess.Popen:

@@ -215,13 +215,26 @@ def test_default_path_is_the_embedded_rrc_folder_and_output_contract() -> None:
     assert det.extras["box2d"].shape == (n, 4)
     bev = det.boxes.bev
     assert ((bev[:, 0] > -3) & (bev[:, 0] < 57) & (np.abs(bev[:, 1]) < 48)).all()
-    np.testing.assert_allclose(bev[:, 2:], np.tile([0.0, 1.93, 0.82], (n, 1)))
+    np.testing.assert_allclose(bev[:, 3:], np.tile([1.93, 0.82], (n, 1)))
+    # Heading from the aspect ratio (tests/detectors/test_mono3d_heading.py): modulo pi, these cars
+    # along the lane; the std at least the floor, the box cut at the image's left edge the prior's.
+    assert (np.abs(bev[:, 2]) < 0.05).all()
+    std = np.sqrt(det.covariance[:, 2, 2])
+    cut = det.extras["box2d"][:, 0] < 6
+    assert cut.sum() == 1 and std[cut][0] > 0.5 and (std[~cut] >= 0.3).all() and (std[~cut] < 0.4).all()
     np.testing.assert_allclose(det.boxes.z, -1.65 + 0.76)
     assert ((det.probability > 0.03) & (det.probability <= 0.99)).all()
     cov = det.covariance
     np.testing.assert_allclose(cov, np.swapaxes(cov, 1, 2))
     assert (np.linalg.eigvalsh(cov) > 0).all()
-    np.testing.assert_allclose(cov[:, 2:, 2:], np.broadcast_to(np.diag([0.3927**2, 0.2**2, 0.053**2]), (n, 3, 3)))
+    np.testing.assert_allclose(cov[:, 3:, 3:], np.broadcast_to(np.diag([0.2**2, 0.053**2]), (n, 2, 2)))
+    assert not cov[:, 2, [0, 1, 3, 4]].any()
+    old = Mono3D(Mono3DParams(heading_method="constant"))
+    old.start_sequence(info(0))
+    constant = old.detect(inputs(114))
+    np.testing.assert_allclose(constant.boxes.bev[:, [0, 1, 3, 4]], bev[:, [0, 1, 3, 4]])
+    assert not constant.boxes.bev[:, 2].any()
+    np.testing.assert_allclose(constant.covariance[:, 2, 2], 0.3927**2)
     assert not cov[:, :2, 2:].any()
     # Radial: the largest x-y axis points along the line of sight.
     _, v = np.linalg.eigh(cov[:, :2, :2])

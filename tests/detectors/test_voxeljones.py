@@ -1,4 +1,4 @@
-"""VoxelJones detector: model validation, the real-frame check, determinism, tile masks, no lidar."""
+"""VoxelJones detector: model validation and point frame, the real-frame check, determinism, tile masks, no lidar."""
 
 from __future__ import annotations
 
@@ -12,10 +12,16 @@ from framework.kitti.lidar import read_velodyne
 from framework.lidar.objects import object_paths, read_object_calibration
 from framework.lidar.points import velodyne_to_bev
 from framework.plugins import build_registry
-from framework.types import FrameInputs
-from plugins.detectors.voxeljones.check import detector_check
-from plugins.detectors.voxeljones.detector import VoxelJones, VoxelJonesParams, score_to_probability
-from plugins.detectors.voxeljones.model import MODEL_DIR, load_model
+from framework.types import RECT_TO_BEV, FrameInputs
+from plugins.detectors.voxeljones.check import CUT_TO_CAMERA, detector_check, sweep_coverage
+from plugins.detectors.voxeljones.detector import (
+    VoxelJones,
+    VoxelJonesParams,
+    model_points,
+    score_to_probability,
+    to_label_frame,
+)
+from plugins.detectors.voxeljones.model import BT630_DIGEST, MODEL_DIR, arrays_digest, load_model
 from plugins.detectors.voxeljones.voxels import build_integral, clear_grid, compress_axes, fill_grid
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -127,16 +133,69 @@ def test_probability_mapping() -> None:
 def test_real_frames_recall_and_check_json(tmp_path: Path) -> None:
     report = detector_check("voxeljones", OBJECT_ROOT, tmp_path)
     assert (tmp_path / "detector_check.json").is_file()
-    # Measured (BT630, six embedded frames): 3 hard cars in the check tiles, recall 1.0 at IoU 0.5 and
-    # 2/3 at IoU 0.7, 2 false positives above p = 0.1. With 3 cars one miss moves recall by 1/3, so the
-    # bound allows none at IoU 0.5 and one at 0.7; all six frames are in BT630's training split, so
-    # this checks the port (a faithful cascade must find what the model was trained on), not generalisation.
-    assert report["hard_cars"] == 3
-    assert report["recall_iou50"] >= 1.0 - 1e-9
-    assert report["recall_iou70"] >= 1 / 3 - 1e-9
-    assert report["false_positives"] <= 4
+    # Measured (BT630, unrectified points, all eight embedded frames 000000-000005, 000050, 000134): 9 hard
+    # cars in the check tiles (frames 2, 3, 4: one each; 50 and 134: three each), recall 7/9 at IoU 0.5 and
+    # 5/9 at IoU 0.7, 9 false positives above p = 0.1 (4 of them on 000134). The floors allow one more miss
+    # at each IoU (a car moves recall by 1/9) and three more false positives. All eight frames are in
+    # BT630's training split, so this checks the port (a faithful cascade must find what the model was
+    # trained on), not generalisation.
+    assert report["frames"] == [0, 1, 2, 3, 4, 5, 50, 134]
+    assert report["hard_cars"] == 9
+    assert report["recall_iou50"] >= 6 / 9 - 1e-9
+    assert report["recall_iou70"] >= 4 / 9 - 1e-9
+    assert report["false_positives"] <= 12
     assert report["heading_agree_mod_2pi"] == 1.0
-    assert report["frames_in_bt630_train_split"] == [0, 1, 2, 3, 4, 5]
+    assert report["frames_in_bt630_train_split"] == [0, 1, 2, 3, 4, 5, 50, 134]
+    # 000134 holds only the points inside the camera image (max |azimuth| 41.1 deg); the others are full sweeps
+    assert report["frames_cut_to_camera_view"] == [134]
+    coverage = {f["frame"]: f["coverage"] for f in report["per_frame"]}
+    assert coverage.pop(134) == CUT_TO_CAMERA and set(coverage.values()) == {"full sweep"}
+    assert "unrectified points" in report["provenance"]
+
+
+def test_sweep_coverage_reads_the_azimuth() -> None:
+    angles = np.radians(np.array([-40.0, 0.0, 40.0]))
+    cut = np.column_stack([np.cos(angles), np.sin(angles)]) * 10
+    assert sweep_coverage(cut) == (CUT_TO_CAMERA, pytest.approx(40.0))
+    assert sweep_coverage(np.vstack([cut, [[0.0, 5.0]]]))[0] == "front half"  # 90 deg
+    assert sweep_coverage(np.vstack([cut, [[-5.0, 0.1]]]))[0] == "full sweep"
+
+
+def test_point_frame_of_the_models(tmp_path: Path) -> None:
+    """BT630 wants unrectified points (the authors' training frame); other models rectified, unless they say."""
+    assert load_model("bt630").point_frame == "unrectified"
+    assert load_model(MODEL_DIR / "persistbench_vj.npz").point_frame == "rectified"
+    with np.load(BT630) as m:
+        splits, leaves = m["splits"], m["leaves"]
+    assert arrays_digest(splits, leaves) == BT630_DIGEST
+    assert load_model(_write(tmp_path / "declared.npz", splits=splits, leaves=leaves,
+                             point_frame=np.array("rectified"))).point_frame == "rectified"
+    retrained = leaves.copy()
+    retrained[0, 0] += 1e-3  # any other model without the key: rectified, what training.py trains on
+    assert load_model(_write(tmp_path / "other.npz", splits=splits, leaves=retrained)).point_frame == "rectified"
+    with pytest.raises(InputError, match=r"bad_frame\.npz.*'point_frame'.*'camera'"):
+        load_model(_write(tmp_path / "bad_frame.npz", splits=splits, leaves=leaves, point_frame=np.array("camera")))
+    assert VoxelJones(VoxelJonesParams()).point_frame == "unrectified"
+    assert VoxelJones(VoxelJonesParams(point_frame="rectified")).point_frame == "rectified"
+    with pytest.raises(ConfigError, match="point_frame"):
+        VoxelJones(VoxelJonesParams(point_frame="camera"))
+
+
+def test_unrectified_points_and_label_frame_heights(frame4: tuple) -> None:
+    """Unrectified points leave out R0_rect; the boxes' heights are turned back by it, x/y/heading kept."""
+    rect_points, inputs, calib = frame4
+    unrect = model_points(inputs.lidar, calib, "unrectified")
+    r0 = RECT_TO_BEV[:3, :3] @ calib.R0_rect @ RECT_TO_BEV[:3, :3].T
+    np.testing.assert_allclose(unrect @ r0.T, rect_points, atol=1e-4)
+    np.testing.assert_array_equal(model_points(inputs.lidar, calib, "rectified"), rect_points)
+    bev = np.array([[20.0, 5.0, 0.3, 2.0, 0.88]])
+    z = np.array([-0.8])
+    same = to_label_frame(bev, z, np.array([0.85]), calib, "rectified")
+    assert same.z[0] == -0.8 and np.array_equal(same.bev, bev)
+    turned = to_label_frame(bev, z, np.array([0.85]), calib, "unrectified")
+    np.testing.assert_array_equal(turned.bev, bev)
+    assert turned.z[0] == pytest.approx((r0 @ [20.0, 5.0, -0.8])[2])
+    assert to_label_frame(bev, z, np.array([0.85]), None, "unrectified").z[0] == -0.8
 
 
 def test_same_sweep_same_detections(detector: VoxelJones, frame4: tuple) -> None:

@@ -296,10 +296,6 @@ def test_run_bad_config_override_is_one_line(cli_slow: dict) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "run.py turns Hydra's and OmegaConf's errors into one line, but not yaml.YAMLError: a YAML syntax error in a "
-    "config file (here an unclosed '[') still ends in a traceback with exit status 1 (run.py is outside this "
-    "change; catching yaml.YAMLError there would fix it, its message names the file, line and column)"))
 def test_run_yaml_syntax_error_is_one_line(cli_slow: dict) -> None:
     line = _one_line_error(cli_slow, "yaml")
     assert "tracker/pdfmht.yaml" in line and "line " in line

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -56,5 +57,6 @@ def test_real_lidar_is_read_from_the_tree_and_gives_the_same_result_as_the_same_
 
 
 def test_real_lidar_missing_from_the_tree_names_the_folder_before_any_work(tmp_path: Path) -> None:
-    with pytest.raises(InputError, match=r"velodyne.0000: dataset\.lidar=real needs a sweep for every frame"):
-        run(settings(tmp_path, default_root(), "real"))
+    """The embedded tree has real sweeps for scene 0 only: scene 3 with dataset.lidar=real is refused."""
+    with pytest.raises(InputError, match=r"velodyne.0003: dataset\.lidar=real needs a sweep for every frame"):
+        run(dataclasses.replace(settings(tmp_path, default_root(), "real"), scenes=["3:0-6"]))

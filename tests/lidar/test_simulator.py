@@ -52,8 +52,8 @@ def test_tracking_frame_is_deterministic() -> None:
 
 def test_box_behind_a_box_gets_no_points() -> None:
     params = _ideal()
-    front = [BOX, 10.0, 0.0, 0.0, 0.0, 0.5, 2.0, 2.0, 0.5, 0.0, 0, 1]
-    back = [BOX, 20.0, 0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 0.5, 0.0, 1, 1]  # inside the front box's shadow
+    front = [BOX, 10.0, 0.0, 0.0, 0.0, 0.5, 2.0, 2.0, 0.5, 0.0, 0, 1, 0.0, 0.0]
+    back = [BOX, 20.0, 0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 0.5, 0.0, 1, 1, 0.0, 0.0]  # inside the front box's shadow
     prims = np.array([front, back], dtype=np.float64).reshape(-1, PRIM_COLUMNS)
     _, ids = cast(sc.Scene(prims, _flat_ground(params.sensor)), params, 3, with_ids=True)
     assert (ids == 0).sum() > 100

@@ -216,14 +216,16 @@ def test_velodyne_folders_must_hold_every_frame_of_a_scene(paper_tree: Path) -> 
             (folder / f"{frame:06d}.bin").write_bytes(sweep)
     report = check_tree(paper_tree, [0, 2])
     velodyne = folder.parent
-    assert report.errors == [
-        f"{folder}: 153 of 154 sweeps (first missing or unusable: 000007.bin) for scene 0:0-154; "
-        + AUTO.format("sequence 0000"),
-        f"{velodyne}: no NNNN sweep folder for scene 2:0-233; " + AUTO.format("sequence 0002"),
-    ]
+    missing_folder = f"{velodyne}: no NNNN sweep folder for scene 2:0-233; " + AUTO.format("sequence 0002")
+    # a gap in a sequence's folder is a problem (a broken download); a sequence without a folder is a note
+    # under dataset.lidar=auto (the embedded tree has sweeps for scene 0 only) and a problem under real
+    assert report.errors == [f"{folder}: 153 of 154 sweeps (first missing or unusable: 000007.bin) for scene "
+                             "0:0-154; " + AUTO.format("sequence 0000")]
+    assert f"lidar: {missing_folder}" in report.notes
+    assert missing_folder in check_tree(paper_tree, [0, 2], lidar="real").errors
     assert report.table.loc[0, "velodyne"] == "153 sweeps, 1 MISSING"
     assert list(report.table.loc[[0, 2], "lidar (auto)"]) == ["simulated/none", "simulated/none"]
-    report = check_tree(paper_tree, [2, 3, "1:0-10"])  # every sequence without a folder: one line
+    report = check_tree(paper_tree, [2, 3, "1:0-10"], lidar="real")  # every sequence without a folder: one line
     assert report.errors == [f"{velodyne}: no NNNN sweep folder for scenes 1:0-10, 2:0-233, 3:0-144; "
                              + AUTO.format("sequences 0001, 0002, 0003")]
     (folder / "000007.bin").write_bytes(sweep)

@@ -210,7 +210,7 @@ def test_hydra_schema_keeps_defaults() -> None:
 
 
 def test_path_keys() -> None:
-    expected = {"pointrcnn": ["path"], "voxeljones": ["model"], "mono3d": ["path"], "monogrnet": ["path"],
+    expected = {"pointrcnn": ["path"], "voxeljones": ["model"], "mono3d": ["path", "label_path"], "monogrnet": ["path"],
                 "fusion": ["camera_params.path"], "sparse_lidar": []}
     for name, keys in expected.items():
         assert path_keys(REGISTRY.detectors[name].params) == keys, name

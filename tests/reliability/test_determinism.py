@@ -36,6 +36,11 @@ def _without_timings(path: Path) -> str:
     metrics = json.loads(path.read_text())
     for key in TIMING_KEYS:
         metrics.pop(key)
+    # The two runs read their inputs from different folders (each its own sweep cache): compare the digests
+    # of the files they read, not the paths.
+    metrics["inputs"]["files"] = sorted(metrics["inputs"]["files"].values())
+    metrics["inputs"].pop("sha256")
+    metrics["inputs"]["derived"] = len(metrics["inputs"]["derived"])
     return json.dumps(metrics, sort_keys=True)
 
 

@@ -43,12 +43,14 @@ def _points(frame: int) -> np.ndarray:
 
 def test_auto_uses_real_sweeps_when_every_frame_of_the_scene_has_one(tmp_path: Path) -> None:
     root = _tree(tmp_path, (0, 1, 2))
-    for needed in (True, False):
-        source = source_for("auto", root, tmp_path / "cache", needed=needed, scenes=[SCENE])
-        assert source.kind(0) == "real" and not source.is_stand_in and not source.is_stand_in_for(0)
-        assert source.summary() == {"0000": REAL_PROVENANCE}
-        np.testing.assert_array_equal(source.sweep(0, 2), _points(2))
+    source = source_for("auto", root, tmp_path / "cache", needed=True, scenes=[SCENE])
+    assert source.kind(0) == "real" and not source.is_stand_in and not source.is_stand_in_for(0)
+    assert source.summary() == {"0000": REAL_PROVENANCE}
+    np.testing.assert_array_equal(source.sweep(0, 2), _points(2))
     assert not (tmp_path / "cache").exists()
+    # nothing needs lidar: no sweep is read, complete or not (the embedded scene 0 would be decompressed for nothing)
+    unneeded = source_for("auto", root, tmp_path / "cache", needed=False, scenes=[SCENE])
+    assert unneeded.kind(0) == "none" and unneeded.sweep(0, 2) is None
 
 
 def test_auto_simulates_a_partly_downloaded_scene_when_lidar_is_needed(tmp_path: Path) -> None:
@@ -67,7 +69,7 @@ def test_auto_gives_no_lidar_for_a_partial_scene_when_nothing_needs_it(tmp_path:
     source = source_for("auto", root, tmp_path / "cache", needed=False, scenes=[SCENE])
     assert source.kind(0) == "none" and not source.is_stand_in and not source.is_stand_in_for(0)
     assert source.sweep(0, 0) is None
-    assert source.summary()["0000"].startswith("none (nothing needs lidar; training/velodyne/0000 has 2 of 3")
+    assert source.summary()["0000"].startswith("none (nothing needs lidar")
 
 
 def test_auto_only_looks_at_the_frames_of_the_scenes(tmp_path: Path) -> None:
@@ -75,8 +77,8 @@ def test_auto_only_looks_at_the_frames_of_the_scenes(tmp_path: Path) -> None:
     assert source_for("auto", root, tmp_path, needed=True, scenes=[(0, 1, 3)]).kind(0) == "real"
     assert source_for("auto", root, tmp_path, needed=True, scenes=[(0, 0, 3)]).kind(0) == "simulated"
     # two scenes of one sequence: real only if both are complete
-    assert source_for("auto", root, tmp_path, needed=False, scenes=[(0, 1, 2), (0, 2, 3)]).kind(0) == "real"
-    assert source_for("auto", root, tmp_path, needed=False, scenes=[(0, 0, 1), (0, 2, 3)]).kind(0) == "none"
+    assert source_for("auto", root, tmp_path, needed=True, scenes=[(0, 1, 2), (0, 2, 3)]).kind(0) == "real"
+    assert source_for("auto", root, tmp_path, needed=True, scenes=[(0, 0, 1), (0, 2, 3)]).kind(0) == "simulated"
 
 
 def test_auto_treats_a_truncated_sweep_as_missing(tmp_path: Path) -> None:

@@ -75,3 +75,18 @@ def test_detectability_chain_half_life_is_half_a_step_with_authors_values() -> N
     state.detectability[:] = 0.0
     state.predict(np.array([20.0]), np.array([0.0]), np.array([0.0]))
     assert state.detectability[0] == pytest.approx(0.7425)
+
+
+def test_the_pruning_weight_of_a_match_counts_the_detection_score_once() -> None:
+    """Issue 15: the weight g·p / (g·p + (1 − g)(1 − p)) must use the genuity *before* this detection's update;
+    the updated genuity already holds p, and reusing it counted the score twice."""
+    state = Integrator(PDFMHTParams(), 1)
+    slot = np.array([0])
+    state.born(slot, np.array([0.9]), np.array([0.6]))
+    prior = float(state.genuity[0])
+    p = np.array([0.8])
+    weight = float(state.matched(slot, p)[0])
+    assert weight == pytest.approx(prior * 0.8 / (prior * 0.8 + (1 - prior) * 0.2))
+    assert float(state.genuity[0]) != pytest.approx(prior)  # the update did move genuity
+    twice = float(state.prune_weight_match(slot, p)[0])  # what the old order computed
+    assert twice != pytest.approx(weight)

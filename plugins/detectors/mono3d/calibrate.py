@@ -43,10 +43,19 @@ default sees):
 * **cut boxes** (:func:`~plugins.detectors.mono3d.geometry.truncation`): along, a constant
   offset and std for boxes cut at the bottom, every labelled car weighted once
   (:func:`fit_truncated` says why); across, a constant std for boxes cut at any edge.
-* **heading**: the measurement is always 0 (heading unknown); its std is the root-mean-square of
-  the flip-aware label heading (wrapped to [−π/2, π/2)), but at least π/8 so that the tracker's
-  4-σ gate still admits a car crossing at right angles.
+* **heading** (:func:`fit_heading`, model in :mod:`plugins.detectors.mono3d.heading`): the prior
+  modulo π (fraction along the ego lane and its std, against uniform) by maximum likelihood on
+  the matched labels' headings; the aspect-ratio model (four coefficients, the log-aspect std and
+  the outlier fraction) by maximum likelihood of the mixture on the matched boxes cut by no image
+  border, local yaw = label heading − measured bearing, at the reference (height) range. For
+  ``heading_method=constant`` (heading 0): ``heading_std`` is the root-mean-square of the
+  flip-aware label heading (wrapped to [−π/2, π/2)), but at least π/8 so that the tracker's 4-σ
+  gate still admits a car crossing at right angles. ``heading_std_floor`` (added to the
+  posterior std) is not fitted but tuned on scenes 10–20 by pdfmht MOTA (:func:`fit_heading`).
 * **size**: mean and std of the matched labels' half length, half width and half height.
+
+``--report`` writes ``results/mono3d/errors.md``: range and heading error by label-range band on
+the held-out scenes 0–9 (:func:`error_report`; evaluation only, nothing is fitted there).
 """
 
 from __future__ import annotations
@@ -66,73 +75,19 @@ from framework.kitti.calib import read_calibration
 from framework.kitti.detections import read_2d_detections
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot, default_root
-from framework.types import CAR, DONTCARE, VAN, GroundTruth
 from plugins.detectors.mono3d.detector import logit_feature
 from plugins.detectors.mono3d.geometry import along_across, boxes_to_bev, height_bev, range_std, truncation
+from plugins.detectors.mono3d.heading import LOG_ASPECT_SPAN, AspectModel, heading_prior, wrap_half
+from plugins.detectors.mono3d.matching import MATCH_IOU, match_frame
 
 FloatArray = NDArray[np.float64]
 
 #: Sequences the constants are fitted on; 0–9 are the evaluated scenes and are never used.
 FIT_SEQUENCES: tuple[int, ...] = tuple(range(10, 21))
-#: Image IoU for a detection to count as matched to a labelled car.
-MATCH_IOU = 0.5
-#: Fraction of a detection's area inside a DontCare box for an unmatched detection to be ignored.
-DONTCARE_COVER = 0.5
 #: Trimming of the noise fits, in standard deviations.
 TRIM = 3.0
 #: Smallest heading std: a perpendicular car (error π/2) stays inside the tracker's 4-σ gate.
 MIN_HEADING_STD = math.pi / 8
-
-
-def image_iou(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``(N, M)`` IoU of image boxes ``a (N, 4)`` and ``b (M, 4)`` (x1, y1, x2, y2)."""
-    x1 = np.maximum(a[:, None, 0], b[None, :, 0])
-    y1 = np.maximum(a[:, None, 1], b[None, :, 1])
-    x2 = np.minimum(a[:, None, 2], b[None, :, 2])
-    y2 = np.minimum(a[:, None, 3], b[None, :, 3])
-    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    union = area_a[:, None] + area_b[None, :] - inter
-    return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
-
-
-def _covered(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``(N, M)`` fraction of each box of ``a`` inside each box of ``b``."""
-    x1 = np.maximum(a[:, None, 0], b[None, :, 0])
-    y1 = np.maximum(a[:, None, 1], b[None, :, 1])
-    x2 = np.minimum(a[:, None, 2], b[None, :, 2])
-    y2 = np.minimum(a[:, None, 3], b[None, :, 3])
-    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-    area = np.maximum((a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1]), 1e-9)
-    return inter / area[:, None]
-
-
-def match_frame(box2d: FloatArray, score: FloatArray, gt: GroundTruth | None) -> tuple[NDArray[np.int64], NDArray]:
-    """Match one frame's detections to its labelled Car/Van image boxes.
-
-    Returns ``match (N,)`` (row of ``gt`` or −1) and ``ignored (N,)`` (unmatched and ≥ 50 % inside a
-    DontCare region). Greedy in descending score, IoU ≥ :data:`MATCH_IOU`, one-to-one.
-    """
-    n = len(score)
-    match = np.full(n, -1, np.int64)
-    if gt is None or not len(gt) or not n:
-        return match, np.zeros(n, bool)
-    cars = np.flatnonzero(np.isin(gt.category, [CAR, VAN]))
-    if len(cars):
-        iou = image_iou(box2d, gt.bbox2d[cars])
-        free = np.ones(len(cars), bool)
-        for k in np.argsort(-score, kind="stable"):
-            cand = np.where(free, iou[k], -1.0)
-            j = int(np.argmax(cand))
-            if cand[j] >= MATCH_IOU:
-                free[j] = False
-                match[k] = cars[j]
-    dontcare = gt.bbox2d[gt.category == DONTCARE]
-    ignored = np.zeros(n, bool)
-    if len(dontcare):
-        ignored = (match < 0) & (_covered(box2d, dontcare).max(axis=1) >= DONTCARE_COVER)
-    return match, ignored
 
 
 @dataclass(frozen=True)
@@ -413,6 +368,48 @@ def height_errors(data: MatchedDetections) -> dict[str, NDArray]:
     return {"distance": np.einsum("ij,ij->i", data.label_xy[use], los), "rows": np.flatnonzero(use)}
 
 
+def measured_bearing(data: MatchedDetections, car_height: float) -> FloatArray:
+    """The detector's bearing [rad]: the ground point's, or the height range's near face without a ground point."""
+    height = data.origin_xy + car_height * (data.height_xy - data.origin_xy)
+    xy = np.where(data.valid[:, None], data.xy, height)
+    return np.arctan2(xy[:, 1], xy[:, 0])
+
+
+def fit_heading(data: MatchedDetections, car_height: float, height_centre_offset: float) -> dict[str, float]:
+    """Heading prior and aspect-ratio model of :mod:`plugins.detectors.mono3d.heading`, by maximum likelihood.
+
+    Prior: label headings modulo π of every matched box with a ground ray (as ``heading_std``).
+    Aspect model: the matched boxes cut by no image border (the detector's ``usable`` boxes),
+    local yaw = label heading − :func:`measured_bearing`, range = the height range (the
+    detector's reference range for these boxes). Both mixtures are fitted whole (no trimming:
+    the outlier fraction is a parameter). Not fitted: ``heading_std_floor`` (0.3 rad), chosen on
+    scenes 10–20 by pdfmht camera-only MOTA (25.6, 25.8, 26.2, 26.4, 26.6, 26.7, 26.4 for floors 0,
+    0.05, 0.1, 0.2, 0.3, 0.4, 0.6 rad; of the flat top 0.3–0.4 the smaller, which keeps more of
+    the estimate's confidence), the tracker needing room for the heavy tail (|error| > 4 posterior
+    stds in 3 % of the boxes: the mirror ambiguity and occluded boxes).
+    """
+    use = data.positive & data.valid
+    hm = wrap_half(data.label_heading[use])
+    prior = minimize(lambda q: -float(np.sum(np.log(heading_prior(hm, q[0], q[1])))), [0.8, 0.05],
+                     method="L-BFGS-B", bounds=[(1e-3, 1 - 1e-3), (1e-3, 1.0)]).x
+    ok = data.positive & data.height_ok & ~data.side_cut
+    box = data.box2d[ok]
+    log_a = np.log((box[:, 2] - box[:, 0]) / (box[:, 3] - box[:, 1]))
+    local_yaw = data.label_heading[ok] - measured_bearing(data, car_height)[ok]
+    rng = data.height_range(car_height)[ok] + height_centre_offset
+    ok_a = (log_a > LOG_ASPECT_SPAN[0]) & (log_a < LOG_ASPECT_SPAN[1])
+
+    def nll(q: FloatArray) -> float:
+        return -float(np.sum(np.log(AspectModel(*q).likelihood(log_a[ok_a], local_yaw[ok_a], rng[ok_a]))))
+
+    q = minimize(nll, [2.7, 1.1, -5.0, -2.0, 0.08, 0.01], method="L-BFGS-B",
+                 bounds=[(0.1, 10), (0.1, 10), (-50, 50), (-50, 50), (1e-3, 1.0), (1e-6, 0.5)],
+                 options={"ftol": 1e-12, "gtol": 1e-9}).x
+    keys = ("aspect_side", "aspect_end", "aspect_side_near", "aspect_end_near", "aspect_log_std", "aspect_outlier")
+    return {"heading_prior_weight": float(prior[0]), "heading_prior_std": float(prior[1]),
+            **{k: float(v) for k, v in zip(keys, q, strict=True)}, "aspect_rows": float(ok_a.sum())}
+
+
 def fit_all(root: str | Path | None = None, sequences: Sequence[int] = FIT_SEQUENCES,
             data: MatchedDetections | None = None) -> dict[str, float]:
     """Every fitted constant of :class:`~plugins.detectors.mono3d.detector.Mono3DParams` (and diagnostics)."""
@@ -439,6 +436,7 @@ def fit_all(root: str | Path | None = None, sequences: Sequence[int] = FIT_SEQUE
     out["heading_rms_flip_aware"] = rms
     out["heading_within_0.3"] = float(np.mean(np.abs(heading) < 0.3))
     out["heading_std"] = max(rms, MIN_HEADING_STD)
+    out.update(fit_heading(data, out["car_height"], out["height_centre_offset"]))
     size = data.label_half_size[use]
     for k, name in enumerate(("half_length", "half_width", "half_height")):
         out[name] = float(np.mean(size[:, k]))
@@ -452,7 +450,9 @@ def fit_all(root: str | Path | None = None, sequences: Sequence[int] = FIT_SEQUE
 FITTED = ("probability_slope", "probability_intercept", "car_height", "height_centre_offset", "height_std_floor",
           "height_std_ratio", "height_std_quadratic", "centre_offset", "range_std_floor", "range_std_ratio",
           "range_std_quadratic", "lateral_std", "bearing_std", "truncated_centre_offset", "truncated_range_std",
-          "truncated_lateral_std", "heading_std", "half_length", "half_length_std", "half_width", "half_width_std",
+          "truncated_lateral_std", "heading_std", "heading_prior_weight", "heading_prior_std", "aspect_side",
+          "aspect_end", "aspect_side_near", "aspect_end_near", "aspect_log_std", "aspect_outlier", "half_length",
+          "half_length_std", "half_width", "half_width_std",
           "half_height")
 
 #: Label-range bins [m] of :func:`range_error_table`.
@@ -546,6 +546,112 @@ def format_range_table(table: dict[str, object], methods: Sequence[str] = ("grou
     return "\n".join(lines)
 
 
+#: Label-range bands [m] of :func:`error_report`.
+REPORT_BANDS: tuple[float, ...] = (0.0, 10.0, 20.0, 30.0, 40.0, 60.0, math.inf)
+#: A label heading farther than this from the ego lane's axis (modulo π) counts as "not along the lane" [rad].
+ALIGNED = 0.3
+#: Where ``--report`` writes :func:`format_error_report` (relative to the working directory).
+REPORT_PATH = Path("results") / "mono3d" / "errors.md"
+
+
+def error_report(sequences: Sequence[int] = range(10), params: object | None = None,
+                 root: str | Path | None = None) -> dict[str, object]:
+    """Range and heading error of the detector's matched boxes by label-range band: an evaluation, never a fit.
+
+    Every RRC box of ``sequences`` matched to a labelled Car/Van (image IoU ≥ 0.5) that the
+    detector measures (flat ground, as the camera-only rows; boxes cut by the image border
+    included) is compared with its label: range error = detector range − label range [m]; heading
+    error = detector heading − label heading modulo π, in [−π/2, π/2) [rad] (flip-aware: the
+    tracker and the BEV IoU ignore front/back), for ``heading_method=aspect`` ("new") and
+    ``constant`` (heading 0, "old"). Returns ``rows`` (one dict per band of :data:`REPORT_BANDS`
+    and one ``all``), ``off_lane`` (the same for cars heading more than :data:`ALIGNED` from the
+    lane's axis) and ``n``.
+    """
+    import dataclasses
+
+    from plugins.detectors.mono3d.detector import Mono3DParams, heading, measure
+
+    base = dataclasses.replace(params if params is not None else Mono3DParams(), ground="flat", oracle="none")
+    flat = {"new": dataclasses.replace(base, heading_method="aspect"),
+            "old": dataclasses.replace(base, heading_method="constant")}
+    tree = KittiTrackingRoot(root or default_root())
+    data = collect(root, sequences)
+    cols: dict[str, list[FloatArray]] = {k: [] for k in ("range", "label", "new", "old", "truth", "cut")}
+    for sequence in np.unique(data.sequence):
+        rows = np.flatnonzero((data.sequence == sequence) & data.positive)
+        calibration = read_calibration(tree.calib_path(int(sequence)))
+        m = measure(data.box2d[rows], calibration, flat["new"])
+        ok = m.valid
+        label = data.label_xy[rows][ok]
+        cols["range"].append(m.range[ok])
+        cols["label"].append(np.hypot(label[:, 0], label[:, 1]))
+        cols["truth"].append(data.label_heading[rows][ok])
+        cols["cut"].append((m.cut.bottom | m.cut.side | m.cut.top)[ok])
+        for name, p in flat.items():
+            cols[name].append(heading(data.box2d[rows], m, p).heading[ok])
+    c = {k: np.concatenate(v) for k, v in cols.items()}
+    range_error = c["range"] - c["label"]
+    errors = {name: wrap_half(c[name] - c["truth"]) for name in flat}
+    off_lane = np.abs(wrap_half(c["truth"])) > ALIGNED
+
+    def band_rows(subset: NDArray[np.bool_]) -> list[dict[str, float]]:
+        out = []
+        bands = [*itertools.pairwise(REPORT_BANDS), (REPORT_BANDS[0], REPORT_BANDS[-1])]
+        for k, (lo, hi) in enumerate(bands):
+            sel = subset & (c["label"] >= lo) & (c["label"] < hi)
+            row: dict[str, float] = {"lo": lo, "hi": hi, "all": k == len(bands) - 1, "n": int(sel.sum()),
+                                     "cut": int(c["cut"][sel].sum())}
+            e = range_error[sel]
+            row.update(range_median=float(np.median(e)) if len(e) else math.nan, range_sd=robust_sd(e),
+                       range_within_2m=float(np.mean(np.abs(e) < 2.0)) if len(e) else math.nan)
+            for name, err in errors.items():
+                h = err[sel]
+                row.update({f"{name}_median": float(np.median(h)) if len(h) else math.nan,
+                            f"{name}_sd": robust_sd(h),
+                            f"{name}_abs_median": float(np.median(np.abs(h))) if len(h) else math.nan,
+                            f"{name}_abs_mean": float(np.mean(np.abs(h))) if len(h) else math.nan,
+                            f"{name}_within_0.2": float(np.mean(np.abs(h) < 0.2)) if len(h) else math.nan})
+            out.append(row)
+        return out
+
+    everything = np.ones(len(range_error), bool)
+    return {"rows": band_rows(everything), "off_lane": band_rows(off_lane), "n": int(len(range_error)),
+            "sequences": [int(s) for s in np.unique(data.sequence)]}
+
+
+def format_error_report(report: dict[str, object]) -> str:
+    """:func:`error_report` as Markdown (``results/mono3d/errors.md``)."""
+    seqs = report["sequences"]  # type: ignore[index]
+    lines = [f"# mono3d: range and heading error on scenes {seqs[0]}-{seqs[-1]} (held out: evaluation only)", "",
+             f"Written by `python -m plugins.detectors.mono3d.calibrate --report`. {report['n']} RRC boxes "
+             "matched to labelled Car/Van (image IoU >= 0.5) that the detector measures (flat ground, as in the "
+             "camera-only rows), boxes cut by the image border included (column `cut`); bands by label range. "
+             "Every constant was fitted on scenes 10-20. Range error = detector - label [m]. Heading error = "
+             "detector - label modulo pi, in [-pi/2, pi/2) [rad] (flip-aware: front/back is not observable in a "
+             "2-D box, and neither the tracker nor the BEV IoU needs it); *new* = `heading_method=aspect` "
+             "(aspect ratio + bearing), *old* = `constant` (always 0). Robust sd = 1.4826 MAD.", ""]
+
+    def table(rows: list[dict[str, float]]) -> list[str]:
+        out = ["| label range [m] | n | cut | range median [m] | range robust sd [m] | range within 2 m "
+               "| heading median new / old [rad] | heading robust sd new / old [rad] "
+               "| median abs heading error new / old [rad] | mean abs new / old [rad] | within 0.2 rad new / old |",
+               "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            name = "all" if r["all"] else (f"{r['lo']:.0f}+" if math.isinf(r["hi"]) else f"{r['lo']:.0f}-{r['hi']:.0f}")
+            out.append(f"| {name} | {r['n']} | {r['cut']} | {r['range_median']:+.2f} | {r['range_sd']:.2f} | "
+                       f"{r['range_within_2m']:.2f} | {r['new_median']:+.3f} / {r['old_median']:+.3f} | "
+                       f"{r['new_sd']:.3f} / {r['old_sd']:.3f} | "
+                       f"{r['new_abs_median']:.3f} / {r['old_abs_median']:.3f} | "
+                       f"{r['new_abs_mean']:.3f} / {r['old_abs_mean']:.3f} | "
+                       f"{r['new_within_0.2']:.2f} / {r['old_within_0.2']:.2f} |")
+        return out
+
+    lines += ["## All matched boxes", "", *table(report["rows"]), "",  # type: ignore[arg-type]
+              f"## Cars not along the ego lane (label heading more than {ALIGNED} rad from 0 and pi)", "",
+              *table(report["off_lane"]), ""]  # type: ignore[arg-type]
+    return "\n".join(lines)
+
+
 def heldout_check(root: str | Path | None = None) -> dict[str, object]:
     """The shipped probability mapping on the evaluated scenes 0–9: a check only, never a fit.
 
@@ -567,14 +673,26 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Print the fitted constants, the shipped defaults and the fit diagnostics.
 
     ``--heldout`` also prints how the shipped probability mapping and range do on scenes 0–9
-    (evaluation only: nothing is fitted there).
+    (evaluation only: nothing is fitted there). ``--report [PATH]`` only writes and prints the
+    held-out range and heading error table (:func:`error_report`, default ``results/mono3d/errors.md``).
     """
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m plugins.detectors.mono3d.calibrate", description=__doc__.split(
         "\n")[0])
     parser.add_argument("--heldout", action="store_true", help="also check the mapping on scenes 0-9 (no fitting)")
+    parser.add_argument("--report", nargs="?", const=str(REPORT_PATH), default=None, metavar="PATH",
+                        help=f"only write the held-out (scenes 0-9) range and heading error report to PATH "
+                             f"(default {REPORT_PATH}) and print it; nothing is fitted")
     args = parser.parse_args(argv)
+    if args.report is not None:
+        text = format_error_report(error_report())
+        out = Path(args.report)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n")
+        print(text)
+        print(f"\nwritten to {out}")
+        return
     from plugins.detectors.mono3d.detector import Mono3DParams, lateral_std, score_to_probability
 
     data = collect()
@@ -588,7 +706,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     for key in FITTED:
         print(f"{key:24s} {fit[key]:10.4f} {getattr(shipped, key):10.4f}")
     print(f"heading: RMS (flip-aware) {fit['heading_rms_flip_aware']:.4f} rad, {fit['heading_within_0.3']:.1%} "
-          f"within 0.3 rad of 0 or pi; std floor pi/8 = {MIN_HEADING_STD:.4f}")
+          f"within 0.3 rad of 0 or pi; std floor pi/8 = {MIN_HEADING_STD:.4f}; aspect model on "
+          f"{int(fit['aspect_rows'])} uncut boxes")
     print(f"inliers (|z| < {TRIM}): height range {fit['height_inlier_fraction']:.3f} "
           f"({int(fit['height_rows'])} boxes), ground range {fit['along_inlier_fraction']:.3f}, "
           f"across {fit['across_inlier_fraction']:.3f}")

@@ -32,17 +32,40 @@ Per frame (vectorised over the boxes):
   where the car meets the road (nearly every car within ~6 m) and the height, so the range is
   the ground range as an upper bound (``truncated_centre_offset``, ``truncated_range_std``); a
   side cut shifts the box centre, so the bearing is biased (``truncated_lateral_std``). Heading,
-  half length and half width are independent of position.
-* **heading** is unknown from a 2-D box, so the measurement says 0 (along the ego lane) with a
-  wide ``heading_std``. Why 0 and not "no heading": KITTI cars are mostly aligned with the ego
-  lane (on scenes 10–20, 86 % of matched cars head within 0.3 rad of 0 or π), and the tracker's
-  flip handling (SPEC §1.3: a heading off by ≈ π costs a fixed penalty, not a miss) covers
-  oncoming and parked-reversed cars. ``heading_std`` ≥ π/8 keeps a car crossing at right angles
-  inside the tracker's 4-σ gate. Tried on scenes 10–20 and not adopted (pdfmht MOTA there 26.1
-  as shipped): a heading from the box's width (the projected footprint's width against the box's,
-  most probable under the 10–20 heading histogram): 25.9; ``heading_std`` 0.7 or 1.2 rad: 24.8,
-  24.9. A bearing-dependent heading is no better: the 10–20 cars at bearings −0.5..−0.1 rad that
-  head −0.4..−0.75 rad are scene 11's angled parking, not a property of the bearing.
+  half length and half width are independent of position (the heading's std is the box's own).
+* **heading** (``heading_method=aspect``, :mod:`plugins.detectors.mono3d.heading`): what a 2-D
+  box honestly has. Its aspect ratio (x2 − x1)/(y2 − y1) measures the local yaw β = heading −
+  bearing up to sign and front/back (about 1.1 seen end-on, 2.7 side-on; model and noise fitted on
+  scenes 10–20), and a prior says how KITTI cars head (77 % along the ego lane within a few
+  degrees, the rest any way). The posterior over the heading modulo π is reported as its circular
+  mean in [−π/2, π/2) with its std ⊕ ``heading_std_floor``. Front/back is not guessed: the tracker
+  matches a flipped heading at a fixed cost (SPEC §1.3, pdfmht ``flip_tolerance``/``flip_cost``) and
+  the BEV IoU ignores it. The mirror ambiguity (φ + |β| or φ − |β|: mirror-image boxes) is left to
+  the prior, which settles it for off-axis cars along the lane; for the others the posterior has two
+  modes and the reported Gaussian spans them (wide std) rather than picking one. Boxes cut by the
+  image border give the prior: 0 with its std. Held-out (scenes 0–9) errors by range band:
+  ``python -m plugins.detectors.mono3d.calibrate --report``. ``heading_method=constant`` is the
+  former measurement, 0 with ``heading_std`` (≥ π/8 keeps a car crossing at right angles inside
+  the tracker's 4-σ gate). On scenes 10–20 pdfmht camera-only MOTA 26.1 (constant) → 26.6
+  (aspect); with the true range (``oracle=range``) 81.1 → 81.6. Not adopted there: the posterior's
+  mode instead of its mean (26.2), no std floor (25.6). Earlier, also not adopted: the most probable
+  heading from the box's width under the 10–20 histogram (25.9); ``heading_std`` 0.7 or 1.2 rad
+  (24.8, 24.9); a bearing-dependent heading (the 10–20 cars at bearings −0.5..−0.1 rad heading
+  −0.4..−0.75 rad are scene 11's angled parking, not a property of the bearing).
+* **range corrections examined on scenes 10–20 and not adopted**: near-face offsets depending on
+  the heading (l·|cos β| against w·|sin β|: fitted effect ≤ 0.2 m even with the true heading, no
+  gain in robust sd); the height range scaled by a linear function of the box's aspect residual
+  (taller cars look narrower end-on; relative robust sd 0.3–0.4 points lower in 10–40 m, higher
+  beyond 40 m, in sample); a per-frame horizon fitted to the cars in the frame (an upper bound with true depths
+  leaves the ground range's robust sd 1.05, 2.47, 2.52 m at 20–30, 30–40, 40–60 m against the
+  height range's 1.31, 2.51, 3.35, before any estimation error of its own). What limits the range
+  is the spread of car heights (7 %): with each car's true height the height range's error would
+  halve, and nothing in a 2-D box carries it.
+* **oracle** (``oracle=range|range_heading``; diagnostic only, default none): boxes matched to a
+  labelled Car/Van (image IoU ≥ 0.5, :func:`~plugins.detectors.mono3d.matching.match_frame`) take
+  the label's true range on their own bearing, and with ``range_heading`` its heading; covariances
+  stay the detector's, unmatched boxes keep their estimates. The run's provenance starts with
+  :data:`ORACLE_PROVENANCE`; it shows the ceiling a better camera range or heading would reach.
 * **size**: the mean labelled car (half length/width/height) with its spread, clamped to
   MonoGRNet's bounds (SPEC §1.4: half length [1.45, 2.45], half width [0.65, 1.2]).
 * **probability**: p = sigmoid(a·logit(score) + b), capped at ``max_probability``; keep
@@ -57,6 +80,7 @@ lidar-ground std on, so the fused range leans on the height range as it does on 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,10 +90,11 @@ from numpy.typing import NDArray
 from framework.errors import ConfigError, InputError
 from framework.interfaces import Detector
 from framework.kitti.detections import RawDetections2D, read_2d_detections
+from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import default_root
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import velodyne_to_bev
-from framework.types import Boxes, Calibration, Detections, FrameInputs, SequenceInfo
+from framework.types import Boxes, Calibration, Detections, FrameInputs, GroundTruth, SequenceInfo
 from framework.validation import param
 from plugins.detectors.mono3d.geometry import (
     SOURCE_NONE,
@@ -81,6 +106,15 @@ from plugins.detectors.mono3d.geometry import (
     range_std,
     truncation,
 )
+from plugins.detectors.mono3d.heading import (
+    AspectModel,
+    HeadingEstimate,
+    estimate_heading,
+    heading_grid,
+    heading_prior,
+    summarise,
+)
+from plugins.detectors.mono3d.matching import match_frame
 from plugins.trackers.pdfmht.grid import GridSpec
 
 SENSOR = "camera"
@@ -91,6 +125,10 @@ HALF_WIDTH_BOUNDS = (0.65, 1.2)
 SCORE_EPS = 1e-6
 GROUND_CHOICES = ("flat", "lidar", "auto")
 RANGE_METHODS = ("fused", "ground", "height")
+HEADING_METHODS = ("aspect", "constant")
+ORACLE_MODES = ("none", "range", "range_heading")
+#: Provenance of a run with ``detector.oracle`` other than none.
+ORACLE_PROVENANCE = "ORACLE (uses ground truth: diagnostic only)"
 
 
 @dataclass
@@ -131,7 +169,23 @@ class Mono3DParams:
     truncated_centre_offset: float = param(-0.17)
     truncated_range_std: float = param(1.91, gt=0)  #: ... and constant std along the line of sight [m]
     truncated_lateral_std: float = param(0.68, gt=0)  #: boxes cut at any image edge: constant std across [m]
-    heading_std: float = param(0.3927, gt=0)  #: measurement heading is 0; std [rad] (≥ π/8, see module docstring)
+    #: aspect: heading modulo π from the box's aspect ratio and bearing (heading.py); constant: 0 with heading_std
+    heading_method: str = param("aspect", choices=HEADING_METHODS)
+    heading_std: float = param(0.3927, gt=0)  #: heading_method=constant: heading 0, this std [rad] (≥ π/8)
+    # heading_method=aspect (heading.py), fitted on scenes 10-20 by calibrate.fit_heading. Prior of the heading
+    # modulo π: weight·N(0, std²) + (1 − weight)·uniform (cars along the ego lane, or any way) ...
+    heading_prior_weight: float = param(0.770, gt=0, lt=1)
+    heading_prior_std: float = param(0.0448, gt=0, le=1)  #: [rad]
+    # ... and box aspect ratio (x2 − x1)/(y2 − y1) = (side + side_near/r)|sin β| + (end + end_near/r)|cos β|
+    # (β = heading − bearing, r the reference range [m]), log-normal with std log_std and an outlier fraction
+    aspect_side: float = param(2.704, gt=0, le=10)
+    aspect_end: float = param(1.098, gt=0, le=10)
+    aspect_side_near: float = param(-7.07, ge=-50, le=50)  #: [m]
+    aspect_end_near: float = param(-2.00, ge=-50, le=50)  #: [m]
+    aspect_log_std: float = param(0.0772, gt=0, le=1)
+    aspect_outlier: float = param(0.0039, ge=0, lt=1)  #: boxes whose aspect says nothing (occluded, merged)
+    #: added in quadrature to the posterior's std [rad]; tuned (not fitted) on scenes 10-20 by pdfmht MOTA
+    heading_std_floor: float = param(0.3, ge=0, le=1)
     half_length: float = param(1.93, gt=0)  #: measured half length [m] (clamped to [1.45, 2.45])
     half_length_std: float = param(0.20, gt=0)
     half_width: float = param(0.82, gt=0)  #: measured half width [m] (clamped to [0.65, 1.2])
@@ -143,6 +197,14 @@ class Mono3DParams:
     min_x: float = param(-3.0)  #: region of interest, m: min_x < x < max_x, |y| < max_abs_y
     max_x: float = param(57.0)
     max_abs_y: float = param(48.0, ge=0)
+    # --- diagnostic ---
+    #: none | range | range_heading: DIAGNOSTIC ONLY, uses ground truth. Boxes matched to a labelled Car/Van
+    #: (image IoU ≥ 0.5) get the label's true range on their own bearing (and, range_heading, its heading);
+    #: the covariance stays the detector's; unmatched boxes keep their estimates.
+    oracle: str = param("none", choices=ORACLE_MODES)
+    #: oracle labels: folder of label_02 NNNN.txt files; empty = <embedded dataset root>/training/label_02.
+    #: A declared input path: a label folder outside the embedded data names the run directory (inputs=...).
+    label_path: str = param("", path=True)
 
 
 def logit_feature(score: NDArray) -> NDArray[np.float64]:
@@ -261,8 +323,14 @@ def _check(params: Mono3DParams) -> None:
     if params.range_method not in RANGE_METHODS:
         raise ConfigError(f"detector.range_method must be one of {', '.join(RANGE_METHODS)}; "
                           f"got {params.range_method!r}")
+    for key, choices in (("heading_method", HEADING_METHODS), ("oracle", ORACLE_MODES)):
+        if getattr(params, key) not in choices:
+            raise ConfigError(f"detector.{key} must be one of {', '.join(choices)}; got {getattr(params, key)!r}")
+    if not (0 < params.heading_prior_weight < 1 and 0 <= params.aspect_outlier < 1):
+        raise ConfigError("detector mono3d: heading_prior_weight must lie in (0, 1) and aspect_outlier in [0, 1)")
     positive = ("lateral_std", "truncated_range_std", "truncated_lateral_std", "heading_std", "half_length_std",
-                "half_width_std", "camera_height", "probability_slope", "car_height", "fusion_gate")
+                "half_width_std", "camera_height", "probability_slope", "car_height", "fusion_gate",
+                "heading_prior_std", "aspect_log_std", "aspect_side", "aspect_end")
     bad = [name for name in positive if not getattr(params, name) > 0]
     bad += [name for name in ("range_std_floor", "range_std_ratio", "range_std_quadratic", "height_std_floor",
                               "height_std_ratio", "height_std_quadratic", "bearing_std", "half_height",
@@ -274,6 +342,35 @@ def _check(params: Mono3DParams) -> None:
         terms = [f"{kind}_std_{t}" for t in ("floor", "ratio", "quadratic")]
         if not any(getattr(params, t) > 0 for t in terms):
             raise ConfigError(f"detector mono3d: {', '.join(terms)} are all 0")
+
+
+def aspect_model(params: Mono3DParams) -> AspectModel:
+    """The aspect-ratio model of :mod:`~plugins.detectors.mono3d.heading` with the ``aspect_*`` keys."""
+    return AspectModel(params.aspect_side, params.aspect_end, params.aspect_side_near, params.aspect_end_near,
+                       params.aspect_log_std, params.aspect_outlier)
+
+
+def prior_std(params: Mono3DParams) -> float:
+    """Std [rad] of the heading prior modulo π (the std given to boxes whose aspect is unusable)."""
+    prior = heading_prior(heading_grid(), params.heading_prior_weight, params.heading_prior_std)
+    return float(summarise(prior[None, :] / prior.sum()).std[0])
+
+
+def heading(box2d: NDArray, m: CameraMeasurement, params: Mono3DParams) -> HeadingEstimate:
+    """Heading [rad] and its std of measured boxes, by ``heading_method`` (module docstring).
+
+    ``aspect``: :func:`~plugins.detectors.mono3d.heading.estimate_heading` on the box's aspect ratio,
+    its bearing and its reference range (the height range where usable), boxes cut by any image
+    border getting the prior; ``constant``: 0 with ``heading_std``.
+    """
+    n = len(m.range)
+    if params.heading_method == "constant":
+        return HeadingEstimate(np.zeros(n), np.full(n, params.heading_std))
+    usable = ~(m.cut.bottom | m.cut.side | m.cut.top) & m.valid
+    rng = np.where(np.isfinite(m.height_range), m.height_range, m.range)
+    est = estimate_heading(box2d, m.bearing, np.where(usable, rng, 1.0), usable, aspect_model(params),
+                           params.heading_prior_weight, params.heading_prior_std)
+    return HeadingEstimate(est.heading, np.hypot(est.std, params.heading_std_floor))
 
 
 class Mono3D(Detector):
@@ -291,6 +388,11 @@ class Mono3D(Detector):
         self.half_width = float(np.clip(params.half_width, *HALF_WIDTH_BOUNDS))
         self._frames: dict[int, RawDetections2D] = {}
         self._calibration: Calibration | None = None
+        self._labels: dict[int, GroundTruth] = {}
+        if params.oracle != "none":
+            self.provenance = f"{ORACLE_PROVENANCE}: detector.oracle={params.oracle}; {type(self).provenance}"
+            self.label_folder = (Path(params.label_path) if params.label_path
+                                 else default_root() / "training" / "label_02")
 
     def start_sequence(self, info: SequenceInfo) -> None:
         """Read this sequence's 2-D detection file and keep its calibration (P2, velodyne → BEV)."""
@@ -299,6 +401,30 @@ class Mono3D(Detector):
                                           "files: frame,x1,y1,x2,y2,score>)")
         self._frames = read_2d_detections(self.folder / f"{info.sequence:04d}.txt", score_range=(0.0, 1.0))
         self._calibration = info.calibration
+        if self.params.oracle != "none":
+            path = self.label_folder / f"{info.sequence:04d}.txt"
+            if not path.is_file():
+                raise InputError(path, "detector.oracle needs the sequence's labels (set detector.label_path=<folder "
+                                       "of label_02 NNNN.txt files> or detector.oracle=none)")
+            self._labels = read_tracking_labels(path)
+
+    def _oracle(self, frame: int, raw: RawDetections2D, m: CameraMeasurement, est: HeadingEstimate
+                ) -> tuple[CameraMeasurement, HeadingEstimate]:
+        """``detector.oracle``: matched boxes take the label's true range (on their bearing) and heading."""
+        match, _ = match_frame(raw.bbox2d, raw.score, self._labels.get(frame))
+        hit = (match >= 0) & m.valid
+        if not hit.any():
+            return m, est
+        gt = self._labels[frame].boxes.bev[match[hit]]
+        rng = m.range.copy()
+        rng[hit] = np.hypot(gt[:, 0], gt[:, 1])
+        xy = np.column_stack([rng * np.cos(m.bearing), rng * np.sin(m.bearing)])
+        m = dataclasses.replace(m, xy=xy, range=rng)
+        if self.params.oracle == "range_heading":
+            h = est.heading.copy()
+            h[hit] = gt[:, 2]
+            est = HeadingEstimate(h, est.std)
+        return m, est
 
     def _ground_planes(self, inputs: FrameInputs) -> NDArray[np.float64] | None:
         """Per-tile lidar ground planes, or None for flat ground (see ``Mono3DParams.ground``)."""
@@ -320,20 +446,25 @@ class Mono3D(Detector):
             return Detections.empty(inputs.frame, SENSOR)
         p = self.params
         planes = self._ground_planes(inputs)
-        m = measure(raw.bbox2d, self._calibration, p, planes, self.grid)
+        measured = measure(raw.bbox2d, self._calibration, p, planes, self.grid)
+        est = heading(raw.bbox2d, measured, p)
+        m = measured
+        if p.oracle != "none":  # values only: the noise below stays that of the estimates
+            m, est = self._oracle(inputs.frame, raw, measured, est)
         prob = score_to_probability(raw.score, p)
         x, y = m.xy[:, 0], m.xy[:, 1]
         with np.errstate(invalid="ignore"):  # NaN positions of invalid rays compare False
             keep = m.valid & (prob > p.min_probability) & (x > p.min_x) & (x < p.max_x) & (np.abs(y) < p.max_abs_y)
         idx = np.flatnonzero(keep)
         n = len(idx)
-        across = lateral_std(m.range[idx], m.cut.bottom[idx] | m.cut.side[idx], p)
+        across = lateral_std(measured.range[idx], m.cut.bottom[idx] | m.cut.side[idx], p)
         covariance = np.zeros((n, 5, 5))
         covariance[:, :2, :2] = radial_covariance(m.bearing[idx], m.range_std[idx], across)
-        covariance[:, 2, 2] = p.heading_std**2
+        covariance[:, 2, 2] = est.std[idx] ** 2
         covariance[:, 3, 3] = p.half_length_std**2
         covariance[:, 4, 4] = p.half_width_std**2
-        bev = np.column_stack([x[idx], y[idx], np.zeros(n), np.full(n, self.half_length), np.full(n, self.half_width)])
+        bev = np.column_stack([x[idx], y[idx], est.heading[idx], np.full(n, self.half_length),
+                               np.full(n, self.half_width)])
         half_height = np.full(n, p.half_height)
         return Detections(
             frame=inputs.frame,

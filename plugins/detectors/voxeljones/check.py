@@ -1,8 +1,9 @@
 """The detector check on the embedded real KITTI object frames (``mode=detector_check``).
 
-Why this check: the six object frames under ``data/kitti_object`` are the only real lidar sweeps
-with labels the repository holds, so they are the one fully real test of a lidar detector. It
-reports, for any detector that takes ``FrameInputs.lidar``:
+Why this check: the object frames under ``data/kitti_object`` (eight: 000000–000005, 000050 and
+000134) are real lidar sweeps with per-frame labels, the most direct real test of a lidar
+detector (the real tracking sweeps of scene 0 are 154 frames of one drive). It runs on every frame
+of the tree and reports, for any detector that takes ``FrameInputs.lidar``:
 
 * ``recall_iou50`` / ``recall_iou70``: BEV IoU recall of labelled Cars that KITTI scores as
   "hard" (truncation ≤ 0.5, occlusion ≤ 2, image box height ≥ 25 px) and whose centre lies in the
@@ -15,7 +16,11 @@ reports, for any detector that takes ``FrameInputs.lidar``:
 * ``ms_per_frame``: wall time of ``detect`` after one warm-up call (numba compilation excluded),
   with the numba thread count it ran on;
 * which frames lie in BT630's training split (``data/voxeljones/trainvalsplit.npz``): a detector
-  trained on a frame is not tested by it, and the check says so instead of hiding it.
+  trained on a frame is not tested by it, and the check says so instead of hiding it;
+* each frame's **coverage**, read from its points (:func:`sweep_coverage`): a sweep with no point
+  beyond |azimuth| 50° was cut to the camera's field of view (000134: its source kept only the
+  points inside the image, |azimuth| ≤ 41°), so a detector finds nothing outside the image there
+  by construction; the others are full 360° sweeps.
 """
 
 from __future__ import annotations
@@ -49,6 +54,23 @@ HEADING_TOLERANCE = 0.5
 #: KITTI "hard" limits (object benchmark): truncation, occlusion level, image box height [px].
 HARD_TRUNCATION, HARD_OCCLUSION, HARD_HEIGHT = 0.5, 2, 25.0
 TRAINVAL_SPLIT = MODEL_DIR / "trainvalsplit.npz"
+#: A sweep with no point beyond this |azimuth| [deg] was cut to the camera's field of view (KITTI's
+#: colour camera sees |azimuth| ≲ 41°; a front-half sweep reaches 90°, a full one 180°).
+CAMERA_CUT_AZIMUTH = 50.0
+#: Beyond this |azimuth| [deg] a sweep counts as full (a front half stops at 90°).
+FULL_SWEEP_AZIMUTH = 95.0
+CUT_TO_CAMERA = "cut to the camera's field of view"
+COVERAGE_RULE = (f"max |azimuth| of the velodyne points: <= {CAMERA_CUT_AZIMUTH:g} deg: {CUT_TO_CAMERA}; "
+                 f"<= {FULL_SWEEP_AZIMUTH:g} deg: front half; else full sweep")
+
+
+def sweep_coverage(points: NDArray) -> tuple[str, float]:
+    """(coverage, max |azimuth| in degrees) of a velodyne sweep ``(M, ≥2)`` (:data:`COVERAGE_RULE`)."""
+    pts = np.asarray(points)
+    widest = float(np.degrees(np.abs(np.arctan2(pts[:, 1], pts[:, 0]))).max()) if len(pts) else 0.0
+    if widest <= CAMERA_CUT_AZIMUTH:
+        return CUT_TO_CAMERA, widest
+    return ("front half" if widest <= FULL_SWEEP_AZIMUTH else "full sweep"), widest
 
 
 def read_object_frame_labels(path: Path) -> dict[str, NDArray]:
@@ -96,8 +118,22 @@ def _build(detector: str | Detector) -> tuple[Detector, str]:
     return build_registry().get("detector", detector).build({}), detector
 
 
-def _frames(object_root: Path) -> list[int]:
-    folder = object_root / "training" / "velodyne"
+def coverage_note(per_frame: list[dict[str, Any]]) -> str:
+    """One line naming the frames of each coverage, e.g. ``000134: cut to the camera's field of view (…); …``."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for f in per_frame:
+        groups.setdefault(f["coverage"], []).append(f)
+    parts = []
+    for coverage, frames in sorted(groups.items(), key=lambda item: item[0] != CUT_TO_CAMERA):
+        names = ", ".join(f"{f['frame']:06d}" for f in frames)
+        widest = max(f["max_abs_azimuth_deg"] for f in frames)
+        parts.append(f"{names}: {coverage} (max |azimuth| {widest:.1f} deg)")
+    return "; ".join(parts)
+
+
+def object_frame_indices(object_root: str | Path) -> list[int]:
+    """Every frame index with a velodyne ``.bin`` in the KITTI object tree ``object_root``, ascending."""
+    folder = Path(object_root) / "training" / "velodyne"
     frames = sorted(int(p.stem) for p in folder.glob("*.bin") if p.stem.isdigit())
     if not frames:
         raise InputError(folder, "no velodyne .bin frames found (expected a KITTI object tree)")
@@ -119,7 +155,7 @@ def detector_check(detector: str | Detector, object_root: str | Path, out_dir: s
     """
     det, name = _build(detector)
     root = Path(object_root)
-    frames = _frames(root)
+    frames = object_frame_indices(root)
     region = getattr(det, "check_tiles", None)
     grid = getattr(det, "grid", GridSpec())
     if region is None:
@@ -136,6 +172,7 @@ def detector_check(detector: str | Detector, object_root: str | Path, out_dir: s
                                         ego_poses=np.tile(np.eye(4), (index + 1, 1, 1))))
         inputs = FrameInputs(frame=index, ego_from_previous=np.eye(4), future_ego=np.zeros((0, 4, 4)),
                              lidar=read_velodyne(paths["velodyne"]))
+        coverage, widest = sweep_coverage(inputs.lidar)
         if not warm:
             det.detect(inputs)  # compile / load once, outside the timing
             warm = True
@@ -173,7 +210,8 @@ def detector_check(detector: str | Detector, object_root: str | Path, out_dir: s
         totals["m70"] += len(m70)
         totals["fp"] += fp
         per_frame.append({
-            "frame": index, "in_bt630_train_split": index in train, "hard_cars": int(hard.sum()),
+            "frame": index, "in_bt630_train_split": index in train, "coverage": coverage,
+            "max_abs_azimuth_deg": round(widest, 2), "hard_cars": int(hard.sum()),
             "matched_iou50": len(m50), "matched_iou70": len(m70), "false_positives": fp,
             "detections": len(dets), "ms": 1000 * times[-1],
             "heading_errors_rad": headings,
@@ -199,6 +237,9 @@ def detector_check(detector: str | Detector, object_root: str | Path, out_dir: s
         "ms_per_frame_max": 1000 * float(np.max(times)),
         "numba_threads": numba.get_num_threads(),
         "frames_in_bt630_train_split": [f for f in frames if f in train],
+        "frames_cut_to_camera_view": [f["frame"] for f in per_frame if f["coverage"] == CUT_TO_CAMERA],
+        "coverage": coverage_note(per_frame),
+        "coverage_rule": COVERAGE_RULE,
         "hard_rule": f"Car, truncation <= {HARD_TRUNCATION}, occlusion <= {HARD_OCCLUSION}, "
                      f"bbox height >= {HARD_HEIGHT} px, centre in the detector's check tiles",
         "per_frame": per_frame,

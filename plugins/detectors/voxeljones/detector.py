@@ -1,14 +1,21 @@
 """The ``voxeljones`` detector: one lidar sweep in, calibrated car detections out (SPEC §4, §1.4).
 
-Pipeline per frame: velodyne → BEV (:func:`framework.lidar.points.velodyne_to_bev`), per-tile
+Pipeline per frame: velodyne → BEV in the model's point frame (:func:`model_points`), per-tile
 ground planes (:func:`framework.lidar.ground.fit_ground`), ground-relative voxel layers
 (:mod:`.voxels`), the cascade over the VoxelJones check tiles (:mod:`.cascade`), the global top
-32 windows, global NMS (:mod:`.nms`), and the authors' score → probability mapping.
+32 windows, global NMS (:mod:`.nms`), the authors' score → probability mapping, and the boxes in
+the labels' frame (:func:`to_label_frame`).
 
 Choices and why:
 
 * **Check tiles** are VoxelJones's own (0.87·x_far > |y|_near + 1, x_far > 3, index x 2..17,
   y 2..29: 268 tiles), not the tracker's 266; the detector covers what it was run on.
+* **Point frame**: BT630 gets *unrectified* points (``Tr_velo_to_cam`` without ``R0_rect``), as
+  the authors trained it; its boxes then come out in the labels' rectified frame. Models trained by
+  :mod:`.training` get rectified points. ``detector.point_frame`` overrides the model's own
+  (:attr:`.model.Cascade.point_frame`); the evidence is in :func:`to_label_frame`. Check tiles and
+  tile masks apply in the points' frame: the two frames part by at most 0.4 m at 50 m, a seventh
+  of a tile.
 * **Boxes** are fixed (half length 2.0, half width 0.88; 1.7 m tall standing on the tile's
   ground), as in the authors' output; the trees never estimate size.
 * **Probability** (BT630 "post 8/14/19" mapping of SPEC §1.4): s < −3 → 0.0025·s + 0.07, else
@@ -35,6 +42,10 @@ embedded KITTI object frames (``python -m plugins.detectors.voxeljones.heading_s
   remaining disagreements (1 of 11 windows in directions 2/3, 2 of 10 in directions 0/1) are
   front/back confusions of the trees themselves, which hit both mappings alike.
 
+The real tracking sweeps of scene 0 settle it without rotating anything: a car turning across the
+road fires directions 2/3, and of the 41 such matched windows 38 agree with the derived mapping,
+2 with the code's (:func:`to_label_frame`).
+
 The flip only changed the motion sign for the tracker (boxes are symmetric), which is why it went
 unnoticed.
 """
@@ -42,7 +53,7 @@ unnoticed.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -52,10 +63,10 @@ from framework.errors import ConfigError, InputError
 from framework.interfaces import Detector
 from framework.lidar.ground import fit_ground, ground_height
 from framework.lidar.points import velodyne_to_bev
-from framework.types import Boxes, Calibration, Detections, FrameInputs, SequenceInfo
+from framework.types import RECT_TO_BEV, Boxes, Calibration, Detections, FrameInputs, SequenceInfo
 from framework.validation import param
 from plugins.detectors.voxeljones.cascade import DIRECTION_HEADING, OUT_SCORE, run_tiles, windows_to_bev
-from plugins.detectors.voxeljones.model import Cascade, load_model, resolve_model_path
+from plugins.detectors.voxeljones.model import POINT_FRAMES, Cascade, load_model, resolve_model_path
 from plugins.detectors.voxeljones.nms import EMPTY, GLOBAL_BUFFER, global_nms
 from plugins.detectors.voxeljones.voxels import prepare_points, tall_point_counts
 from plugins.trackers.pdfmht.grid import GridSpec
@@ -79,6 +90,8 @@ class VoxelJonesParams:
     min_probability: float = param(0.03, ge=0, lt=1)  #: keep p > this (SPEC §1.4)
     #: x, y, θ, l/2, w/2
     noise_std: list[float] = param([0.6, 0.6, 0.3, 0.6, 0.3], gt=0, length=5)
+    #: frame of the cascade's input points: auto (the model's, BT630 unrectified), rectified, unrectified
+    point_frame: str = param("auto", choices=("auto", *POINT_FRAMES))
 
 
 def voxeljones_check_tiles(spec: GridSpec, border: int = 2) -> NDArray[np.bool_]:
@@ -100,6 +113,86 @@ def voxeljones_check_tiles(spec: GridSpec, border: int = 2) -> NDArray[np.bool_]
     return keep & inner
 
 
+def model_points(lidar: NDArray, calibration: Calibration, point_frame: str) -> NDArray:
+    """``(M, 3)`` BEV points of a sweep in ``point_frame`` (``"rectified"`` or ``"unrectified"``).
+
+    ``"rectified"`` is :func:`framework.lidar.points.velodyne_to_bev` (R0_rect · Tr_velo_to_cam, the
+    labels' frame); ``"unrectified"`` is the same chain without R0_rect, the frame the authors built
+    BT630's training points in (their ``calibs.py``). The axes change to BEV in both.
+    """
+    if point_frame == "unrectified":
+        calibration = replace(calibration, R0_rect=np.eye(3))
+    return velodyne_to_bev(lidar, calibration)
+
+
+def to_label_frame(bev: NDArray, z: NDArray, half_height: NDArray, calibration: Calibration | None,
+                   point_frame: str) -> Boxes:
+    """The cascade's boxes in the labels' frame (rectified camera → BEV), for points given in ``point_frame``.
+
+    x, y and heading are kept as the cascade gives them; for unrectified points the box centre's
+    height is turned by R0_rect (z = row 3 of R0_rect in BEV axes applied to (x, y, z)): R0_rect
+    tilts the plane by up to 0.01, 0.1 m of height at 10–20 m. With that, the bottoms of the boxes
+    matched to Cars on every 2nd tracking sweep of scene 0 sit +0.030 m above the labels' bottoms,
+    against +0.029 m with rectified points.
+
+    **Why BT630 gets unrectified points and no turn of its boxes** (issue 14, item 5; numbers by
+    ``python -m plugins.detectors.voxeljones.convention_study``). The labels are in the rectified
+    frame; R0_rect turns the BEV plane by 7.45 mrad (2011_09_26; 8.51 mrad on another date of the
+    object frames), so a box in the wrong frame lands δ·r to the side of its car. The lateral
+    residual (detection − label, perpendicular to the line of sight, + counter-clockwise) of
+    BT630's matches, fitted as a + b·r and as b₀·r (standard errors: bootstrap over cars):
+
+    ======================== ===================== =========== ============= ==========================
+    points fed to BT630      set (matches / cars)  mean lat.   b₀ [mrad]     mean lat. at 3–15/15–25/25–35 m
+    ======================== ===================== =========== ============= ==========================
+    rectified (before)       154 sweeps (234 / 9)  +0.129 m    +6.62 ± 1.22  +0.092 / +0.134 / +0.182
+    unrectified (now)        154 sweeps (234 / 9)  +0.009 m    −0.02 ± 1.20  +0.043 / −0.010 / −0.003
+    unrectified, boxes · R0  154 sweeps (234 / 9)  +0.139 m    +7.06 ± 1.19  +0.114 / +0.131 / +0.202
+    rectified (before)       8 object (7 / 7)      +0.170 m    +7.29 ± 0.52
+    unrectified (now)        8 object (7 / 7)      −0.045 m    −2.41 ± 1.90
+    unrectified, boxes · R0  8 object (7 / 7)      +0.119 m    +4.83 ± 1.88
+    ======================== ===================== =========== ============= ==========================
+
+    (a, b) on the sweeps: rectified +0.052 ± 0.043 m, +4.15 ± 1.93 mrad; unrectified +0.073 ±
+    0.046 m, −3.45 ± 2.08 mrad. Longitudinal means are −0.006 m in both. Fed rectified points,
+    BT630 lands turned by ≈ R0_rect (b₀ 6.6 of 7.45 mrad), on both sides of the road and for cars
+    heading either way; fed the authors' unrectified points its boxes need no turn — turning them by
+    R0_rect (third row) brings the bias back. Two controls say where the labels are: with no
+    detector, shifting each label box to fit its own car's points needs b₀ = +0.36 ± 2.05 mrad
+    with rectified points and −6.45 ± 1.89 with unrectified ones (44 boxes, 7 cars); and our own
+    model (``persistbench_vj``, trained on rectified points against the same labels) has b₀ =
+    +0.71 ± 1.12 mrad with rectified and −6.53 ± 1.54 with unrectified points. So the labels and
+    our point transform agree; BT630 itself carries the turn: the authors made its training points
+    with ``Tr_velo_to_cam`` alone and matched them to the rectified labels, so the trees learned to
+    put a box δ·r beside the points (presumably from the visible faces, which tell the line of
+    sight, and the point density, which tells the range). How well they learned the range part is
+    not settled: on the real sweeps (a, b) of the rectified run is neither a pure turn (0, 7.45) nor
+    a constant shift, and on the simulated sweeps (158 frames of scenes 0–9, 430 matches of 277
+    cars) the rectified run is off by a flat +0.11 m (a +0.12 m, b −0.4 mrad), the unrectified one
+    by −0.07 m (a +0.09 m, b −6.3 mrad). The frame decision rests on the real sweeps; on the
+    simulated ones it moves BEV AP at IoU 0.7 from 24.3 / 37.5 / 38.1 to 29.7 / 38.1 / 38.6 and
+    recall at 0.5 / 0.7 from 0.905 / 0.589 to 0.889 / 0.570.
+
+    Heading: no turn, sign change or π/2 offset is needed. With unrectified points 97.4 % of the
+    matches are within 0.5 rad of the label modulo 2π (1.3 % off by π: front/back confusions),
+    the error modulo π has mean −0.012, median −0.020 and standard deviation 0.115 rad (headings
+    come in π/16 = 0.196 rad steps, so R0_rect's 7 mrad cannot show), and of 41 matched windows
+    of directions 2/3 (a car turning across the road, headings −2.4 … −0.8 rad) 38 agree with our
+    direction mapping and 2 with the authors' code mapping (:mod:`.cascade`).
+
+    Recall of KITTI-hard Cars (IoU 0.5 / 0.7) and BEV AP R40 at IoU 0.7 (easy / moderate / hard),
+    rectified → unrectified: 154 sweeps (215 cars) 0.963 / 0.721 → 0.953 / 0.823, AP 32.1 / 42.5 /
+    41.3 → 54.3 / 70.7 / 59.8 (AP at 0.5: 55.2 / 73.7 / 73.4 → 61.6 / 76.4 / 75.7); 8 object
+    frames (9 cars) 0.778 / 0.556 both, AP 100 / 58.9 / 51.4 → 100 / 62.5 / 55.0 (at 0.5: 100 /
+    87.5 / 77.5 → 100 / 82.3 / 72.3).
+    """
+    if point_frame == "rectified" or calibration is None or len(bev) == 0:
+        return Boxes(bev, z, half_height)
+    rot = RECT_TO_BEV[:3, :3] @ np.asarray(calibration.R0_rect, np.float64) @ RECT_TO_BEV[:3, :3].T
+    z = rot[2, 0] * bev[:, 0] + rot[2, 1] * bev[:, 1] + rot[2, 2] * z
+    return Boxes(bev, z, half_height)
+
+
 def score_to_probability(score: NDArray) -> NDArray:
     """BT630's calibration (SPEC §1.4, "post 8/14/19"), fitted by the authors on matched/unmatched scores."""
     s = np.asarray(score, dtype=np.float64)
@@ -118,13 +211,18 @@ class VoxelJones(Detector):
             raise InputError(None, f"detector.noise_std must be 5 positive numbers, got {params.noise_std}")
         if not 0.0 <= params.subselect <= 1.0:
             raise ConfigError(f"detector.subselect must lie in [0, 1] (0 = off), got {params.subselect}")
+        if params.point_frame not in ("auto", *POINT_FRAMES):
+            raise ConfigError(f"detector.point_frame must be auto, {' or '.join(POINT_FRAMES)}, got "
+                              f"{params.point_frame!r}")
         self.model: Cascade = load_model(resolve_model_path(params.model))
+        #: Frame of the points the cascade gets (:func:`model_points`).
+        self.point_frame = self.model.point_frame if params.point_frame == "auto" else params.point_frame
         self.grid = grid or GridSpec()
         self.check_tiles = voxeljones_check_tiles(self.grid)
         self._covariance = np.diag(np.square(np.asarray(params.noise_std, np.float64)))
         self._calibration: Calibration | None = None
         self._prepared: tuple[int, NDArray, NDArray, NDArray] | None = None
-        self.provenance = f"VoxelJones lidar detector, model {self.model.path.name}"
+        self.provenance = f"VoxelJones lidar detector, model {self.model.path.name}, {self.point_frame} points"
         #: Tiles scored in the last call (check tiles ∩ mask).
         self.tiles_processed = 0
         #: Seconds spent in the last call: ground fit, cascade, total.
@@ -161,7 +259,7 @@ class VoxelJones(Detector):
                 # fire without points, so they cost nothing: skipping them is the point of SPEC §6.
                 tile_mask = tile_mask & ~empty
         else:
-            points = velodyne_to_bev(inputs.lidar, self._calibration)
+            points = model_points(inputs.lidar, self._calibration, self.point_frame)
             planes = None
         self._prepared = None
         detections = self.detect_bev(points, inputs.frame, tile_mask, planes)
@@ -180,7 +278,8 @@ class VoxelJones(Detector):
         """
         if self.params.subselect <= 0 or inputs.lidar is None or self._calibration is None:
             return None
-        points = np.ascontiguousarray(velodyne_to_bev(inputs.lidar, self._calibration)[:, :3], dtype=np.float64)
+        points = np.ascontiguousarray(model_points(inputs.lidar, self._calibration, self.point_frame)[:, :3],
+                                      dtype=np.float64)
         planes = fit_ground(points, self.grid)
         empty = self._empty_tiles(points, planes)
         self._prepared = (inputs.frame, points, planes, empty)
@@ -201,7 +300,11 @@ class VoxelJones(Detector):
 
     def detect_bev(self, points: NDArray, frame: int = 0, tile_mask: NDArray[np.bool_] | None = None,
                    planes: NDArray | None = None) -> Detections:
-        """Detections from BEV points ``(M, ≥3)`` (ground near z = −1.65); ``planes`` defaults to a fresh fit."""
+        """Detections from BEV points ``(M, ≥3)`` in the model's frame (:func:`model_points`; ground near z = −1.65).
+
+        ``planes`` defaults to a fresh fit. Boxes are in the labels' frame (:func:`to_label_frame`,
+        with the calibration last given; without one, heights stay in the points' frame).
+        """
         t0 = time.perf_counter()
         points = np.ascontiguousarray(np.asarray(points, dtype=np.float64)[:, :3])
         if planes is None:
@@ -243,7 +346,7 @@ class VoxelJones(Detector):
         self.timings.update(ground=t1 - t0, cascade=t2 - t1, detect=time.perf_counter() - t0)
         return Detections(
             frame=frame,
-            boxes=Boxes(bev, ground + HEIGHT / 2, np.full(n, HEIGHT / 2)),
+            boxes=to_label_frame(bev, ground + HEIGHT / 2, np.full(n, HEIGHT / 2), self._calibration, self.point_frame),
             score=score,
             probability=prob,
             covariance=np.broadcast_to(self._covariance, (n, 5, 5)),

@@ -52,7 +52,9 @@ def rotate_about(points: np.ndarray, centre: np.ndarray, phi: float, radius: flo
 
 def study(object_root: Path = OBJECT_ROOT) -> list[dict]:
     """One row per (car, rotation) with a matched detection: direction used and both heading errors."""
-    det = VoxelJones(VoxelJonesParams())
+    # rectified points, as the study was measured (its rotations are about the label, which sits on
+    # the rectified points; the point frame does not change which direction fires)
+    det = VoxelJones(VoxelJonesParams(point_frame="rectified"))
     rows = []
     for index in range(6):
         paths = object_paths(object_root, index)

@@ -11,10 +11,19 @@ anchor frame; ``leaves`` (T, 9) float — 8 leaf values and the cascade rejectio
 ``0 .. n_coarse-1`` are the coarse stage (10 for BT630); an optional integer ``n_coarse`` key
 overrides it for retrained models. A box with lo == hi on some axis is empty (counts nothing,
 always "absent"); training writes such boxes for nodes with too few samples (SPEC §4.4).
+
+**Point frame.** A cascade only knows the points it was trained on, so each model says in which
+frame its input points must be (:attr:`Cascade.point_frame`): an optional string key
+``point_frame`` in the npz (``"rectified"`` or ``"unrectified"``); without it the authors' BT630
+(recognised by the digest of its arrays, :data:`BT630_DIGEST`) is ``"unrectified"`` — the authors
+built their points with ``Tr_velo_to_cam`` alone — and any other model ``"rectified"`` (what
+:mod:`.training` trains on, :func:`framework.lidar.points.velodyne_to_bev`). Why it matters and the
+evidence: :func:`plugins.detectors.voxeljones.detector.to_label_frame`.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +47,12 @@ N_NODES = 7
 MODEL_DIR = Path(__file__).resolve().parents[3] / "data" / "voxeljones"
 #: Model names → files under ``data/voxeljones`` (``detector.model=bt630``).
 MODEL_NAMES = {"bt630": "BT630.npz"}
+#: Point frames a model may declare: rectified camera (R0_rect · Tr_velo_to_cam) or unrectified
+#: (Tr_velo_to_cam alone), each followed by the camera → BEV axis change.
+POINT_FRAMES = ("rectified", "unrectified")
+#: SHA-256 of the authors' BT630 arrays (``splits`` as little-endian int64, then ``leaves`` as
+#: little-endian float64): such a model, without a ``point_frame`` key, wants unrectified points.
+BT630_DIGEST = "868425a020105875dad5e28b9171d89694e45044f79bfbcf06be2f0223770803"
 
 
 @dataclass(frozen=True)
@@ -56,6 +71,8 @@ class Cascade:
         ``(T,)`` float64: reject after tree t when the cumulative score is below ``thresholds[t]``.
     n_coarse
         Number of coarse-stage trees.
+    point_frame
+        ``"rectified"`` or ``"unrectified"``: the frame its input points must be in (module docstring).
     grid_boxes
         ``(4, T, 7, 6)`` int64 per direction, tree and node: the remapped box
         ``(x_lo, y_lo, z_lo, x_hi, y_hi, z_hi)`` in local-grid voxels relative to the anchor
@@ -70,6 +87,7 @@ class Cascade:
     thresholds: NDArray[np.float64]
     n_coarse: int
     grid_boxes: NDArray[np.int64]
+    point_frame: str = "rectified"
 
     @property
     def n_trees(self) -> int:
@@ -107,6 +125,25 @@ def remap_boxes(boxes: NDArray[np.int64]) -> NDArray[np.int64]:
     out[2] = np.stack([8 + v0, 40 - u1, z0, 8 + v1, 40 - u0, z1], axis=-1)
     out[3] = np.stack([40 - v1, u0 - 8, z0, 40 - v0, u1 - 8, z1], axis=-1)
     return out
+
+
+def arrays_digest(splits: NDArray, leaves: NDArray) -> str:
+    """SHA-256 of a model's arrays (``splits`` as ``<i8``, then ``leaves`` as ``<f8``), for :data:`BT630_DIGEST`."""
+    data = np.ascontiguousarray(splits, "<i8").tobytes() + np.ascontiguousarray(leaves, "<f8").tobytes()
+    return hashlib.sha256(data).hexdigest()
+
+
+def _point_frame(path: Path, arrays: dict[str, NDArray]) -> str:
+    if "point_frame" in arrays:
+        value = arrays["point_frame"]
+        text = str(value.reshape(())) if value.dtype.kind == "U" and value.size == 1 else None
+        if text not in POINT_FRAMES:
+            got = repr(text) if text is not None else f"dtype {value.dtype} shape {value.shape}"
+            raise InputError(path, f"'point_frame' must be one string, {' or '.join(POINT_FRAMES)}; got {got}")
+        return text
+    if arrays_digest(arrays["splits"], arrays["leaves"]) == BT630_DIGEST:
+        return "unrectified"
+    return "rectified"
 
 
 def load_model(model: str | Path) -> Cascade:
@@ -169,7 +206,8 @@ def load_model(model: str | Path) -> Cascade:
         t, n, _ = np.argwhere(bad)[0]
         raise InputError(path, f"split box of tree {t} node {n} is {boxes[t, n].tolist()}: expected "
                                f"0 <= lo <= hi <= ({ANCHOR_U}, {ANCHOR_V}, {ANCHOR_Z}) in (u, v, z) voxels")
+    point_frame = _point_frame(path, arrays)
     leaves = leaves.astype(np.float64)
     return Cascade(path=path, boxes=boxes, leaves=np.ascontiguousarray(leaves[:, :8]),
                    thresholds=np.ascontiguousarray(leaves[:, 8]), n_coarse=n_coarse,
-                   grid_boxes=np.ascontiguousarray(remap_boxes(boxes)))
+                   grid_boxes=np.ascontiguousarray(remap_boxes(boxes)), point_frame=point_frame)

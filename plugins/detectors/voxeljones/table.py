@@ -3,8 +3,10 @@
 ``python run.py mode=detector_table`` writes ``results/detector_table.md`` / ``.csv``. Each model is
 measured on two sets, and each row says which:
 
-* the six embedded **real** KITTI object frames (all six are in BT630's training split, so for
-  BT630 this checks the port, not generalisation; only a handful of cars are scored);
+* every embedded **real** KITTI object frame (eight: 000000–000005, 000050, 000134; all are in
+  BT630's training split, so for BT630 this checks the port, not generalisation; only a handful of
+  cars are scored). The row says which frames are cut to the camera's field of view, read from
+  the points (:func:`.check.sweep_coverage`; 000134 is);
 * **held-out simulated** frames: every ``step``-th frame of tracking scenes 0–9 with simulated
   lidar (a stand-in; our model is trained on scenes 10–20 only, so these are unseen by it).
 
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import io
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +35,13 @@ from framework.lidar.objects import object_paths, read_object_calibration
 from framework.lidar.simulator import SimulatorParams
 from framework.types import Boxes, Calibration, FrameInputs, GroundTruth, SequenceInfo
 from plugins.detectors.voxeljones.ap import bev_average_precision, frame_from_labels
-from plugins.detectors.voxeljones.check import read_object_frame_labels
+from plugins.detectors.voxeljones.check import (
+    CUT_TO_CAMERA,
+    TRAINVAL_SPLIT,
+    object_frame_indices,
+    read_object_frame_labels,
+    sweep_coverage,
+)
 from plugins.detectors.voxeljones.detector import VoxelJones, VoxelJonesParams
 
 PAPER_ROW = {"model": "VoxelJones (paper)", "data": "KITTI object test set (real)", "frames": "",
@@ -51,16 +60,37 @@ def _object_gt(path: Path) -> GroundTruth:
     return GroundTruth(0, np.arange(n), category, rows["truncated"], rows["occluded"], bbox, Boxes(rows["bev"]))
 
 
-def real_object_frames(object_root: Path) -> list[tuple[GroundTruth, FrameInputs, Calibration]]:
-    """The real KITTI object frames 000000-000005 with their labels and calibration."""
+def real_object_frames(object_root: Path, indices: Iterable[int] = range(6)
+                       ) -> list[tuple[GroundTruth, FrameInputs, Calibration]]:
+    """The real KITTI object frames ``indices`` that exist, with their labels and calibration.
+
+    The default is the original six, 000000–000005 (callers whose measured figures rest on them);
+    pass :func:`.check.object_frame_indices` for every frame of the tree.
+    """
     items = []
-    for index in range(6):
+    for index in indices:
         paths = object_paths(object_root, index)
         if paths["velodyne"].is_file():
             items.append((_object_gt(paths["label"]),
                           FrameInputs(index, np.eye(4), np.zeros((0, 4, 4)), read_velodyne(paths["velodyne"])),
                           read_object_calibration(object_root, index)))
     return items
+
+
+def object_set_label(items: list[tuple[GroundTruth, FrameInputs, Calibration]]) -> str:
+    """The ``data`` cell of the real-frame row: how many frames, the training split, which are cut to the camera."""
+    indices = [inputs.frame for _, inputs, _ in items]
+    try:
+        with np.load(TRAINVAL_SPLIT) as split:
+            train = {int(i) for i in split["train"]}
+    except (OSError, KeyError):
+        train = set()
+    n_train = sum(i in train for i in indices)
+    split_note = "all in BT630's training split" if n_train == len(indices) else \
+        f"{n_train} of {len(indices)} in BT630's training split"
+    cut = [f"{inputs.frame:06d}" for _, inputs, _ in items if sweep_coverage(inputs.lidar)[0] == CUT_TO_CAMERA]
+    cut_note = f"; {', '.join(cut)} {CUT_TO_CAMERA}" if cut else ""
+    return f"{len(indices)} real KITTI object frames ({split_note}{cut_note})"
 
 
 def write_detector_table(results_dir: Path, object_root: Path, tracking_root: Path, models: dict[str, str],
@@ -73,13 +103,14 @@ def write_detector_table(results_dir: Path, object_root: Path, tracking_root: Pa
         detector = VoxelJones(VoxelJonesParams(model=model))
         # Real object frames: one calibration per frame.
         real = []
-        for gt, inputs, calibration in real_object_frames(object_root):
+        items = real_object_frames(object_root, object_frame_indices(object_root))
+        for gt, inputs, calibration in items:
             detector.set_calibration(calibration)
             start = time.perf_counter()
             det = detector.detect(inputs)
             real.append((frame_from_labels(gt, det.boxes.bev, det.score, VIEW), time.perf_counter() - start))
         ap = bev_average_precision([f for f, _ in real])
-        rows.append({"model": label, "data": "6 real KITTI object frames (all six in BT630's training split)",
+        rows.append({"model": label, "data": object_set_label(items),
                      "frames": len(real), "ap_easy": 100 * ap["easy"], "ap_moderate": 100 * ap["moderate"],
                      "ap_hard": 100 * ap["hard"], "fps": len(real) / sum(t for _, t in real[1:] or real),
                      "gpu": "N"})

@@ -166,10 +166,17 @@ class Integrator:
         d = self.detectability if detectability is None else detectability
         return _miss_odds_kernel(self.exist, d, slots, visibility)
 
-    def matched(self, slots: NDArray, probability: NDArray) -> None:
-        """Objects ``slots`` were associated with detections of ``probability`` (SPEC §1.5)."""
+    def matched(self, slots: NDArray, probability: NDArray) -> NDArray:
+        """Objects ``slots`` were associated with detections of ``probability`` (SPEC §1.5).
+
+        Returns their pruning weights (:meth:`prune_weight_match`), computed from the genuity *before*
+        this update: the weight is the posterior genuity odds given this detection, so computing it
+        from the already-updated genuity counted the detection's score twice (issue 15).
+        """
+        weights = self.prune_weight_match(slots, probability)
         _matched_kernel(self.exist, self.genuity, self.detectability, self.count, self.score_rms, self.stationary,
                         slots, probability, self.params.genuity, self.params.rms_window)
+        return weights
 
     def missed(self, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None) -> None:
         """Objects ``slots`` were not detected; ``visibility`` is their probability of being in view.
@@ -200,6 +207,7 @@ class Integrator:
         self.exist[slots] = 0.0
 
     def prune_weight_match(self, slots: NDArray, probability: NDArray) -> NDArray:
-        """Pruning weight of a matched object (SPEC §1.7): posterior genuity odds of the match."""
+        """Pruning weight of a matched object (SPEC §1.7): posterior genuity of the match, from the prior genuity
+        (call before the update; :meth:`matched` does and returns it)."""
         g = self.genuity[slots]
         return g * probability / np.maximum(g * probability + (1 - g) * (1 - probability), 1e-12)

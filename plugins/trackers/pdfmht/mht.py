@@ -108,7 +108,7 @@ def associate_and_update(tracker, bev: NDArray, probability: NDArray, noise: NDA
     new = np.flatnonzero(parent < 0)
     if len(matched):
         motion.update(mean, cov, matched, bev[det[matched]], noise[det[matched]], p.flip_tolerance)
-        state.matched(matched, probability[det[matched]])
+        match_weights = state.matched(matched, probability[det[matched]])
     if len(missed):
         state.missed(missed, vis[missed])
     new_exist = state.new_existence(occupancy[det[new]], probability[det[new]])
@@ -121,7 +121,8 @@ def associate_and_update(tracker, bev: NDArray, probability: NDArray, noise: NDA
     # Prune children to the slot capacity by weight × hypothesis support (SPEC §1.9).
     support = np.exp(-(costs - costs.min())) @ membership
     weight = np.zeros(len(keys))
-    weight[matched] = state.prune_weight_match(matched, probability[det[matched]])
+    if len(matched):
+        weight[matched] = match_weights
     weight[missed] = state.reported_score[missed]
     weight[new] = new_exist * probability[det[new]]
     weight = weight * support * (state.exist > 0)

@@ -15,6 +15,8 @@ from framework.validation import param
 
 #: ``visibility`` choices (the tracker's ``VISIBILITY_MODES``; lidar arrives with the lidar issue).
 VISIBILITY_MODES = ("tracks", "constant", "lidar")
+#: ``report_score`` choices: existence·genuity, or that times the probability of being within match distance.
+REPORT_SCORES = ("existence", "localised")
 
 
 @dataclass
@@ -77,6 +79,17 @@ class PDFMHTParams:
     # --- output ---
     predict_frames: int = param(10, ge=0, le=1000)  #: 1-second prediction horizon (frames)
     prediction_heading_variance_scale: float = param(0.25, ge=0)  #: θ variance ÷ 4 before predicting ahead (authors')
+    #: reported estimate score (issue 15): existence = existence·genuity (the authors'); localised = that ×
+    #: P(true centre within the match region | the estimate's x-y covariance), see :mod:`.localisation`.
+    #: Objects are still *reported* by existence·genuity > report_cutoff; only their score changes.
+    #: Default localised (NOT the authors'): it won MOTA on train scenes 10-20 in every row measured
+    #: (PointRCNN +0.5..+0.9, mono3d +7.3, VoxelJones +1.5..+2.1, fusion +5.3..+7.5, ablations included)
+    report_score: str = param("localised", choices=REPORT_SCORES)
+    #: m, semi-axis of the match region along the estimate's heading: the evaluation matches at BEV IoU > 0.3;
+    #: two 4.5 × 1.8 m cars keep IoU > 0.3 up to 2.42 m apart along (0.97 m across); the largest ellipse of
+    #: that aspect inside the (hyperbolic) IoU > 0.3 region has 0.842 × those semi-axes (2.04, 0.82)
+    report_match_along: float = param(2.04, gt=0)
+    report_match_across: float = param(0.82, gt=0)  #: m, the same across the heading (see report_match_along)
     # --- camera + sparse lidar fusion (SPEC §5.3–5.6; used when laser batches arrive) ---
     fusion_laser_detectability: float = param(0.98, ge=0, le=1)  #: each laser's steady-state detectability
     fusion_box_log_rate: float = param(-2.0)  #: + log laser occupancy: a lidar box is clutter

@@ -13,7 +13,9 @@ Per frame, in the authors' order:
 6. association (single hypothesis: Hungarian on the cost of SPEC §1.7; or MHT with Murty's k-best,
    ``hypotheses > 1``), then matched / missed / new updates and pruning to ``n_objects``;
 7. report objects with existence·genuity > 0.1 with labels that are created when an object is
-   first reported, and (optionally) their 1-second-ahead prediction.
+   first reported, and (optionally) their 1-second-ahead prediction; the reported score is
+   existence·genuity, or with ``report_score=localised`` that times the probability that the
+   estimate is within the evaluation's match distance (:mod:`.localisation`, issue 15).
 
 Differences from the authors' code, each deliberate (SPEC §7.10):
 
@@ -52,6 +54,7 @@ from plugins.trackers.pdfmht import mht, motion
 from plugins.trackers.pdfmht.fusion import LASER_PREFIX
 from plugins.trackers.pdfmht.grid import GridSpec, check_tiles
 from plugins.trackers.pdfmht.integrator import Integrator
+from plugins.trackers.pdfmht.localisation import match_probability
 from plugins.trackers.pdfmht.mht import HypothesisSet
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 from plugins.trackers.pdfmht.params import PDFMHTParams
@@ -324,7 +327,7 @@ class PDFMHT(Tracker):
             if range_bias is not None:
                 z, r = motion.unscale_measurement(z, r, range_bias[matched_slots])
             motion.update(self.mean, self.cov, matched_slots, z, r, p.flip_tolerance)
-            self.state.matched(matched_slots, probability[pair_cols])
+            match_weights = self.state.matched(matched_slots, probability[pair_cols])
         if len(missed_slots):
             self.state.missed(missed_slots, obj_vis[missed_slots])
 
@@ -334,7 +337,8 @@ class PDFMHT(Tracker):
         free = np.flatnonzero(~self.state.alive)
         if len(new_cols) > len(free):
             weights_old = np.zeros(p.n_objects)
-            weights_old[matched_slots] = self.state.prune_weight_match(matched_slots, probability[pair_cols])
+            if len(matched_slots):
+                weights_old[matched_slots] = match_weights
             weights_old[missed_slots] = self.state.reported_score[missed_slots]
             alive = np.flatnonzero(self.state.alive)
             everything = np.concatenate([weights_old[alive], weights_new])
@@ -401,10 +405,16 @@ class PDFMHT(Tracker):
         self.label[unlabelled] = np.arange(self.next_label, self.next_label + len(unlabelled))
         self.next_label += len(unlabelled)
         boxes = Boxes(self.mean[reported, :5])
+        score = score[reported]
+        if p.report_score == "localised":  # × P(within match distance), issue 15; the reported set is unchanged
+            score = score * match_probability(self.mean[reported, 2], self.cov[reported, :2, :2],
+                                              p.report_match_along, p.report_match_across)
+        elif p.report_score != "existence":
+            raise ConfigError(f"tracker.report_score must be existence or localised; got {p.report_score!r}")
         predicted = {}
         if p.predict_frames > 0 and len(inputs.future_ego) >= p.predict_frames:
             predicted[p.predict_frames] = self._predict_ahead(reported, inputs.future_ego[: p.predict_frames])
-        return TrackEstimates(inputs.frame, self.label[reported], boxes, score[reported], predicted)
+        return TrackEstimates(inputs.frame, self.label[reported], boxes, score, predicted)
 
     def _predict_ahead(self, slots: NDArray, future_ego: NDArray) -> Boxes:
         """Each object's box ``len(future_ego)`` frames ahead, in that frame (SPEC §1.8 prediction mode)."""
