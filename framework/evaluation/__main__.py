@@ -13,31 +13,15 @@ import sys
 from pathlib import Path
 
 from framework.errors import PersistBenchError
-from framework.evaluation.evaluate import SceneData, evaluate_scenes
-from framework.evaluation.prepare import EvalParams
-from framework.kitti.calib import read_calibration
-from framework.kitti.labels import read_tracking_labels
-from framework.kitti.layout import KittiTrackingRoot
-from framework.tables import EstimateTable
+from framework.evaluation.evaluate import evaluate_scenes, load_run_scenes
 
 KEYS = ("n_gt", "mota", "motp", "id_switches", "clear_id_switches", "hota", "idf1", "recall", "precision")
 
 
-def rescore(run_dir: Path) -> dict:
-    """The metrics of ``run_dir`` computed again from its tables."""
-    stored = json.loads((run_dir / "metrics.json").read_text())
-    config = stored["config"]
-    params = EvalParams(**{**config["eval"], "scored_classes": tuple(config["eval"]["scored_classes"])})
-    root = KittiTrackingRoot(Path(config["dataset_root"]))
-    scenes = []
-    for sequence, first, end in stored["scenes"]:
-        pred_path = run_dir / "predictions" / f"{sequence:04d}.txt"
-        predictions = EstimateTable.read_kitti_text(pred_path)
-        scenes.append(SceneData(sequence, first, end, read_tracking_labels(root.label_path(sequence)),
-                                read_calibration(root.calib_path(sequence)),
-                                EstimateTable.read_kitti_text(run_dir / "estimates" / f"{sequence:04d}.txt"),
-                                predictions if len(predictions) else None))
-    metrics, _, _ = evaluate_scenes(scenes, params)
+def rescore(run_dir: Path, threshold: float | None = None) -> dict:
+    """The metrics of ``run_dir`` computed again from its tables (at its best threshold, or at ``threshold``)."""
+    scenes, params = load_run_scenes(run_dir)
+    metrics, _, _ = evaluate_scenes(scenes, params, threshold=threshold)
     return metrics
 
 
