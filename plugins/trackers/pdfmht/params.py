@@ -82,9 +82,10 @@ class PDFMHTParams:
     #: reported estimate score (issue 15): existence = existence·genuity (the authors'); localised = that ×
     #: P(true centre within the match region | the estimate's x-y covariance), see :mod:`.localisation`.
     #: Objects are still *reported* by existence·genuity > report_cutoff; only their score changes.
-    #: Default localised (NOT the authors'): it won MOTA on train scenes 10-20 in every row measured
-    #: (PointRCNN +0.5..+0.9, mono3d +7.3, VoxelJones +1.5..+2.1, fusion +5.3..+7.5, ablations included)
-    report_score: str = param("localised", choices=REPORT_SCORES)
+    #: localised won MOTA on train scenes 10-20 in every row measured (PointRCNN +0.5..+0.9, mono3d +7.3,
+    #: VoxelJones +1.5..+2.1, fusion +5.3..+7.5, ablations included), so it is to become the default; the default
+    #: stays existence (the authors') until every table and README number is re-measured with it (issue 15, open).
+    report_score: str = param("existence", choices=REPORT_SCORES)
     #: m, semi-axis of the match region along the estimate's heading: the evaluation matches at BEV IoU > 0.3;
     #: two 4.5 × 1.8 m cars keep IoU > 0.3 up to 2.42 m apart along (0.97 m across); the largest ellipse of
     #: that aspect inside the (hyperbolic) IoU > 0.3 region has 0.842 × those semi-axes (2.04, 0.82)
