@@ -34,6 +34,7 @@ tune:                       # mode=tune: a detection cutoff chosen on scenes 10-
   values: [0, 0.08, 0.15, 0.25, 0.35, 0.5, 0.65, 0.8]
   objective: wo_genuity     # the row whose train-scene MOTA picks the cutoff (or: mean)
   n_jobs: 1
+  grid: full                # full: every row at every cutoff | objective: the objective row only, the others at the choice
   write_rows: true          # write conf/row/<block>-cutoff_<name>.yaml with the chosen cutoff
 train:                      # mode=train_detector (VoxelJones on simulated sweeps of scenes 10-20)
   out: ${pb_data:voxeljones}/persistbench_vj.npz   # our trained model (embedded)

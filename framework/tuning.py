@@ -70,6 +70,8 @@ REPO_ROOT = CONF_ROW.parents[1]
 #: 0.65 and 0.8 because on PointRCNN the w/o-genuity row still gains at 0.5: a choice at the edge of the grid
 #: is not a maximum (PointRCNN's p = min(sigmoid(score − 3), 0.99), so 0.8 drops scores below 4.4).
 DEFAULT_VALUES = (0.0, 0.08, 0.15, 0.25, 0.35, 0.5, 0.65, 0.8)
+#: ``tune.grid`` choices (:func:`tune_block`).
+GRID_KINDS = ("full", "objective")
 #: The authors' no-genuity cutoff (``tracker.no_genuity_min_probability`` default; their PointRCNN reader's note).
 AUTHORS_CUTOFF = 0.15
 #: What a tuned row's name says.
@@ -456,7 +458,7 @@ def tune_markdown(block: str, grid: pd.DataFrame, chosen: float, objective: str,
             mota = by_value.get(float(v), math.nan)
             text = "" if pd.isna(mota) else f"{mota:.2f}"
             cells.append(f"**{text}**" if float(v) == chosen and text else text)
-        cells.append(fmt_cutoff(own))
+        cells.append(fmt_cutoff(own) if len(by_value) > 1 else "(run at the choice only)")
         lines.append("| " + " | ".join(cells) + " |")
     if objective == "mean":
         mean = grid.groupby("value")["mota"].mean()
@@ -478,8 +480,13 @@ def tune_markdown(block: str, grid: pd.DataFrame, chosen: float, objective: str,
 
 def tune_block(block: str, results_dir: Path, values: Sequence[float] = DEFAULT_VALUES, objective: str = "wo_genuity",
                runner: Runner | None = None, n_jobs: int = 1, row_dir: Path = CONF_ROW, write_rows: bool = True,
-               passed_on: Sequence[str] = ()) -> dict:
+               passed_on: Sequence[str] = (), grid_kind: str = "full") -> dict:
     """``mode=tune``: run the grid, choose the cutoff, write ``results/tune/<block>.*`` and the cutoff rows.
+
+    ``grid_kind`` (``tune.grid``): ``full`` runs every row at every cutoff (the table then shows each row's
+    own best too); ``objective`` runs the objective row at every cutoff and the other rows only at the
+    chosen one — the same choice (it reads only the objective's runs) for a fraction of the runs, which is
+    what makes the lidar blocks affordable (a VoxelJones run on scenes 10–20 is minutes, not seconds).
 
     ``runner`` runs one :class:`TuneJob` (default: :func:`run_job`, ``python run.py … dataset.scenes=train``,
     cached like every run). Returns the content of ``results/tune/<block>.yaml``.
@@ -492,8 +499,17 @@ def tune_block(block: str, results_dir: Path, values: Sequence[float] = DEFAULT_
     rows = block_rows(block, row_dir)
     target = objective_row(rows, objective)
     runner = runner or (lambda job: run_job(job, results_dir, passed_on))
-    grid = run_grid(tune_jobs(rows, values, registry), runner, n_jobs)
-    chosen, _ = choose_cutoff(grid, target)
+    if grid_kind not in GRID_KINDS:
+        raise ConfigError(f"tune.grid={grid_kind!r}: expected one of {', '.join(GRID_KINDS)}")
+    if grid_kind == "objective" and target != "mean":
+        # The choice reads only the objective's runs: sweep it alone, then run the other rows at the choice.
+        first = run_grid(tune_jobs([r for r in rows if r.name == target], values, registry), runner, n_jobs)
+        chosen, _ = choose_cutoff(first, target)
+        rest = run_grid(tune_jobs([r for r in rows if r.name != target], [chosen], registry), runner, n_jobs)
+        grid = pd.concat([first, rest], ignore_index=True)
+    else:
+        grid = run_grid(tune_jobs(rows, values, registry), runner, n_jobs)
+        chosen, _ = choose_cutoff(grid, target)
 
     out_dir = results_dir / "tune"
     source_path = (out_dir / f"{block}.yaml").resolve()
@@ -510,6 +526,7 @@ def tune_block(block: str, results_dir: Path, values: Sequence[float] = DEFAULT_
         "rule": "argmax of the objective's MOTA on scenes 10-20 at each run's own best threshold there; "
                 "ties: the smaller cutoff; applied as detector.min_probability (keep p > max(cutoff, detector "
                 "default)) to every row of the block",
+        "grid": grid_kind,
         "per_row": {r: {"best": float(min(part.loc[part["mota"] == part["mota"].max(), "value"])),
                         "mota": {fmt_cutoff(v): float(m) for v, m in zip(part["value"], part["mota"], strict=True)}}
                     for r, part in grid.groupby("row", sort=False)},
@@ -545,7 +562,8 @@ def tune_from_config(cfg: Any, task_overrides: Sequence[str] = ()) -> dict:
                          objective=str(OmegaConf.select(cfg, "tune.objective", default="wo_genuity")),
                          n_jobs=int(OmegaConf.select(cfg, "tune.n_jobs", default=1)),
                          write_rows=bool(OmegaConf.select(cfg, "tune.write_rows", default=True)),
-                         passed_on=[o for o in task_overrides if PASSED_ON.match(o)])
+                         passed_on=[o for o in task_overrides if PASSED_ON.match(o)],
+                         grid_kind=str(OmegaConf.select(cfg, "tune.grid", default="full")))
     out = Path(cfg.results_dir) / "tune" / f"{block}.md"
     print(out.read_text())
     print(f"cutoff of block {block}: {fmt_cutoff(summary['chosen'])} (chosen on scenes 10-20) -> {out} (.csv, .yaml); "

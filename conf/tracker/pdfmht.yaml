@@ -35,7 +35,7 @@ report_cutoff: 0.1                      # report objects with existence·genuity
 roi_slope: 0.87
 roi_inner: [0.0, 55.0, 1.87]            # x_min, x_max, |y| offset: r halved
 roi_outer: [-5.0, 63.0, 6.0]            # outside: r = 0
-visibility: tracks                      # tracks | constant | lidar (lidar arrives with the lidar issue)
+visibility: constant                    # constant (the authors') | tracks (shadows of tracked boxes) | lidar
 constant_visibility: 1.0                # tile visibility when visibility=constant (and unshadowed with tracks)
 min_visibility: 0.05                    # floor of a shadowed check tile's visibility
 occupancy_entry: 0.05                   # expected new untracked vehicles per tile per step

@@ -14,8 +14,14 @@ z = −1.65. That is the authors' v2 convention, so the preselection keeps its �
 
 Plane format, as saved by the authors (``(20, 32, 4)`` per frame): ``(a, b, c, d)`` with unit
 normal and c > 0; height above ground = a·x + b·y + c·z − d; ground elevation at (x, y) =
-(d − a·x − b·y) / c (SPEC writes it without the division by c, which is ≥ 0.99 for accepted
-planes; we divide, the exact value).
+d − a·x − b·y, **without** dividing by c. Decision: the exact elevation of the plane is
+(d − a·x − b·y) / c, but the authors' code (v2 ``occlusion.py`` at the tile corners,
+``ground.py`` ``planes2Transforms`` at the tile centres) and SPEC §1.6 use the undivided form;
+c ≥ 0.99 for accepted planes, so the two differ by under 1 % of d − a·x − b·y (≤ 2 cm at road
+level). We take theirs, to be faithful to their code: with it and the other details of
+:func:`fit_ground` and :func:`framework.lidar.occlusion.lidar_tile_visibility` matched to their
+code, our tile visibility on the real scene-0 sweeps reproduces theirs (docs/pdfmht_vs_authors.md
+D10), and their computation measured better there than ours had (MOTA w/o genuity 69.05 vs 66.19).
 """
 
 from __future__ import annotations
@@ -43,12 +49,14 @@ PRESELECT_BASE = 0.5 * math.sqrt(1.04)
 #: Fewest points for a supertile to be fitted, and fewest inliers for a fit to be accepted.
 MIN_POINTS = 100
 MIN_INLIERS = 100
-#: Height histogram bin [m] of the initial plane.
+#: Nominal height-histogram bin [m] of the initial plane: ⌊range / HIST_BIN⌋ + 1 equal bins over [min z, max z].
 HIST_BIN = 0.3
 #: Inlier band [m] (|height| < INLIER), also the "below the plane" threshold.
 INLIER = 0.15
-#: Number of PCA refits.
-N_ITERATIONS = 8
+#: Planes evaluated per supertile: the initial level plane and up to N_PLANES − 1 PCA refits
+#: (the authors' ``sac_niter = 8`` loop evaluates one plane per pass; the refit made in the last
+#: pass is never scored).
+N_PLANES = 8
 #: Steepest accepted normal: normal_z ≥ 1 / (1 + 0.1²) (SPEC §1.6).
 MIN_NORMAL_Z = 1.0 / (1.0 + 0.1**2)
 #: Largest accepted fraction of points more than INLIER below the plane.
@@ -70,7 +78,7 @@ def flat_ground(spec: GridSpec, height: float = -CAMERA_HEIGHT) -> FloatArray:
 
 
 def ground_height(planes: ArrayLike, spec: GridSpec, xy: ArrayLike) -> FloatArray:
-    """``(N,)`` ground elevation (d − a·x − b·y) / c at BEV positions ``xy (N, 2)``.
+    """``(N,)`` ground elevation d − a·x − b·y at BEV positions ``xy (N, 2)`` (undivided: module docstring).
 
     Each position uses the plane of its tile; positions outside the grid use the nearest edge
     tile (its plane extrapolated), because callers such as the occlusion model evaluate tile
@@ -84,7 +92,7 @@ def ground_height(planes: ArrayLike, spec: GridSpec, xy: ArrayLike) -> FloatArra
     i = np.clip(idx[:, 0], 0, spec.nx - 1)
     j = np.clip(idx[:, 1], 0, spec.ny - 1)
     p = planes[i, j]
-    return (p[:, 3] - p[:, 0] * xy[:, 0] - p[:, 1] * xy[:, 1]) / p[:, 2]
+    return p[:, 3] - p[:, 0] * xy[:, 0] - p[:, 1] * xy[:, 1]
 
 
 def fit_ground(points_bev: ArrayLike, spec: GridSpec) -> FloatArray:
@@ -100,11 +108,32 @@ def fit_ground(points_bev: ArrayLike, spec: GridSpec) -> FloatArray:
        (nx − 1) // 2 × (ny − 1) // 2 of them and the outermost tile rows/columns are covered by
        layer 0 only (our reading: SPEC does not say how the offset layer treats the grid edge).
     3. Per supertile with at least 100 points: see :func:`_fit_supertile`.
-    4. Each tile takes the higher-scoring accepted supertile of the (up to) two covering it
-       (layer 0 on ties).
+    4. Each tile takes the higher-scoring accepted supertile of the (up to) two covering it. On
+       a tie it keeps the supertile in whose lower-y column it lies (layer 0 for even j, layer 1
+       for odd j): the authors' code visits the two in that order and replaces only on a strictly
+       higher score.
     5. Tiles without an accepted plane copy the plane of the nearest fitted tile by a two-pass
-       chamfer distance transform (forward over the previous row and the left neighbour with
-       penalties 1 for edge and 1.5 for diagonal neighbours, then the mirrored backward pass).
+       chamfer distance transform, with the authors' neighbours and order: the forward pass (rows
+       ascending) looks at (i, j−1) and (i−1, j) with penalty 1, then (i−1, j−1) with 1.5; the
+       backward pass at (i, j+1), (i+1, j), (i+1, j+1); the first strictly nearer candidate wins.
+       Three neighbours per pass (no anti-diagonal), so the distances are cruder than a full
+       chamfer transform's, but this decides which fitted plane an empty tile copies, and an
+       empty tile far from the points extrapolates that plane's tilt over tens of metres.
+
+    Decisions (4, 5 and those of :func:`_fit_supertile`): as the authors' code does (v2
+    ``ground.py``), to be faithful to it; measured on the real scene-0 sweeps, where our planes
+    now equal theirs on the same points (to 4e−11) and our tile visibility theirs
+    (docs/pdfmht_vs_authors.md D10; that computation scores MOTA 69.05 w/o genuity on scene 0
+    against 66.19 for our former one). Reverting one item at a time, the mean |Δ| of ground
+    height at the check-tile centres against theirs becomes: our former fill (four neighbours per
+    pass, (i−1, j) first) 0.19 m, up to 6.9 m, and tile visibility 0.010; the former fill order
+    alone 0.017 m; layer 0 on every tie about 1e−6 m (rare, up to 6 cm; visibility unchanged).
+
+    Not adopted (plain bugs of their code): in the offset layer their supertile index folds the
+    edge columns j = 0 and j = ny − 1 into the neighbouring row of supertiles, and their
+    preselection keeps points on the grid's far edges, whose tile index then aliases into
+    another supertile. If no tile is fitted at all their planes stay all zero; we use the level
+    plane.
     6. If no tile is fitted at all, the flat v2 plane (:func:`flat_ground`).
 
     Parameters
@@ -121,7 +150,7 @@ def fit_ground(points_bev: ArrayLike, spec: GridSpec) -> FloatArray:
     settings = np.array([spec.x0, spec.y0, spec.tile, PRESELECT_SLOPE, PRESELECT_BASE + PRESELECT_OFFSET,
                          HIST_BIN, INLIER, MIN_NORMAL_Z, MAX_BELOW, EDGE_PENALTY, DIAGONAL_PENALTY])
     planes = np.zeros((spec.nx, spec.ny, 4))
-    any_fit = _fit_ground_kernel(pts, spec.nx, spec.ny, settings, MIN_POINTS, MIN_INLIERS, N_ITERATIONS, planes)
+    any_fit = _fit_ground_kernel(pts, spec.nx, spec.ny, settings, MIN_POINTS, MIN_INLIERS, N_PLANES, planes)
     if not any_fit:
         return flat_ground(spec)
     return planes
@@ -166,52 +195,99 @@ def _smallest_eigenvector(cov: NDArray) -> tuple[float, float, float]:
 
 
 @njit(cache=True, error_model="numpy")
-def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_iterations: int, out: NDArray) -> float:
-    """Fit one supertile's points ``sub (n, 3)``; write its plane into ``out (4,)``; return the score.
+def _initial_height(sub: NDArray, nominal_bin: float, half_band: float) -> float:
+    """Elevation of the initial level plane of one supertile's points ``sub (n, 3)``, n ≥ 1.
 
-    Returns −1 when the fit is rejected. Steps (SPEC §1.6):
+    The lowest well-populated height layer: the points' z range [min z, max z] is cut into
+    k = ⌊range / nominal_bin⌋ + 1 **equal** bins of width range / k (so the bins span the range
+    exactly and are at most ``nominal_bin`` wide), and the plane goes through the centre of the
+    lowest bin holding more than half as many points as the fullest one. With a single bin
+    (range < ``nominal_bin``) it is min(max z, min z + ``half_band``).
 
-    1. Initial level plane at the centre of the lowest 0.3 m height bin (bins from min z) whose
-       count exceeds half the fullest bin's; with a single bin, at min(max z, min z + 0.15).
-       Starting low matters: the fullest bin may be a car or a wall, the road is the lowest
-       well-populated layer.
-    2. ``n_iterations`` refits: take the inliers (|height| < 0.15 m) of the current plane and
-       refit by PCA (normal = eigenvector of the smallest covariance eigenvalue, flipped up,
-       through the inlier mean); stop when the refit is steeper than normal_z < 1/(1 + 0.1²) or
-       has fewer than 3 inliers. Every plane tried (the initial one and each refit) is counted,
-       and the one with the most inliers is kept (on ties the later one: a refit with as many
-       inliers fits them better, e.g. a tilted road whose points all lie within 0.15 m of level).
-    3. Accept if fewer than 10 % of the points lie more than 0.15 m below it (a plane floating
-       above the road, e.g. on car roofs, has many) and it has more than ``min_inliers``
-       inliers. Score = inliers · (1 − below fraction).
+    Why equal-width bins over the range rather than fixed 0.3 m bins from min z: that is what the
+    authors' code does (v2 ``ground.py``, ``np.histogram(z, bins=k)``), to be faithful to it.
+    The two put the bin centres, hence the initial plane, in different places, and with ties
+    kept by the initial plane (:func:`_fit_supertile`) that plane is often the final one: on the
+    scene-0 sweeps fixed bins alone raise the mean |Δ| against theirs to 0.10 m in ground height
+    at the check-tile centres and 0.0055 in tile visibility. Their bin assignment is reproduced
+    exactly: edges min z + i·(range / k), the last edge max z itself, each bin half-open except
+    the last, which holds max z (numpy's rule).
+
+    Why start low: the fullest layer may be a car or a wall; the road is the lowest layer with
+    many points.
     """
-    bin_size, inlier, min_nz, max_below = settings[5], settings[6], settings[7], settings[8]
     n = sub.shape[0]
     zmin = math.inf
     zmax = -math.inf
     for k in range(n):
         zmin = min(zmin, sub[k, 2])
         zmax = max(zmax, sub[k, 2])
-    n_bins = int((zmax - zmin) / bin_size) + 1
+    span = zmax - zmin
+    n_bins = int(span / nominal_bin) + 1
     if n_bins == 1:
-        h0 = min(zmax, zmin + 0.5 * bin_size)
-    else:
-        counts = np.zeros(n_bins, dtype=np.int64)
-        for k in range(n):
-            counts[min(int((sub[k, 2] - zmin) / bin_size), n_bins - 1)] += 1
-        top = counts.max()
-        first = 0
-        for b in range(n_bins):
-            if 2 * counts[b] > top:
-                first = b
-                break
-        h0 = zmin + bin_size * (first + 0.5)
-    a, b_, c, d = 0.0, 0.0, 1.0, h0
+        return min(zmax, zmin + half_band)
+    width = span / n_bins
+    counts = np.zeros(n_bins, dtype=np.int64)
+    for k in range(n):
+        z = sub[k, 2]
+        b = min(int((z - zmin) / span * n_bins), n_bins - 1)
+        # the float estimate can be one off near an edge: settle it against the edges themselves
+        if z < zmin + b * width:
+            b -= 1
+        elif b < n_bins - 1 and z >= zmin + (b + 1) * width:
+            b += 1
+        counts[b] += 1
+    top = counts.max()
+    first = 0
+    for b in range(n_bins):
+        if 2 * counts[b] > top:
+            first = b
+            break
+    return (first + 0.5) * width + zmin
+
+
+@njit(cache=True, error_model="numpy")
+def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_planes: int, out: NDArray) -> float:
+    """Fit one supertile's points ``sub (n, 3)``; write its plane into ``out (4,)``; return the score.
+
+    Returns −1 when the fit is rejected. Steps (SPEC §1.6):
+
+    1. Initial level plane at :func:`_initial_height`.
+    2. Up to ``n_planes`` planes are scored, the initial one and then PCA refits: each refit takes
+       the inliers (|height| < 0.15 m) of the plane just scored and fits them by PCA (normal =
+       eigenvector of the smallest covariance eigenvalue, flipped up, through the inlier mean).
+       The search stops early when a plane has no inliers, or when a refit is steeper than
+       normal_z < 1/(1 + 0.1²) (that refit is discarded). The plane kept is the first one with
+       the most inliers: a later plane replaces it only with **strictly more** inliers.
+    3. Accept if fewer than 10 % of the points lie more than 0.15 m below it (a plane floating
+       above the road, e.g. on car roofs, has many) and it has more than ``min_inliers``
+       inliers. Score = inliers · (1 − below fraction).
+
+    Decisions, as the authors' code does (v2 ``ground.py``: ``sac_niter = 8`` passes, each
+    scoring one plane; ``npoints > best_npoints``), to be faithful to it (measured: see
+    :func:`fit_ground`; reverting one item at a time on the scene-0 sweeps, the mean |Δ| of tile
+    visibility against theirs becomes 0.007 for ties to the later plane, with 0.10 m mean ground
+    difference, and 0.0002 for 9 planes):
+
+    * 8 planes, not 9: the refit computed in the last pass is never scored;
+    * ties keep the earlier plane, usually the level initial one. The cost: when the initial
+      plane already holds every road point, the refit through their mean has no more inliers
+      and the plane stays at the height-bin centre, up to 0.15 m off the road's mean height
+      (inside the inlier band), and level on a gently sloped road. Our former rule (ties to the
+      later refit) put it on the road; the authors' tracker ran with their rule.
+    One deliberate difference: with 1 or 2 inliers the search stops, since the PCA normal of so
+    few points is undefined (the authors' code refits anyway and takes whichever null vector
+    LAPACK returns). It could matter only if such a refit happened to find the road again; on
+    the scene-0 sweeps every plane equals theirs.
+    """
+    inlier, min_nz, max_below = settings[6], settings[7], settings[8]
+    n = sub.shape[0]
+    a, b_, c, d = 0.0, 0.0, 1.0, _initial_height(sub, settings[5], inlier)
     best = np.array([a, b_, c, d])
-    best_in = -1
+    best_in = 0
     best_below = 0
     cov = np.empty((3, 3))
-    for it in range(n_iterations + 1):
+    for it in range(n_planes):
         count = 0
         below = 0
         sx = sy = sz = 0.0
@@ -232,11 +308,11 @@ def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_iteratio
                 syy += y * y
                 syz += y * z
                 szz += z * z
-        if count >= best_in:  # ties go to the later refit, the better least-squares fit
+        if count > best_in:  # strictly more: ties keep the earlier plane (docstring)
             best_in = count
             best_below = below
             best[0], best[1], best[2], best[3] = a, b_, c, d
-        if it == n_iterations or count < 3:
+        if it == n_planes - 1 or count < 3:
             break
         mx, my, mz = sx / count, sy / count, sz / count
         cov[0, 0] = sxx / count - mx * mx
@@ -265,7 +341,7 @@ def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_iteratio
 
 @njit(cache=True, error_model="numpy")
 def _fit_layer(pts: NDArray, ti: NDArray, tj: NDArray, offset: int, nx: int, ny: int, settings: NDArray,
-               min_points: int, min_inliers: int, n_iterations: int, planes: NDArray, scores: NDArray) -> None:
+               min_points: int, min_inliers: int, n_planes: int, planes: NDArray, scores: NDArray) -> None:
     """Fit every supertile of one layer (tiles offset + 2S, offset + 2S + 1); counting sort by supertile."""
     sx = (nx - offset) // 2
     sy = (ny - offset) // 2
@@ -302,12 +378,12 @@ def _fit_layer(pts: NDArray, ti: NDArray, tj: NDArray, offset: int, nx: int, ny:
         for q in range(m):
             k = order[lo + q]
             sub[q, 0], sub[q, 1], sub[q, 2] = pts[k, 0], pts[k, 1], pts[k, 2]
-        scores[si, sj] = _fit_supertile(sub[:m], settings, min_inliers, n_iterations, planes[si, sj])
+        scores[si, sj] = _fit_supertile(sub[:m], settings, min_inliers, n_planes, planes[si, sj])
 
 
 @njit(cache=True, error_model="numpy")
 def _fit_ground_kernel(pts: NDArray, nx: int, ny: int, settings: NDArray, min_points: int, min_inliers: int,
-                       n_iterations: int, planes: NDArray) -> bool:
+                       n_planes: int, planes: NDArray) -> bool:
     """Preselect, fit both layers, choose per tile and fill; write ``planes``; False if nothing fitted."""
     x0, y0, tile, slope, limit = settings[0], settings[1], settings[2], settings[3], settings[4]
     edge, diagonal = settings[9], settings[10]
@@ -335,42 +411,52 @@ def _fit_ground_kernel(pts: NDArray, nx: int, ny: int, settings: NDArray, min_po
     s0 = np.full((nx // 2, ny // 2), -1.0)
     p1 = np.zeros(((nx - 1) // 2, (ny - 1) // 2, 4))
     s1 = np.full(((nx - 1) // 2, (ny - 1) // 2), -1.0)
-    _fit_layer(sel, ti, tj, 0, nx, ny, settings, min_points, min_inliers, n_iterations, p0, s0)
-    _fit_layer(sel, ti, tj, 1, nx, ny, settings, min_points, min_inliers, n_iterations, p1, s1)
+    _fit_layer(sel, ti, tj, 0, nx, ny, settings, min_points, min_inliers, n_planes, p0, s0)
+    _fit_layer(sel, ti, tj, 1, nx, ny, settings, min_points, min_inliers, n_planes, p1, s1)
 
     dist = np.full((nx, ny), math.inf)
     any_fit = False
     for i in range(nx):
         for j in range(ny):
-            score = -1.0
-            if i // 2 < p0.shape[0] and j // 2 < p0.shape[1] and s0[i // 2, j // 2] >= 0:
-                score = s0[i // 2, j // 2]
+            # the two covering supertiles; the one holding this tile in its lower-y column is
+            # considered first and keeps ties (see fit_ground)
+            s_a = -1.0
+            s_b = -1.0
+            if i // 2 < p0.shape[0] and j // 2 < p0.shape[1]:
+                s_a = s0[i // 2, j // 2]
+            u = (i - 1) // 2
+            v = (j - 1) // 2
+            if i >= 1 and j >= 1 and u < p1.shape[0] and v < p1.shape[1]:
+                s_b = s1[u, v]
+            first_is_layer0 = j % 2 == 0
+            s_first, s_second = (s_a, s_b) if first_is_layer0 else (s_b, s_a)
+            if s_first < 0 and s_second < 0:
+                continue
+            use_layer0 = first_is_layer0 if s_first >= s_second else not first_is_layer0
+            if use_layer0:
                 planes[i, j, :] = p0[i // 2, j // 2, :]
-            if i >= 1 and j >= 1:
-                u = (i - 1) // 2
-                v = (j - 1) // 2
-                if u < p1.shape[0] and v < p1.shape[1] and s1[u, v] > score:
-                    score = s1[u, v]
-                    planes[i, j, :] = p1[u, v, :]
-            if score >= 0:
-                dist[i, j] = 0.0
-                any_fit = True
+            else:
+                planes[i, j, :] = p1[u, v, :]
+            dist[i, j] = 0.0
+            any_fit = True
     if not any_fit:
         return False
-    # two-pass chamfer transform: each unfitted tile copies the plane of its nearest fitted tile
-    di = (-1, 0, -1, -1)
-    dj = (0, -1, -1, 1)
-    pen = (edge, edge, diagonal, diagonal)
+    # two-pass chamfer transform: each unfitted tile copies the plane of its nearest fitted tile.
+    # Neighbours in the authors' order, first strictly nearer one wins: forward (i, j−1), (i−1, j)
+    # at 1 and (i−1, j−1) at 1.5; backward the mirror image (see fit_ground).
+    di = (0, -1, -1)
+    dj = (-1, 0, -1)
+    pen = (edge, edge, diagonal)
     for i in range(nx):
         for j in range(ny):
-            for q in range(4):
+            for q in range(3):
                 a, b = i + di[q], j + dj[q]
                 if 0 <= a < nx and 0 <= b < ny and dist[a, b] + pen[q] < dist[i, j]:
                     dist[i, j] = dist[a, b] + pen[q]
                     planes[i, j, :] = planes[a, b, :]
     for i in range(nx - 1, -1, -1):
         for j in range(ny - 1, -1, -1):
-            for q in range(4):
+            for q in range(3):
                 a, b = i - di[q], j - dj[q]
                 if 0 <= a < nx and 0 <= b < ny and dist[a, b] + pen[q] < dist[i, j]:
                     dist[i, j] = dist[a, b] + pen[q]

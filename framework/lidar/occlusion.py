@@ -21,7 +21,6 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from framework.errors import InputError
-from framework.lidar.points import ring_elevations
 
 if TYPE_CHECKING:
     from plugins.trackers.pdfmht.grid import GridSpec
@@ -34,6 +33,9 @@ N_OCCLUSION_RINGS = 55
 N_BINS = 200
 AZIMUTH_START = -1.0
 AZIMUTH_STEP = 0.01
+#: Elevation steps [deg] of the beam model's table (:func:`beam_model`): the authors' rounded 1/3 and 1/2.
+UPPER_STEP_DEG = 0.33333
+LOWER_STEP_DEG = 0.5
 #: Empirical correction of the beam slope (SPEC §1.6 "Beam model").
 SLOPE_CORRECTION = 0.02
 #: Beams are relevant when they pass CLEARANCE_LOW..CLEARANCE_HIGH above the ground: c_r ∈ [−2, −0.2).
@@ -41,7 +43,7 @@ CLEARANCE_LOW = -2.0
 CLEARANCE_HIGH = -0.2
 #: Visibility of a tile whose pixels are all empty ("unclear").
 EMPTY_VISIBILITY = 0.3
-#: visibility = min(1, VIS_FLOOR + (1 − VIS_FLOOR)·visible / VIS_PIXELS).
+#: visibility = min(1, (1 − VIS_FLOOR) / VIS_PIXELS · visible + VIS_FLOOR) (the authors' order of operations).
 VIS_FLOOR = 0.05
 VIS_PIXELS = 40.0
 #: A pixel sees past the tile when its range exceeds distance − RANGE_MARGIN [m].
@@ -51,13 +53,22 @@ RANGE_MARGIN = 3.0
 def beam_model() -> tuple[FloatArray, FloatArray]:
     """``(slopes, intercepts)``, each ``(55,)``: beam height = intercept + slope · BEV distance.
 
-    Slope tan(elevation) − 0.02 with the nominal elevations of
-    :func:`framework.lidar.points.ring_elevations`; intercept 0.209 − 0.00036·r for r < 32 and
-    0.126 − 0.00032·(r − 32) for r ≥ 32 (SPEC §1.6), in the BEV frame (z up from the camera;
-    the v2 frame, ground near −1.65).
+    Slope tan(elevation) − 0.02 and intercept 0.209 − 0.00036·r for r < 32, 0.126 − 0.00032·(r − 32)
+    for r ≥ 32 (SPEC §1.6), in the BEV frame (z up from the camera; the v2 frame, ground near −1.65).
+
+    The elevations are the authors' occlusion table (v2 ``occlusion.py``), not the nominal
+    :func:`framework.lidar.points.ring_elevations`: 3 − 0.33333·r degrees in the upper block, and
+    in the lower block 0.5° steps continuing from ring 31, e_r = e_31 − 0.5·(r − 31), so ring 32
+    is at −7.83323° where the nominal table has −7.83°. Why: as the authors' code does, to be
+    faithful to it. The ring window of a tile (beams 0.2–2 m above its corner) is a threshold
+    on these heights, and with the nominal table the lower-block beams sit up to 3 mm lower at
+    55 m, enough to move a ring in or out of a window now and then (measured on the scene-0
+    sweeps: about 1 check tile in 10 000, by up to 0.12 in visibility).
     """
     r = np.arange(N_OCCLUSION_RINGS, dtype=np.float64)
-    slopes = np.tan(ring_elevations()[:N_OCCLUSION_RINGS]) - SLOPE_CORRECTION
+    upper = 3.0 - UPPER_STEP_DEG * r
+    degrees = np.where(r < 32, upper, upper[31] - LOWER_STEP_DEG * (r - 31.0))
+    slopes = np.tan(degrees * np.pi / 180.0) - SLOPE_CORRECTION
     intercepts = np.where(r < 32, 0.209 - 0.00036 * r, 0.126 - 0.00032 * (r - 32.0))
     return slopes, intercepts
 
@@ -83,18 +94,30 @@ def lidar_tile_visibility(
 
     * corner x_near = x0 + 3·i (the tile's near x edge), y_left = y0 + 3·j (its lower-y edge; the
       code calls it "left"); distance = hypot(x_near, y_left);
-    * h = ground elevation at that corner from the tile's own plane, (d − a·x − b·y) / c;
+    * h = ground elevation at that corner from the tile's own plane, d − a·x − b·y (undivided,
+      as :func:`framework.lidar.ground.ground_height` and the authors' code; reverting to
+      (d − a·x − b·y) / c alone gives a mean |Δ| of 7e−5 against theirs on scene 0);
     * ring r is relevant when c_r = h − intercept_r − slope_r·distance ∈ [−2, −0.2), i.e. the
       beam passes 0.2–2 m above the ground there (:func:`beam_model`);
     * azimuth bins: from atan2(y_left, x_near + 3) to atan2(y_left + 3, x_near + 3), the span of
       the tile's **far** x edge, for every tile. **Quirk kept:** the authors' code has a
       left/right branch meant to pick other corners on one side of the grid, but its condition
       (``tiley*3 < gridstart_y``) is never true, so what actually runs, and what we implement, is
-      this far-edge span on both sides. Bins are taken as a half-open slice
-      [⌊(θ_lo + 1)/0.01⌋, ⌊(θ_hi + 1)/0.01⌋) clipped to [0, 200) (our reading of the slice);
+      this far-edge span on both sides. The bins taken are those holding either end bearing and
+      all between: start ⌊(θ_lo + 1)/0.01⌋ clipped to [0, 199], end (exclusive)
+      ⌊(θ_hi + 1)/0.01⌋ + 1 clipped to [1, 200]. Decision: as the authors' code does (v2
+      ``occlusionImg2Grid``), to be faithful to it; it is also the natural reading, since the
+      bin holding θ_hi covers part of the tile. Measured on the real scene-0 sweeps: our former
+      half-open slice, which dropped that end bin, alone leaves a mean |Δ| of 0.017 against theirs
+      (the largest single item of D10);
     * if no pixel is selected or all selected pixels are empty → 0.3 ("unclear");
     * otherwise visible = #(pixels with range > distance − 3 m) + #(empty pixels) and
       visibility = min(1, 0.05 + 0.95·visible/40).
+
+    With :func:`framework.lidar.ground.fit_ground` and :func:`framework.lidar.points.laser_rings`
+    this reproduces the authors' tile visibility on the real scene-0 sweeps exactly when their
+    rings are split on the same (velodyne) y, and to a mean |Δ| of 2e−5 (max 0.024) when split on
+    the camera-frame y, as their code does (docs/pdfmht_vs_authors.md D10; before: 0.031).
 
     Tiles outside the check set get 0 (SPEC §1.6, through the detection mask).
 
@@ -167,17 +190,18 @@ def _tile_kernel(image: NDArray, ti: NDArray, tj: NDArray, planes: NDArray, slop
     """Visibility of every check tile (ti[t], tj[t]) into ``out`` (see :func:`lidar_tile_visibility`)."""
     x0, y0, tile = settings[0], settings[1], settings[2]
     n_rings, n_bins = image.shape
+    per_pixel = (1.0 - VIS_FLOOR) / VIS_PIXELS
     for t in range(ti.shape[0]):
         i, j = ti[t], tj[t]
         x_near = x0 + tile * i
         y_left = y0 + tile * j
         distance = math.hypot(x_near, y_left)
-        a, b, c, d = planes[i, j, 0], planes[i, j, 1], planes[i, j, 2], planes[i, j, 3]
-        h = (d - a * x_near - b * y_left) / c
+        a, b, d = planes[i, j, 0], planes[i, j, 1], planes[i, j, 3]
+        h = d - a * x_near - b * y_left  # undivided, as framework.lidar.ground.ground_height
         lo = int(math.floor((math.atan2(y_left, x_near + tile) - AZIMUTH_START) / AZIMUTH_STEP))
-        hi = int(math.floor((math.atan2(y_left + tile, x_near + tile) - AZIMUTH_START) / AZIMUTH_STEP))
-        lo = min(max(lo, 0), n_bins)
-        hi = min(max(hi, 0), n_bins)
+        hi = int(math.floor((math.atan2(y_left + tile, x_near + tile) - AZIMUTH_START) / AZIMUTH_STEP)) + 1
+        lo = min(max(lo, 0), n_bins - 1)
+        hi = min(max(hi, 1), n_bins)
         n_pixels = 0
         n_empty = 0
         n_far = 0
@@ -195,4 +219,4 @@ def _tile_kernel(image: NDArray, ti: NDArray, tj: NDArray, planes: NDArray, slop
         if n_empty == n_pixels:
             out[i, j] = EMPTY_VISIBILITY
         else:
-            out[i, j] = min(1.0, VIS_FLOOR + (1.0 - VIS_FLOOR) * (n_far + n_empty) / VIS_PIXELS)
+            out[i, j] = min(1.0, per_pixel * (n_far + n_empty) + VIS_FLOOR)

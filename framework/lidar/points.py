@@ -26,7 +26,7 @@ N_RINGS = 64
 MIN_RINGS = 56
 #: More rings than N_RINGS + this means the file order is not the laser order (our addition).
 MAX_EXTRA_RINGS = 2
-#: Splits closer than this many points to the previous split are noise at y ≈ 0 (SPEC §1.6).
+#: Ring starts closer than this many points to the next start are noise at y ≈ 0 (SPEC §1.6).
 MIN_SPLIT_GAP = 3
 
 
@@ -77,12 +77,22 @@ def _transform_kernel(pts: NDArray, m: NDArray, out: NDArray) -> None:
 def laser_rings(points: ArrayLike) -> IntArray:
     """``(M,)`` int64 ring index (0 = highest laser) of every point of one KITTI sweep.
 
-    Ordering rule (SPEC §1.6): a new ring starts wherever y changes sign from negative to
-    non-negative between consecutive points (in KITTI files each laser's points run
-    counter-clockwise starting straight ahead, so this happens once per laser, at azimuth 0).
-    Splits fewer than :data:`MIN_SPLIT_GAP` points after the previous kept split are dropped
-    (jitter around y = 0). Rings beyond 63 (at most :data:`MAX_EXTRA_RINGS` spurious ones) are
-    clipped to 63.
+    Ordering rule (SPEC §1.6): a new ring starts wherever the sign of y increases between
+    consecutive points (negative → zero or positive, zero → positive; in KITTI files each laser's
+    points run counter-clockwise starting straight ahead, so this happens once per laser, at
+    azimuth 0). Jitter around y = 0 gives clusters of such starts a point or two apart; of two
+    starts fewer than :data:`MIN_SPLIT_GAP` points apart the **earlier** is dropped, so a
+    cluster counts once, at its last start (see :func:`_ring_starts`). Rings beyond 63 (at most
+    :data:`MAX_EXTRA_RINGS` spurious ones) are clipped to 63.
+
+    Decision: the sign rule and the keep-the-later thinning are what the authors' code does
+    (v2 ``occlusion.py``, ``np.diff(np.sign(y)) > 0`` then ``np.diff(starts) > 2``); with them our
+    occlusion image of the real scene-0 sweeps equals the one their code makes from the same
+    points and the same y (docs/pdfmht_vs_authors.md D10). We apply the rule to the velodyne y of
+    the raw sweep (the caller's choice, see below), the sensor's own azimuth 0, where theirs uses
+    the camera-frame y of the transformed points: that moves a few points near azimuth 0 between
+    neighbouring rings and is the one remaining difference in tile visibility (mean 2e−5 on
+    scene 0).
 
     Fallback: if the rule finds fewer than :data:`MIN_RINGS` rings (a cropped cloud; SPEC §1.6
     requires 56), or more than 64 + :data:`MAX_EXTRA_RINGS` (the order is evidently not the laser
@@ -105,28 +115,28 @@ def laser_rings(points: ArrayLike) -> IntArray:
     n = len(pts)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    y = pts[:, 1]
-    candidates = np.flatnonzero((y[:-1] < 0) & (y[1:] >= 0)) + 1
-    splits = _thin_splits(candidates)
-    if MIN_RINGS <= len(splits) + 1 <= N_RINGS + MAX_EXTRA_RINGS:
+    starts = _ring_starts(pts[:, 1])
+    if MIN_RINGS <= len(starts) <= N_RINGS + MAX_EXTRA_RINGS:
         marks = np.zeros(n, dtype=np.int64)
-        marks[splits] = 1
+        marks[starts[1:]] = 1
         return np.minimum(np.cumsum(marks), N_RINGS - 1)
     return rings_by_elevation(pts)
 
 
-def _thin_splits(candidates: IntArray) -> IntArray:
-    """Drop every split fewer than :data:`MIN_SPLIT_GAP` points after the previous kept one."""
-    if len(candidates) == 0:
-        return candidates
-    gaps = np.diff(candidates)
-    if (gaps >= MIN_SPLIT_GAP).all():
-        return candidates  # the usual case: no jitter, nothing to drop
-    keep = [int(candidates[0])]
-    for c in candidates[1:]:
-        if c - keep[-1] >= MIN_SPLIT_GAP:
-            keep.append(int(c))
-    return np.asarray(keep, dtype=np.int64)
+def _ring_starts(y: ArrayLike) -> IntArray:
+    """First point index of every ring found in the y sequence ``y (M,)``, M ≥ 1, ascending.
+
+    Candidates are index 0 and every index where the sign of y increases. A candidate is kept
+    only when the next candidate (or the end, M) is at least :data:`MIN_SPLIT_GAP` points after
+    it, i.e. the earlier of two close starts is dropped, as in the authors' code. That can drop
+    index 0 itself (a start at index 1 or 2); the authors' code then leaves those leading points
+    out of every ring, we put them into ring 0 instead (:func:`laser_rings` numbers rings from
+    the second kept start on), so that every point keeps a valid ring.
+    """
+    sign = np.sign(np.asarray(y, dtype=np.float64))
+    rises = np.flatnonzero(np.diff(sign) > 0) + 1
+    candidates = np.concatenate(([0], rises, [len(sign)]))
+    return candidates[:-1][np.diff(candidates) >= MIN_SPLIT_GAP]
 
 
 def rings_by_elevation(points: ArrayLike) -> IntArray:

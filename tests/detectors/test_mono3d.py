@@ -353,9 +353,11 @@ def test_geometry_on_real_object_frames() -> None:
     Measured (shipped params): 5 Cars at 13-61 m. Ground range alone, flat ground: errors -1.6,
     -9.9, -10.3, -14.1, -18.9 m (relative -0.12 .. -0.31): these roads fall away from the car
     (label bottoms at z = -1.75 .. -2.39 instead of -1.65), so a flat ground places every car too
-    near. Lidar ground planes fitted to each frame's sweep: -0.7, -0.9, -1.8, -6.8 m (relative
-    <= 0.13) for the four cars inside the 57 m grid; the 61 m car lies beyond it (extrapolated
-    edge plane, -16 m). Height range alone: -0.2, +0.7, -0.4, +3.9, -6.0 m (relative -0.10 ..
+    near. Lidar ground planes fitted to each frame's sweep (the authors' fit, issue 15: ties keep the
+    level starting plane, so gentle slopes stay level): -0.7, -0.9, -5.8, -8.3 m (relative <= 0.16,
+    median 0.10) for the four cars inside the 57 m grid (our earlier, finer fit: -0.7, -0.9, -1.8,
+    -6.8); the 61 m car lies beyond it (extrapolated edge plane, -20 m).
+    Height range alone: -0.2, +0.7, -0.4, +3.9, -6.0 m (relative -0.10 ..
     +0.07), no ground involved. Fused (flat): -0.6, +0.1, -0.8, +3.4, -6.4 m (relative -0.11 ..
     +0.06, median -0.02). Bearing errors are all below 0.25 deg. Bounds below leave a small margin.
     """
@@ -370,8 +372,8 @@ def test_geometry_on_real_object_frames() -> None:
     assert ((rel_flat < -0.08) & (rel_flat > -0.35)).all()
     inside = np.concatenate([f["xy"][:, 0] for f in frames]) < 57
     rel_lidar = lidar["range_error"][inside] / lidar["range"][inside]
-    assert inside.sum() == 4 and (np.abs(rel_lidar) < 0.15).all() and np.median(np.abs(rel_lidar)) < 0.08
-    assert np.median(np.abs(rel_lidar)) < np.median(np.abs(rel_flat[inside])) / 3
+    assert inside.sum() == 4 and (np.abs(rel_lidar) < 0.18).all() and np.median(np.abs(rel_lidar)) < 0.12
+    assert np.median(np.abs(rel_lidar)) < np.median(np.abs(rel_flat[inside])) / 2
     rel_height = height["range_error"] / height["range"]
     rel_fused = fused["range_error"] / fused["range"]
     assert (height["source"] == SOURCE_HEIGHT).all() and (fused["source"] == SOURCE_FUSED).all()
@@ -392,7 +394,8 @@ def test_geometry_report_table() -> None:
     assert sum(r["n"] for r in rows[:-1]) == rows[-1]["n"] == 5
     assert rows[-1]["median_ground_relative_error"] < -0.2  # flat ground on falling roads (see the test above)
     assert abs(rows[-1]["median_relative_error"]) < 0.05 and abs(rows[-1]["median_height_relative_error"]) < 0.05
-    assert geometry_report(OBJECT_ROOT, ground="lidar")[-1]["median_ground_relative_error"] > -0.1
+    # lidar planes (the authors' fit) halve the flat-ground bias: median -0.14 against -0.26 (see the test above)
+    assert geometry_report(OBJECT_ROOT, ground="lidar")[-1]["median_ground_relative_error"] > -0.16
     old = geometry_report(OBJECT_ROOT, Mono3DParams(range_method="ground"))[-1]
     assert old["median_relative_error"] == old["median_ground_relative_error"] < -0.2
     assert np.isnan(old["median_height_relative_error"])

@@ -192,7 +192,7 @@ def test_every_field_declares_a_range_and_its_default_passes(label: str, params:
 def test_defaults_are_the_same_values_as_before() -> None:
     """Spot checks that moving to param() kept every default (results must stay bit-identical)."""
     p = PDFMHTParams()
-    assert (p.survival, p.gate_sigma, p.dt, p.hypotheses, p.visibility) == (0.997, 4.0, 0.1, 1, "tracks")
+    assert (p.survival, p.gate_sigma, p.dt, p.hypotheses, p.visibility) == (0.997, 4.0, 0.1, 1, "constant")
     assert p.process_noise == [0.4, 0.4, 0.1, 0.2, 0.15, 1.7, 0.3] and isinstance(p.process_noise, list)
     assert PDFMHTParams().process_noise is not p.process_noise  # still a fresh list per instance
     assert EvalParams().scored_classes == ("Car",)

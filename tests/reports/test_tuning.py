@@ -306,6 +306,21 @@ def test_tune_objective_mean_and_a_named_row(tmp_path: Path, rows_dir: Path) -> 
         tuning.tune_block("nope", tmp_path / "d", **kwargs)
 
 
+def test_tune_grid_objective_sweeps_the_objective_alone_and_chooses_the_same(tmp_path: Path, rows_dir: Path) -> None:
+    full = tuning.tune_block("pointrcnn", tmp_path / "a", runner=_fake_runner([]), row_dir=rows_dir, write_rows=False)
+    calls: list[tuning.TuneJob] = []
+    short = tuning.tune_block("pointrcnn", tmp_path / "b", runner=_fake_runner(calls), row_dir=rows_dir,
+                              write_rows=False, grid_kind="objective")
+    assert short["chosen"] == full["chosen"] == 0.25 and short["grid"] == "objective"
+    # 8 cutoffs of w/o genuity, then the three other rows once each, at the choice
+    assert len(calls) == len(tuning.DEFAULT_VALUES) + 3
+    assert {j.value for j in calls if j.row.name != "pointrcnn-wo_genuity"} == {0.25}
+    text = (tmp_path / "b" / "tune" / "pointrcnn.md").read_text()
+    assert "**Chosen cutoff: 0.25**" in text and "(run at the choice only)" in text
+    with pytest.raises(tuning.ConfigError, match=r"tune\.grid"):
+        tuning.tune_block("pointrcnn", tmp_path / "c", runner=_fake_runner([]), row_dir=rows_dir, grid_kind="half")
+
+
 def test_choose_cutoff_reads_only_the_objective_and_breaks_ties_low() -> None:
     grid = pd.DataFrame({"row": ["a"] * 3 + ["b"] * 3, "value": [0.0, 0.1, 0.2] * 2,
                          "mota": [70.0, 72.0, 72.0, 90.0, 80.0, 70.0]})

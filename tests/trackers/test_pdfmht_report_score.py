@@ -84,8 +84,8 @@ def test_the_probability_is_vectorised_and_symmetric_in_heading() -> None:
 # ---------------------------------------------------------------------------------------- the key
 def test_report_score_is_declared_with_its_choices() -> None:
     fields = {f.name: f for f in dataclasses.fields(PDFMHTParams)}
-    # existence stays the default until the tables are re-measured with localised (which won on scenes 10-20)
-    assert fields["report_score"].default == "existence"
+    # localised is the default since it won on scenes 10-20 in every row (issue 15); existence is the authors'
+    assert fields["report_score"].default == "localised"
     validate_values(PDFMHTParams, {"report_score": "localised"}, "tracker")
     with pytest.raises(ConfigError, match="report_score"):
         validate_values(PDFMHTParams, {"report_score": "range"}, "tracker")
@@ -150,7 +150,7 @@ def test_localised_changes_only_the_score_and_never_raises_it() -> None:
     existence = _real_scene(PDFMHT(PDFMHTParams(report_score="existence")))
     localised = _real_scene(PDFMHT(PDFMHTParams(report_score="localised")))
     _same(localised, existence, scores=False)
-    _same(_real_scene(PDFMHT(PDFMHTParams())), existence)  # the default
+    _same(_real_scene(PDFMHT(PDFMHTParams())), localised)  # the default
     ratio = np.concatenate([lo.score / ex.score for lo, ex in zip(localised, existence, strict=True)])
     assert np.all((ratio > 0) & (ratio <= 1)) and ratio.min() < 0.9  # some estimates are poorly localised
 

@@ -124,12 +124,13 @@ def ring_profile(points_bev: NDArray, sensor: NDArray, tan_view: float, planes: 
 def ground_elevation(planes: NDArray, x0: float, y0: float, tile: float, x: float, y: float) -> float:
     """Ground elevation at BEV (x, y): :func:`framework.lidar.ground.ground_height` for one point, in numba.
 
-    Same rule: the plane of the point's tile, the nearest edge tile's plane outside the grid.
+    Same rule: the plane of the point's tile, the nearest edge tile's plane outside the grid, and the
+    same formula d − a·x − b·y (undivided by c, as the authors' code; see that function).
     """
     i = min(max(int(math.floor((x - x0) / tile)), 0), planes.shape[0] - 1)
     j = min(max(int(math.floor((y - y0) / tile)), 0), planes.shape[1] - 1)
     p = planes[i, j]
-    return (p[3] - p[0] * x - p[1] * y) / p[2]
+    return p[3] - p[0] * x - p[1] * y
 
 
 @njit(cache=True)

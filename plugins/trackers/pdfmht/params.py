@@ -70,8 +70,10 @@ class PDFMHTParams:
     #: outside: r = 0
     roi_outer: list[float] = param([-5.0, 63.0, 6.0], length=3)
     # --- occupancy grid and visibility (SPEC §1.6) ---
-    #: tracks | constant | lidar (lidar arrives with the lidar issue)
-    visibility: str = param("tracks", choices=VISIBILITY_MODES)
+    #: constant | tracks | lidar. Default constant, as the authors' code (SPEC §1.11): our own ``tracks``
+    #: (shadows of the tracked boxes) measured worse on scenes 10-20 with PointRCNN (86.21 vs 85.56,
+    #: w/o genuity 83.25 vs 82.98; docs/pdfmht_vs_authors.md D1); rows that measured better with it pin it
+    visibility: str = param("constant", choices=VISIBILITY_MODES)
     #: tile visibility when visibility=constant (and unshadowed with tracks)
     constant_visibility: float = param(1.0, ge=0, le=1)
     min_visibility: float = param(0.05, ge=0, le=1)  #: floor of a shadowed check tile's visibility
@@ -82,10 +84,10 @@ class PDFMHTParams:
     #: reported estimate score (issue 15): existence = existence·genuity (the authors'); localised = that ×
     #: P(true centre within the match region | the estimate's x-y covariance), see :mod:`.localisation`.
     #: Objects are still *reported* by existence·genuity > report_cutoff; only their score changes.
-    #: localised won MOTA on train scenes 10-20 in every row measured (PointRCNN +0.5..+0.9, mono3d +7.3,
-    #: VoxelJones +1.5..+2.1, fusion +5.3..+7.5, ablations included), so it is to become the default; the default
-    #: stays existence (the authors') until every table and README number is re-measured with it (issue 15, open).
-    report_score: str = param("existence", choices=REPORT_SCORES)
+    #: Default localised: it won MOTA on train scenes 10-20 in every row measured (with visibility=tracks:
+    #: PointRCNN +0.5..+0.9, mono3d +7.3, VoxelJones +1.5..+2.1, fusion +5.3..+7.5; with visibility=constant,
+    #: PointRCNN +0.12..+0.49), ablations included. existence reproduces the authors' score.
+    report_score: str = param("localised", choices=REPORT_SCORES)
     #: m, semi-axis of the match region along the estimate's heading: the evaluation matches at BEV IoU > 0.3;
     #: two 4.5 × 1.8 m cars keep IoU > 0.3 up to 2.42 m apart along (0.97 m across); the largest ellipse of
     #: that aspect inside the (hyperbolic) IoU > 0.3 region has 0.842 × those semi-axes (2.04, 0.82)

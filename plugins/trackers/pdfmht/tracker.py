@@ -6,8 +6,9 @@ Per frame, in the authors' order:
    (motion model, survival, region of interest, genuity, detectability); objects whose position
    is more uncertain than 8 m are recycled into the occupancy grid;
 2. occupancy grid: re-orient (after 1.2 m of travel), mix, add the entry term, clear the host tile;
-3. tile visibility (``visibility=tracks``: line-of-sight shadows of the tracked objects on flat
-   ground; ``constant``; ``lidar`` with the lidar issue) and each object's visibility;
+3. tile visibility (``visibility=constant`` on the check tiles, the authors'; ``tracks``: line-of-sight
+   shadows of the tracked objects on flat ground; ``lidar``: the authors' occlusion map from the sweep)
+   and each object's visibility;
 4. drop detections outside the check tiles; tag each with its tile's (predicted) occupancy;
 5. negative information: occupancy ← occupancy·(1 − visibility); add recycled mass;
 6. association (single hypothesis: Hungarian on the cost of SPEC §1.7; or MHT with Murty's k-best,
@@ -23,8 +24,10 @@ Differences from the authors' code, each deliberate (SPEC §7.10):
   scenes, so scene *n* started with scene *n − 1*'s untracked-vehicle map);
 * ego motion rotates covariances and respects the IMU-camera lever arm (see :mod:`.motion`);
 * "w/o genuity" scales new-object existence by the detection score, not by the heading;
-* without lidar, tile visibility comes from the tracked objects' shadows (SPEC §1.11 suggests a
-  constant; both are available);
+* without lidar, tile visibility is the authors' constant by default. Our ``visibility=tracks``
+  (shadows of the tracked boxes) was the default until issue 15 measured it against the authors'
+  code on the same detections: it excuses PointRCNN's sporadic false boxes behind tracked cars and
+  cost 0.65 MOTA on scenes 10-20 (2 points w/o genuity at cutoff 0); docs/pdfmht_vs_authors.md D1;
 * "w/o genuity" ignores detections with probability ≤ 0.15 (``no_genuity_min_probability``): the
   authors' PointRCNN reader notes that the no-genuity tracker works better with that cutoff than
   with 0.03. Without genuity every matched object gets score 1, so low-probability false

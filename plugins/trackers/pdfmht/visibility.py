@@ -7,11 +7,13 @@ behind a truck would be deleted in a few frames. The authors compute it from the
 cloud (``occlusion.py``); without lidar SPEC §1.11 falls back to a constant. This module holds the
 two modes of ``tracker.visibility`` that need no lidar:
 
-* ``constant``: :func:`constant_visibility`, the SPEC §1.11 fallback;
+* ``constant``: :func:`constant_visibility`, the SPEC §1.11 fallback and the authors' code; the default;
 * ``tracks``: :func:`track_visibility`, our addition (not in the authors' code): the constant,
   reduced by the line-of-sight shadows of the objects currently tracked, on flat ground with the
   sensor at the BEV origin. It restores the main effect of the lidar occlusion map (a car behind a
-  tracked car is not expected to be seen) from information the tracker already has.
+  tracked car is not expected to be seen) from information the tracker already has. It measured
+  worse than ``constant`` with PointRCNN on scenes 10-20 (docs/pdfmht_vs_authors.md D1): the excuse
+  it gives to missed objects keeps PointRCNN's sporadic false boxes behind cars alive.
 
 The lidar mode, :func:`lidar_visibility`, chains :mod:`framework.lidar` (BEV transform, laser
 rings, ground planes, occlusion image) into the authors' per-tile visibility (SPEC §1.6).
