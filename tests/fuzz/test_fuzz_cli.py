@@ -103,14 +103,15 @@ def _model(root: Path) -> Path:
 
 
 def _conf_copy(root: Path, replacement: str) -> Path:
-    """A copy of ``conf/`` whose ``tracker/pdfmht.yaml`` line ``gate_sigma: 4.0 ...`` becomes ``replacement``."""
+    """A copy of ``conf/`` whose ``tracker/pdfmht.yaml`` ends with the line ``replacement``.
+
+    The option YAML holds only what differs from the schema (``tests/cli/test_option_yamls.py``), so a
+    broken value is added as a new last line rather than written over an existing one.
+    """
     conf = root / "conf"
     shutil.copytree(REPO / "conf", conf)
     path = conf / "tracker" / "pdfmht.yaml"
-    lines = path.read_text().splitlines()
-    index = next(k for k, line in enumerate(lines) if line.startswith("gate_sigma:"))
-    lines[index] = replacement
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(path.read_text().rstrip("\n") + "\n" + replacement + "\n")
     return conf
 
 
