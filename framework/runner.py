@@ -103,7 +103,8 @@ def frame_inputs(info: SequenceInfo, frame: int, first: int, horizon: int, motio
     return FrameInputs(frame=frame, ego_from_previous=ego,
                        future_ego=future if future is not None and len(future) else np.zeros((0, 4, 4)),
                        lidar=None if lidar is None else lidar.sweep(info.sequence, frame),
-                       lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in_for(info.sequence)))
+                       lidar_is_stand_in=bool(lidar is not None and lidar.is_stand_in_for(info.sequence)),
+                       horizon=horizon)
 
 
 def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,

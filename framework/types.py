@@ -403,6 +403,10 @@ class FrameInputs:
     tile_mask
         ``(20, 32)`` bool: the 3 m tiles the detector processed this frame (track-before-detect, SPEC §6),
         or ``None`` when it processed everything. Unprocessed tiles carry no negative information.
+    horizon
+        Frames ahead a tracker reports its prediction for (``TrackEstimates.predicted[horizon]``), 0 for
+        none. It is the evaluation's ``eval.prediction_frames`` (10 = 1 s at 10 Hz), the one place the
+        horizon is set: a tracker with its own horizon would write predictions the evaluation never reads.
     """
 
     frame: int
@@ -411,3 +415,4 @@ class FrameInputs:
     lidar: NDArray[np.float32] | None = None
     lidar_is_stand_in: bool = False
     tile_mask: NDArray[np.bool_] | None = None
+    horizon: int = 0

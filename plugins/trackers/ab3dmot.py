@@ -150,7 +150,6 @@ class AB3DMOTSettings:
     min_hits: int
     max_age: int
     ego_compensation: bool
-    predict_frames: int
 
     @property
     def affinity_threshold(self) -> float:
@@ -181,8 +180,8 @@ class AB3DMOTParams:
         A track is reported while ``time_since_update < max_age`` and deleted after.
     ego_compensation
         Move predicted track positions by the ego motion from the previous frame.
-    predict_frames
-        Horizon [frames] of the reported prediction (10 = 1 s at 10 Hz); 0 disables it.
+
+    The prediction horizon is the evaluation's (``FrameInputs.horizon``, ``eval.prediction_frames``).
     """
 
     preset: str = param("2019", choices=tuple(PRESETS))
@@ -192,7 +191,6 @@ class AB3DMOTParams:
     min_hits: int | None = param(None, ge=0, le=1000)
     max_age: int | None = param(None, ge=1, le=1000)
     ego_compensation: bool | None = param(None)
-    predict_frames: int = param(10, ge=0, le=1000)
 
     def __post_init__(self) -> None:
         self.resolve()  # fail when the config is built, not at the first frame
@@ -211,8 +209,7 @@ class AB3DMOTParams:
         if values["algorithm"] not in ALGORITHMS:
             raise ConfigError(f"ab3dmot: unknown algorithm {values['algorithm']!r}; "
                               f"algorithms: {', '.join(ALGORITHMS)}")
-        values["predict_frames"] = self.predict_frames
-        for name, low in (("min_hits", 0), ("max_age", 1), ("predict_frames", 0)):
+        for name, low in (("min_hits", 0), ("max_age", 1)):
             values[name] = _as_int(values[name], name, low)
         try:
             values["threshold"] = float(values["threshold"])
@@ -228,7 +225,6 @@ class AB3DMOTParams:
             min_hits=values["min_hits"],
             max_age=values["max_age"],
             ego_compensation=values["ego_compensation"],
-            predict_frames=values["predict_frames"],
         )
 
 
@@ -409,8 +405,8 @@ class AB3DMOT(Tracker):
         self._raw_score = np.concatenate([self._raw_score, raw_score])
 
     def _predict_ahead(self, x: NDArray, inputs: FrameInputs) -> Boxes | None:
-        """Boxes of the states ``x`` ``predict_frames`` ahead, in that future frame (module notes)."""
-        horizon = self.settings.predict_frames
+        """Boxes of the states ``x`` ``inputs.horizon`` frames ahead, in that future frame (module notes)."""
+        horizon = inputs.horizon
         motion = future_motion(inputs.future_ego, horizon)
         if motion is None:
             return None
@@ -453,7 +449,7 @@ class AB3DMOT(Tracker):
         predicted = {}
         ahead = self._predict_ahead(x, inputs)
         if ahead is not None:
-            predicted[s.predict_frames] = ahead
+            predicted[inputs.horizon] = ahead
         estimates = TrackEstimates(inputs.frame, self._id[report] + 1, _boxes_from_rows(x),
                                    positive_score(self._raw_score[report]), predicted)
         self._keep(self._since_update < s.max_age)

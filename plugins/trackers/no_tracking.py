@@ -17,31 +17,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import Tracker
 from framework.plugins import TrackerSpec
 from framework.tracking.common import concatenate_batches, future_motion, move_boxes, positive_score
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
-from framework.validation import param
 
 
 @dataclass
 class NoTrackingParams:
-    """Config keys of tracker ``none``.
-
-    Attributes
-    ----------
-    predict_frames
-        Horizon [frames] of the reported prediction (10 = 1 s at KITTI's 10 Hz); 0 disables it.
-    """
-
-    predict_frames: int = param(10, ge=0, le=1000)
-
-    def __post_init__(self) -> None:
-        if int(self.predict_frames) != self.predict_frames or self.predict_frames < 0:
-            raise ConfigError(f"none: predict_frames must be a non-negative integer; got {self.predict_frames!r}")
-        self.predict_frames = int(self.predict_frames)
+    """Config keys of tracker ``none``: none. Its prediction horizon is the evaluation's (``FrameInputs.horizon``)."""
 
 
 class NoTracking(Tracker):
@@ -69,9 +54,9 @@ class NoTracking(Tracker):
         ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64) + 1
         self._next_id += n
         predicted = {}
-        motion = future_motion(inputs.future_ego, self.params.predict_frames)
+        motion = future_motion(inputs.future_ego, inputs.horizon)
         if motion is not None:
-            predicted[self.params.predict_frames] = move_boxes(boxes, motion)
+            predicted[inputs.horizon] = move_boxes(boxes, motion)
         return TrackEstimates(inputs.frame, ids, boxes, positive_score(raw), predicted)
 
 

@@ -57,7 +57,7 @@ def _run(key: str, frames: list[list[Detections]], ego: list[np.ndarray] | None 
     out = []
     for f, batches in enumerate(frames):
         future = np.stack([ego[min(f + k, n - 1)] for k in range(1, 11)])
-        out.append(tracker.step(FrameInputs(f, ego[f] if f else np.eye(4), future), batches))
+        out.append(tracker.step(FrameInputs(f, ego[f] if f else np.eye(4), future, horizon=10), batches))
     return out
 
 

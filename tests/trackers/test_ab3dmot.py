@@ -34,7 +34,8 @@ def detections(frame: int, rows: list[tuple[float, float, float]], score: float 
 
 
 def frame_inputs(frame: int, ego: np.ndarray | None = None, future: np.ndarray | None = None) -> FrameInputs:
-    return FrameInputs(frame, np.eye(4) if ego is None else ego, IDENTITY_FUTURE if future is None else future)
+    return FrameInputs(frame, np.eye(4) if ego is None else ego, IDENTITY_FUTURE if future is None else future,
+                       horizon=10)
 
 
 def build(kind: str = "ab3dmot", **values: object):
@@ -179,8 +180,8 @@ def test_kalman_filter_matches_a_textbook_filter_per_track() -> None:
 # ----------------------------------------------------------------------------------- presets
 def test_2019_preset_values() -> None:
     s = build(preset="2019").settings
-    assert (s.metric, s.algorithm, s.threshold, s.min_hits, s.max_age, s.ego_compensation, s.predict_frames) == (
-        "iou_3d", "hungarian", 0.1, 3, 2, False, 10)
+    assert (s.metric, s.algorithm, s.threshold, s.min_hits, s.max_age, s.ego_compensation) == (
+        "iou_3d", "hungarian", 0.1, 3, 2, False)
 
 
 def test_2022_preset_uses_giou_with_negative_threshold() -> None:
@@ -254,7 +255,7 @@ def predict_static_object(preset: str, yaw: float, frames: int) -> tuple[float, 
     for k in range(frames):
         point = np.linalg.matrix_power(step, k) @ world
         det = detections(k, [(point[0], point[1], heading - yaw * k)])
-        out = tracker.step(FrameInputs(k, step if k else np.eye(4), future), [det])
+        out = tracker.step(FrameInputs(k, step if k else np.eye(4), future, horizon=10), [det])
     assert ids([out]) == [[1]]
     expected = np.linalg.matrix_power(step, frames - 1 + 10) @ world  # the static car 10 frames later
     predicted = out.predicted[10]
@@ -288,7 +289,8 @@ def test_moving_object_from_static_ego_is_extrapolated() -> None:
 
 def test_no_prediction_near_the_end_of_the_sequence() -> None:
     tracker = build(preset="2019")
-    out = tracker.step(FrameInputs(0, np.eye(4), np.tile(np.eye(4), (3, 1, 1))), [detections(0, [(10, 0, 0)])])
+    out = tracker.step(FrameInputs(0, np.eye(4), np.tile(np.eye(4), (3, 1, 1)), horizon=10),
+                       [detections(0, [(10, 0, 0)])])
     assert dict(out.predicted) == {}
 
 
@@ -303,7 +305,7 @@ def test_2022_compensates_ego_motion_for_association() -> None:
         seen = []
         for k in range(6):
             p = np.linalg.matrix_power(step, k) @ world
-            out = tracker.step(FrameInputs(k, step if k else np.eye(4), IDENTITY_FUTURE),
+            out = tracker.step(FrameInputs(k, step if k else np.eye(4), IDENTITY_FUTURE, horizon=10),
                                [detections(k, [(p[0], p[1], 0.0)])])
             seen.append(sorted(out.track_id.tolist()))
         results[preset] = seen
@@ -319,7 +321,7 @@ def test_none_gives_fresh_ids_every_frame() -> None:
     seen: list[int] = []
     for k in range(4):
         det = detections(k, [(10.0, 0.0, 0.1), (20.0, 3.0, 0.0)], score=-2.0)
-        out = tracker.step(FrameInputs(k, np.eye(4), np.tile(step, (10, 1, 1))), [det])
+        out = tracker.step(FrameInputs(k, np.eye(4), np.tile(step, (10, 1, 1)), horizon=10), [det])
         assert len(out) == 2
         np.testing.assert_allclose(out.score, sigmoid([-2.0, -2.0]))
         np.testing.assert_allclose(out.predicted[10].bev[:, :3], [[0.0, 0.0, 0.1], [10.0, 3.0, 0.0]], atol=1e-12)

@@ -38,7 +38,7 @@ def test_persistent_detectability_keeps_existence_near_0_875_after_three_misses(
 
 
 def frame(k: int, probability: float) -> tuple[FrameInputs, list[Detections]]:
-    inputs = FrameInputs(k, np.eye(4), np.tile(np.eye(4), (10, 1, 1)))
+    inputs = FrameInputs(k, np.eye(4), np.tile(np.eye(4), (10, 1, 1)), horizon=10)
     box = Boxes(np.array([[20.0, 1.0, 0.0, 2.0, 0.9]]))
     det = Detections(k, box, np.array([0.0]), np.array([probability]),
                      np.diag(np.square([0.4, 0.4, 0.2, 0.5, 0.25]))[None], "test")

@@ -113,8 +113,8 @@ class _BeforeReport(PDFMHT):
         self.label[unlabelled] = np.arange(self.next_label, self.next_label + len(unlabelled))
         self.next_label += len(unlabelled)
         predicted = {}
-        if p.predict_frames > 0 and len(inputs.future_ego) >= p.predict_frames:
-            predicted[p.predict_frames] = self._predict_ahead(reported, inputs.future_ego[: p.predict_frames])
+        if inputs.horizon > 0 and len(inputs.future_ego) >= inputs.horizon:
+            predicted[inputs.horizon] = self._predict_ahead(reported, inputs.future_ego[: inputs.horizon])
         return TrackEstimates(inputs.frame, self.label[reported], Boxes(self.mean[reported, :5]), score[reported],
                               predicted)
 
@@ -137,7 +137,7 @@ def _real_scene(tracker: PDFMHT, frames: int = 150) -> list[TrackEstimates]:
     root = default_root()
     scene = load_scene(KittiTrackingRoot(root), 0, 0, frames, 0)
     detector = PointRCNN(PointRCNNParams(path=str(root / "detections" / "pointrcnn")))
-    return run_scene(detector, tracker, scene.info, 0, frames, tracker.params.predict_frames)[0]
+    return run_scene(detector, tracker, scene.info, 0, frames, 10)[0]
 
 
 def test_existence_reports_bit_identical_estimates_to_before_on_a_real_scene() -> None:
@@ -164,7 +164,7 @@ def _synthetic(tracker: PDFMHT, n: int = 20) -> list[TrackEstimates]:
                         [rng.uniform(8, 40), rng.uniform(-8, 8), 0.0, 2.0, 0.9]])
         noise = np.stack([NOISE, NOISE * 25.0, NOISE])  # the second car is measured 5× less precisely
         det = Detections(k, Boxes(bev), np.zeros(3), np.full(3, 0.8), noise, "test")
-        out.append(tracker.step(FrameInputs(k, np.eye(4), np.tile(np.eye(4), (10, 1, 1))), [det]))
+        out.append(tracker.step(FrameInputs(k, np.eye(4), np.tile(np.eye(4), (10, 1, 1)), horizon=10), [det]))
     return out
 
 

@@ -25,7 +25,7 @@ def ego(dx: float = 0.0, yaw: float = 0.0) -> np.ndarray:
 
 def inputs(k: int, motion: np.ndarray | None = None) -> FrameInputs:
     m = np.eye(4) if motion is None else motion
-    return FrameInputs(k, m, np.tile(m, (10, 1, 1)))
+    return FrameInputs(k, m, np.tile(m, (10, 1, 1)), horizon=10)
 
 
 def detections(k: int, rows: list[list[float]], probability: float = 0.9) -> list[Detections]:

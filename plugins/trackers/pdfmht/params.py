@@ -79,7 +79,6 @@ class PDFMHTParams:
     min_visibility: float = param(0.05, ge=0, le=1)  #: floor of a shadowed check tile's visibility
     occupancy_entry: float = param(0.05, ge=0)  #: expected new untracked vehicles per tile per step
     # --- output ---
-    predict_frames: int = param(10, ge=0, le=1000)  #: 1-second prediction horizon (frames)
     prediction_heading_variance_scale: float = param(0.25, ge=0)  #: θ variance ÷ 4 before predicting ahead (authors')
     #: reported estimate score (issue 15): existence = existence·genuity (the authors'); localised = that ×
     #: P(true centre within the match region | the estimate's x-y covariance), see :mod:`.localisation`.

@@ -415,8 +415,9 @@ class PDFMHT(Tracker):
         elif p.report_score != "existence":
             raise ConfigError(f"tracker.report_score must be existence or localised; got {p.report_score!r}")
         predicted = {}
-        if p.predict_frames > 0 and len(inputs.future_ego) >= p.predict_frames:
-            predicted[p.predict_frames] = self._predict_ahead(reported, inputs.future_ego[: p.predict_frames])
+        horizon = inputs.horizon  # eval.prediction_frames: the horizon is set in one place
+        if horizon > 0 and len(inputs.future_ego) >= horizon:
+            predicted[horizon] = self._predict_ahead(reported, inputs.future_ego[:horizon])
         return TrackEstimates(inputs.frame, self.label[reported], boxes, score, predicted)
 
     def _predict_ahead(self, slots: NDArray, future_ego: NDArray) -> Boxes:
