@@ -27,16 +27,13 @@ D10), and their computation measured better there than ours had (MOTA w/o genuit
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from framework.errors import InputError
-
-if TYPE_CHECKING:  # only the attributes are used: framework code does not import plugins at run time
-    from plugins.trackers.pdfmht.grid import GridSpec
+from framework.geometry.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
 

@@ -14,16 +14,16 @@ which is why this is KITTI-specific (SPEC §1.6).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from framework.errors import InputError
-
-if TYPE_CHECKING:
-    from plugins.trackers.pdfmht.grid import GridSpec
+from framework.geometry.grid import GridSpec, cached_check_tiles
+from framework.lidar.ground import fit_ground
+from framework.lidar.points import laser_rings, velodyne_to_bev
+from framework.types import Calibration
 
 FloatArray = NDArray[np.float64]
 
@@ -133,16 +133,13 @@ def lidar_tile_visibility(
         Tile grid.
     check
         ``(nx, ny)`` bool check-tile mask; default
-        :func:`plugins.trackers.pdfmht.grid.cached_check_tiles` (imported lazily, so that
-        :mod:`framework` does not depend on the plugin package at import time).
+        :func:`framework.geometry.grid.cached_check_tiles`.
     """
     planes = np.ascontiguousarray(planes, dtype=np.float64)
     if planes.shape != (*spec.shape, 4):
         raise InputError(None, f"ground planes must have shape {(*spec.shape, 4)}, got {planes.shape}")
     image = occlusion_image(points_bev, rings)
     if check is None:
-        from plugins.trackers.pdfmht.grid import cached_check_tiles
-
         check = cached_check_tiles(spec)
     check = np.asarray(check, dtype=bool)
     if check.shape != spec.shape:
@@ -153,6 +150,49 @@ def lidar_tile_visibility(
     settings = np.array([spec.x0, spec.y0, spec.tile])
     _tile_kernel(image, ti.astype(np.int64), tj.astype(np.int64), planes, slopes, intercepts, settings, out)
     return out
+
+
+def lidar_visibility(
+    spec: GridSpec, points: ArrayLike, calibration: Calibration
+) -> tuple[FloatArray, FloatArray]:
+    """Lidar tile visibility and ground planes of one KITTI sweep (SPEC §1.6, §1.8 step 1).
+
+    What PDFMHT's ``tracker.visibility=lidar`` uses each frame. It is here, not in the tracker,
+    because it depends only on the sweep, the calibration and the tile grid, and the lidar check
+    (:mod:`framework.lidar.tracking_stats`) measures exactly this on real and simulated sweeps;
+    framework code never imports a plugin (``tests/framework/test_layering.py``).
+
+    Chains :func:`framework.lidar.points.velodyne_to_bev` and
+    :func:`~framework.lidar.points.laser_rings` (ring order comes from the raw file order),
+    :func:`framework.lidar.ground.fit_ground` and
+    :func:`lidar_tile_visibility`. The planes are returned too because
+    the tracker needs them anyway (SPEC §1.11: heights above ground, evaluation projection), and
+    fitting them twice would double the cost.
+
+    Parameters
+    ----------
+    spec
+        Tile grid.
+    points
+        ``(M, 4)`` float32 velodyne points in file order (:func:`framework.kitti.lidar.read_velodyne`).
+    calibration
+        The sequence's calibration (velodyne → rectified camera).
+
+    Returns
+    -------
+    tile_visibility
+        ``(nx, ny)`` visibility in [0.05, 1] on check tiles (0.3 where the lidar saw nothing
+        relevant), 0 elsewhere.
+    planes
+        ``(nx, ny, 4)`` ground planes (a, b, c, d), height above ground = a·x + b·y + c·z − d.
+    """
+    raw = np.asarray(points)
+    if raw.ndim != 2 or raw.shape[1] < 3:
+        raise InputError(None, f"lidar_visibility expects (M, 4) velodyne points, got shape {raw.shape}")
+    bev = velodyne_to_bev(raw, calibration)
+    rings = laser_rings(raw)
+    planes = fit_ground(bev, spec)
+    return lidar_tile_visibility(bev, rings, planes, spec), planes
 
 
 def _check_points(points_bev: ArrayLike, rings: ArrayLike) -> tuple[NDArray, NDArray]:

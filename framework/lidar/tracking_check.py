@@ -21,7 +21,8 @@ averaged: frames, vehicle sightings or check tiles):
   |Δ visibility| per tile, fraction of tiles whose visible/occluded call, v > :data:`VISIBLE_CALL`,
   agrees);
 * sparse-lidar segmenter: false segments and vehicle segments per frame;
-* VoxelJones: BEV AP (KITTI moderate, R40, the detector table's region ``VIEW``) at IoU 0.5 and 0.7
+* VoxelJones: BEV AP (KITTI moderate, R40, the detector table's region,
+  :data:`framework.lidar.tracking_stats.VOXELJONES_VIEW`) at IoU 0.5 and 0.7
   and false positives per frame. The tuning frames hold no moderate-level Car (the early vehicles of
   sequence 0000 are Vans, which KITTI's car AP treats as don't care), so their AP rows say "no data".
 
@@ -43,6 +44,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from framework.evaluation.bev_ap import bev_average_precision
 from framework.io import atomic_write_text
 from framework.lidar.simulator import SimulatorParams
 from framework.lidar.tracking_stats import (
@@ -246,8 +248,6 @@ def _tile_rows(m: Measured, frames: list[int], split: str) -> list[dict]:
 
 
 def _detector_rows(m: Measured, frames: list[int], split: str) -> list[dict]:
-    from plugins.detectors.voxeljones.ap import bev_average_precision
-
     n = len(frames)
 
     def mean(source: dict[int, FrameMeasurement], key: str) -> float:

@@ -13,7 +13,7 @@ sources:
   the points inside its box (:func:`framework.lidar.validation.points_in_box`) and the ground
   elevation under its centre from the sweep's own per-tile ground fit (BEV frame);
 * the occlusion image and the tile visibility exactly as PDFMHT computes them with
-  ``tracker.visibility=lidar`` (:func:`plugins.trackers.pdfmht.visibility.lidar_visibility`);
+  ``tracker.visibility=lidar`` (:func:`framework.lidar.occlusion.lidar_visibility`);
 * the rows of the sparse-lidar segmenter (``detector=sparse_lidar``, six lasers), each either near
   a labelled vehicle or *false* (see :data:`FALSE_SEGMENT_DISTANCE`);
 * the VoxelJones detections (``detector=voxeljones``) as a KITTI AP frame plus their false positives.
@@ -22,6 +22,16 @@ Why the sweeps are cropped first (:attr:`TrackingMeasurer.sensor`): the embedded
 front half only (|azimuth| ≤ 90°) and the simulator casts ±``SensorParams.azimuth_half_fov_deg``
 (71°); every statistic, including the ground fit, the visibility and both detectors, sees only the
 window both sources cover, so neither side is charged for points the other cannot have.
+
+How the plugin-specific parts are reached (the layering rule: framework code never imports a
+plugin, ``tests/framework/test_layering.py``): what is geometry or evaluation is framework code and
+is imported directly (the tile grid :mod:`framework.geometry.grid`, the lidar tile visibility
+:func:`framework.lidar.occlusion.lidar_visibility` that PDFMHT calls, KITTI BEV AP
+:mod:`framework.evaluation.bev_ap`); the two detectors are built by name through the plugin
+registry, as a run builds them; and the two numbers the VoxelJones rows are judged with are this
+check's own constants (:data:`VOXELJONES_VIEW`, :data:`REPORT_PROBABILITY`), kept equal to the
+detector table's by a test. So the check still measures the built-in plugins, but removing or
+replacing one breaks only the check, never the framework's imports.
 """
 
 from __future__ import annotations
@@ -34,13 +44,15 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from framework.evaluation.bev_ap import frame_from_labels
+from framework.geometry.grid import GridSpec
 from framework.geometry.iou import bev_iou_matrix
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot
 from framework.kitti.lidar import read_velodyne, velodyne_path
 from framework.lidar.ground import ground_height
-from framework.lidar.occlusion import occlusion_image
+from framework.lidar.occlusion import lidar_visibility, occlusion_image
 from framework.lidar.points import laser_rings, velodyne_to_bev
 from framework.lidar.scene import bev_to_velo
 from framework.lidar.sensor import SensorParams, in_azimuth_window
@@ -66,6 +78,15 @@ VEHICLE_CATEGORIES = ("Car", "Van", "Truck")
 FALSE_SEGMENT_DISTANCE = 2.0
 #: VoxelJones: a detection matching no labelled Car or Van at this BEV IoU is a false positive.
 FP_IOU = 0.5
+#: VoxelJones AP region ``(x_min, x_max, |y|_max)`` [m]: the detector's own region (its check tiles
+#: span x ∈ [3, 51) m), cars outside are not charged. The same as the detector table's ``VIEW``
+#: (``plugins.detectors.voxeljones.table``; a test keeps them equal), so the check's AP rows and the
+#: table's AP mean the same thing.
+VOXELJONES_VIEW = (3.0, 51.0, 48.0)
+#: VoxelJones false positives count above this detection probability: the tracker's reporting
+#: threshold, as in the object-frame detector check (``plugins.detectors.voxeljones.check``; a test
+#: keeps them equal).
+REPORT_PROBABILITY = 0.1
 
 
 def real_sweeps(root: str | Path, sequence: int = SEQUENCE) -> SweepProvider:
@@ -117,7 +138,8 @@ class FrameMeasurement:
     image
         ``(55, 200)`` occlusion image (max BEV range per ring and azimuth bin, 0 = no return).
     ap_frame
-        The KITTI AP frame of the VoxelJones detections (:func:`plugins.detectors.voxeljones.ap.frame_from_labels`).
+        The KITTI AP frame of the VoxelJones detections (:func:`framework.evaluation.bev_ap.frame_from_labels`,
+        region :data:`VOXELJONES_VIEW`).
     """
 
     sweep: dict[str, float]
@@ -161,7 +183,6 @@ class TrackingMeasurer:
 
     def __init__(self, root: str | Path, params: SimulatorParams | None = None, sequence: int = SEQUENCE) -> None:
         from framework.plugins import build_registry  # lazily: the registry imports every plugin
-        from plugins.trackers.pdfmht.grid import GridSpec
 
         params = params or SimulatorParams()
         tree = KittiTrackingRoot(root)
@@ -210,11 +231,6 @@ class TrackingMeasurer:
 
     def measure(self, frame: int, points: NDArray) -> FrameMeasurement:
         """All statistics of one sweep of ``frame`` (cropped to the common window here)."""
-        from plugins.detectors.voxeljones.ap import frame_from_labels
-        from plugins.detectors.voxeljones.check import REPORT_PROBABILITY
-        from plugins.detectors.voxeljones.table import VIEW
-        from plugins.trackers.pdfmht.visibility import lidar_visibility
-
         pts = self.crop(points)
         labels = self.frame_labels(frame)
         sweep = sweep_statistics(pts, self.sensor)
@@ -241,7 +257,7 @@ class TrackingMeasurer:
             near = np.zeros(len(seg_xy), dtype=bool)
 
         det = self.voxeljones.detect(inputs)
-        ap_frame = frame_from_labels(labels.gt, det.boxes.bev, det.score, VIEW)
+        ap_frame = frame_from_labels(labels.gt, det.boxes.bev, det.score, VOXELJONES_VIEW)
         gt = labels.gt
         cars = gt.boxes.bev[(gt.category == CAR) | (gt.category == VAN)]
         reported = det.boxes.bev[det.probability > REPORT_PROBABILITY]

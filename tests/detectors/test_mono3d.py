@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from framework.errors import ConfigError, InputError
+from framework.geometry.grid import GridSpec
 from framework.kitti.calib import read_calibration
 from framework.kitti.layout import default_root
 from framework.types import Calibration, FrameInputs, SequenceInfo
@@ -39,7 +40,6 @@ from plugins.detectors.mono3d.geometry import (
     radial_covariance,
     truncation,
 )
-from plugins.trackers.pdfmht.grid import GridSpec
 
 ROOT = default_root()
 OBJECT_ROOT = ROOT.parent / "kitti_object"

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from framework.errors import ConfigError
+from framework.geometry.grid import GridSpec
 from framework.kitti.calib import read_calibration
 from framework.lidar.ground import flat_ground
 from framework.lidar.simulator import simulate_object_frame
@@ -28,7 +29,6 @@ from plugins.detectors.sparse_lidar.detector import (
 from plugins.detectors.sparse_lidar.rectangle import fit_rectangle, interval_gaussian
 from plugins.detectors.sparse_lidar.segment import segment_ring
 from plugins.detectors.voxeljones.table import real_object_frames
-from plugins.trackers.pdfmht.grid import GridSpec
 
 ROOT = Path(__file__).resolve().parents[2]
 OBJECT_ROOT = ROOT / "data" / "kitti_object"

@@ -7,11 +7,11 @@ import pytest
 import xgboost as xgb
 
 from framework.errors import InputError
+from framework.evaluation.bev_ap import bev_average_precision, difficulty_masks, interpolated_ap
 from framework.kitti.calib import read_calibration
 from framework.kitti.layout import KittiTrackingRoot, default_root
 from plugins.detectors.voxeljones import training as tr
 from plugins.detectors.voxeljones import training_data as td
-from plugins.detectors.voxeljones.ap import bev_average_precision, difficulty_masks, interpolated_ap
 
 N_U, N_V, N_Z = td.N_U, td.N_V, td.N_Z
 

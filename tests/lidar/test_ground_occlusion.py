@@ -14,10 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from framework.geometry.grid import GridSpec, check_tiles
 from framework.kitti.calib import read_calibration
 from framework.kitti.lidar import read_velodyne
 from framework.lidar.ground import fit_ground, flat_ground, ground_height
-from framework.lidar.occlusion import beam_model, lidar_tile_visibility, occlusion_image
+from framework.lidar.occlusion import beam_model, lidar_tile_visibility, lidar_visibility, occlusion_image
 from framework.lidar.points import (
     MIN_RINGS,
     N_RINGS,
@@ -26,8 +27,6 @@ from framework.lidar.points import (
     rings_by_elevation,
     velodyne_to_bev,
 )
-from plugins.trackers.pdfmht.grid import GridSpec, check_tiles
-from plugins.trackers.pdfmht.visibility import lidar_visibility
 
 ROOT = Path(__file__).resolve().parents[2] / "data" / "kitti_object" / "training"
 FRAMES = range(6)

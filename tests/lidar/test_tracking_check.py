@@ -103,3 +103,13 @@ def test_tracking_check_writes_report_and_pictures(tmp_path: Path, measurer: Tra
     for name in ("tracking_0000_000090_bev.png", "tracking_0000_000090_range.png", "tracking_check_frames.csv",
                  "tracking_check_vehicles.csv"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_voxeljones_constants_match_the_detector_table() -> None:
+    """The check's VoxelJones region and reporting threshold are its own constants (framework code imports
+    no plugin), kept equal to the detector table's and the detector check's so their numbers mean the same."""
+    from framework.lidar import tracking_stats
+    from plugins.detectors.voxeljones import check, table
+
+    assert tracking_stats.VOXELJONES_VIEW == table.VIEW
+    assert tracking_stats.REPORT_PROBABILITY == check.REPORT_PROBABILITY

@@ -1,4 +1,4 @@
-"""PDFMHT tile grid, occupancy grid, 5 × 5 object subgrids and tile visibility (SPEC §1.6)."""
+"""PDFMHT occupancy grid, 5 × 5 object subgrids and tile visibility (SPEC §1.6; the tile grid: tests/geometry)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.ndimage import correlate, map_coordinates
 
 from framework.errors import ConfigError, InputError
-from plugins.trackers.pdfmht.grid import GridSpec, check_tiles
+from framework.geometry.grid import GridSpec, check_tiles
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, object_visibility
 from plugins.trackers.pdfmht.visibility import constant_visibility, track_visibility
@@ -24,36 +24,6 @@ def ego(dx: float = 0.0, dy: float = 0.0, yaw: float = 0.0) -> np.ndarray:
     out[:2, :2] = [[c, -s], [s, c]]
     out[0, 3], out[1, 3] = dx, dy
     return out
-
-
-# --- grid -----------------------------------------------------------------------------------------
-
-
-def test_check_tiles_count_and_shape() -> None:
-    check = check_tiles(SPEC)
-    assert check.shape == (20, 32)
-    assert check.sum() == 266
-    i, j = np.nonzero(check)
-    assert i.min() >= 2 and i.max() <= 17 and j.min() >= 2 and j.max() <= 29
-    np.testing.assert_array_equal(check, check[:, ::-1])  # symmetric about y = 0
-
-
-def test_tile_of_inside_and_centres() -> None:
-    xy = np.array([[-3.0, -48.0], [56.999, 47.999], [57.0, 0.0], [-3.1, 0.0], [0.0, 0.0]])
-    idx = SPEC.tile_of(xy)
-    assert idx.dtype == np.int64
-    np.testing.assert_array_equal(idx, [[0, 0], [19, 31], [20, 16], [-1, 16], [1, 16]])
-    np.testing.assert_array_equal(SPEC.inside(idx), [True, True, False, False, True])
-    centres = SPEC.tile_centres()
-    assert centres.shape == (20, 32, 2)
-    np.testing.assert_allclose(centres[0, 0], [-1.5, -46.5])
-    np.testing.assert_array_equal(SPEC.tile_of(centres.reshape(-1, 2)).reshape(20, 32, 2)[..., 0],
-                                  np.arange(20)[:, None].repeat(32, 1))
-
-
-def test_bad_grid_spec() -> None:
-    with pytest.raises(ConfigError):
-        GridSpec(tile=0.0)
 
 
 # --- occupancy -------------------------------------------------------------------------------------

@@ -88,6 +88,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from framework.errors import ConfigError, InputError
+from framework.geometry.grid import GridSpec
 from framework.interfaces import Detector
 from framework.kitti.detections import RawDetections2D, read_2d_detections
 from framework.kitti.labels import read_tracking_labels
@@ -115,7 +116,6 @@ from plugins.detectors.mono3d.heading import (
     summarise,
 )
 from plugins.detectors.mono3d.matching import match_frame
-from plugins.trackers.pdfmht.grid import GridSpec
 
 SENSOR = "camera"
 #: MonoGRNet's size clamps (SPEC §1.4), applied to the configured sizes.

@@ -89,7 +89,7 @@ def intersect_ground(origin: FloatArray, directions: FloatArray, planes: FloatAr
         From :func:`camera_rays`.
     planes, spec
         Per-tile ground planes ``(nx, ny, 4)`` from :func:`framework.lidar.ground.fit_ground` and
-        their :class:`~plugins.trackers.pdfmht.grid.GridSpec`; ``None`` for flat ground.
+        their :class:`~framework.geometry.grid.GridSpec`; ``None`` for flat ground.
     height
         Flat ground elevation [m] (BEV z), used without planes and as the starting point with them.
 
@@ -370,10 +370,10 @@ def geometry_errors(frames: list[dict], params: object | None = None, ground: st
     [rad]), ``range_std`` (the measurement's std along the line of sight [m]), ``source``,
     ``valid`` and ``bottom_cut``.
     """
+    from framework.geometry.grid import GridSpec
     from framework.lidar.ground import fit_ground
     from framework.lidar.points import velodyne_to_bev
     from plugins.detectors.mono3d.detector import Mono3DParams, measure
-    from plugins.trackers.pdfmht.grid import GridSpec
 
     params = params or Mono3DParams()
     grid = GridSpec()

@@ -60,6 +60,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from framework.errors import ConfigError
+from framework.geometry.grid import GridSpec
 from framework.interfaces import Detector
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import N_RINGS, laser_rings, velodyne_to_bev
@@ -85,7 +86,6 @@ from plugins.detectors.sparse_lidar.segment import (
     ring_profile,
     segment_ring,
 )
-from plugins.trackers.pdfmht.grid import GridSpec
 
 #: The paper's six lasers (SPEC §5.1: the commented ``lasers2use`` of ``track2.py``), ring 0 highest.
 PAPER_RINGS = (1, 6, 11, 16, 21, 26)

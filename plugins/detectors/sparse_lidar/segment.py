@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from plugins.trackers.pdfmht.grid import GridSpec
+from framework.geometry.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from framework.errors import InputError
 from framework.geometry.bev import camera_to_bev
+from framework.geometry.grid import GridSpec, check_tiles
 from framework.geometry.iou import bev_iou_matrix
 from framework.interfaces import Detector
 from framework.io import atomic_write_json
@@ -43,7 +44,6 @@ from framework.kitti.parsing import read_text, split_lines
 from framework.lidar.objects import OBJECT_COLUMNS, object_paths, read_object_calibration
 from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, wrap_angle
 from plugins.detectors.voxeljones.model import MODEL_DIR
-from plugins.trackers.pdfmht.grid import GridSpec, check_tiles
 
 #: The tracker's reporting threshold on detection probability (false positives count above it).
 REPORT_PROBABILITY = 0.1

@@ -60,6 +60,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from framework.errors import ConfigError, InputError
+from framework.geometry.grid import GridSpec
 from framework.interfaces import Detector
 from framework.lidar.ground import fit_ground, ground_height
 from framework.lidar.points import velodyne_to_bev
@@ -69,7 +70,6 @@ from plugins.detectors.voxeljones.cascade import DIRECTION_HEADING, OUT_SCORE, r
 from plugins.detectors.voxeljones.model import POINT_FRAMES, Cascade, load_model, resolve_model_path
 from plugins.detectors.voxeljones.nms import EMPTY, GLOBAL_BUFFER, global_nms
 from plugins.detectors.voxeljones.voxels import prepare_points, tall_point_counts
-from plugins.trackers.pdfmht.grid import GridSpec
 
 #: Fixed output box (SPEC §4.3).
 HALF_LENGTH, HALF_WIDTH, HEIGHT = 2.0, 0.88, 1.7

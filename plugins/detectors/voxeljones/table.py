@@ -11,7 +11,7 @@ measured on two sets, and each row says which:
   lidar (a stand-in; our model is trained on scenes 10–20 only, so these are unseen by it).
 
 AP is the 40-point interpolated BEV AP at IoU 0.7 with KITTI's easy/moderate/hard rules
-(:mod:`plugins.detectors.voxeljones.ap`); frames per second time ``Detector.detect`` on this CPU
+(:mod:`framework.evaluation.bev_ap`); frames per second time ``Detector.detect`` on this CPU
 (one process, numba threads as configured), GPU: no. The paper's row is the KITTI *test* set.
 """
 
@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from framework.evaluation.bev_ap import bev_average_precision, frame_from_labels
 from framework.io import atomic_write_text
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
@@ -34,7 +35,6 @@ from framework.lidar.cache import LidarCache
 from framework.lidar.objects import object_paths, read_object_calibration
 from framework.lidar.simulator import SimulatorParams
 from framework.types import Boxes, Calibration, FrameInputs, GroundTruth, SequenceInfo
-from plugins.detectors.voxeljones.ap import bev_average_precision, frame_from_labels
 from plugins.detectors.voxeljones.check import (
     CUT_TO_CAMERA,
     TRAINVAL_SPLIT,

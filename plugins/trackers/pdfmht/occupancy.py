@@ -28,7 +28,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from framework.errors import ConfigError, InputError
-from plugins.trackers.pdfmht.grid import GridSpec
+from framework.geometry.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
 

@@ -50,12 +50,12 @@ from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from framework.errors import ConfigError, InputError
+from framework.geometry.grid import GridSpec, check_tiles
 from framework.inputs import record_input
 from framework.interfaces import Tracker
 from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates
 from plugins.trackers.pdfmht import mht, motion
 from plugins.trackers.pdfmht.fusion import LASER_PREFIX
-from plugins.trackers.pdfmht.grid import GridSpec, check_tiles
 from plugins.trackers.pdfmht.integrator import Integrator
 from plugins.trackers.pdfmht.localisation import match_probability
 from plugins.trackers.pdfmht.mht import HypothesisSet
@@ -241,7 +241,7 @@ class PDFMHT(Tracker):
             if inputs.lidar is None or self.calibration is None:
                 raise ConfigError("tracker.visibility=lidar needs lidar sweeps: set dataset.lidar=real or "
                                   "dataset.lidar=simulated")
-            from plugins.trackers.pdfmht.visibility import lidar_visibility  # numba-heavy: load on demand
+            from framework.lidar.occlusion import lidar_visibility  # numba-heavy: load on demand
 
             tile_vis, _ = lidar_visibility(self.spec, inputs.lidar, self.calibration)
         else:

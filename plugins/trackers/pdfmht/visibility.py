@@ -15,10 +15,13 @@ two modes of ``tracker.visibility`` that need no lidar:
   worse than ``constant`` with PointRCNN on scenes 10-20 (docs/pdfmht_vs_authors.md D1): the excuse
   it gives to missed objects keeps PointRCNN's sporadic false boxes behind cars alive.
 
-The lidar mode, :func:`lidar_visibility`, chains :mod:`framework.lidar` (BEV transform, laser
-rings, ground planes, occlusion image) into the authors' per-tile visibility (SPEC §1.6).
+The lidar mode is :func:`framework.lidar.occlusion.lidar_visibility`: it chains :mod:`framework.lidar`
+(BEV transform, laser rings, ground planes, occlusion image) into the authors' per-tile visibility
+(SPEC §1.6). It is framework code because it is a property of the sweep and the tile grid, not of
+this tracker: the lidar check (:mod:`framework.lidar.tracking_stats`) measures it on real and
+simulated sweeps alike, and framework code never imports a plugin.
 
-Tiles outside the check set (:func:`plugins.trackers.pdfmht.grid.check_tiles`) always get 0: the
+Tiles outside the check set (:func:`framework.geometry.grid.check_tiles`) always get 0: the
 detectors' output is only trusted there (SPEC §1.6 "Tiles outside the check set").
 """
 
@@ -33,11 +36,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from framework.errors import InputError
-from framework.lidar.ground import fit_ground
-from framework.lidar.occlusion import lidar_tile_visibility
-from framework.lidar.points import laser_rings, velodyne_to_bev
-from framework.types import Calibration
-from plugins.trackers.pdfmht.grid import GridSpec, cached_check_tiles
+from framework.geometry.grid import GridSpec, cached_check_tiles
 
 FloatArray = NDArray[np.float64]
 
@@ -47,44 +46,6 @@ _TWO_PI = 2.0 * np.pi
 def constant_visibility(spec: GridSpec, value: float = 1.0) -> FloatArray:
     """``(nx, ny)`` visibility ``value`` on the check tiles and 0 elsewhere (SPEC §1.11)."""
     return np.where(cached_check_tiles(spec), float(value), 0.0)
-
-
-def lidar_visibility(
-    spec: GridSpec, points: ArrayLike, calibration: Calibration
-) -> tuple[FloatArray, FloatArray]:
-    """Lidar tile visibility and ground planes of one KITTI sweep (SPEC §1.6, §1.8 step 1).
-
-    Chains :func:`framework.lidar.points.velodyne_to_bev` and
-    :func:`~framework.lidar.points.laser_rings` (ring order comes from the raw file order),
-    :func:`framework.lidar.ground.fit_ground` and
-    :func:`framework.lidar.occlusion.lidar_tile_visibility`. The planes are returned too because
-    the tracker needs them anyway (SPEC §1.11: heights above ground, evaluation projection), and
-    fitting them twice would double the cost.
-
-    Parameters
-    ----------
-    spec
-        Tile grid.
-    points
-        ``(M, 4)`` float32 velodyne points in file order (:func:`framework.kitti.lidar.read_velodyne`).
-    calibration
-        The sequence's calibration (velodyne → rectified camera).
-
-    Returns
-    -------
-    tile_visibility
-        ``(nx, ny)`` visibility in [0.05, 1] on check tiles (0.3 where the lidar saw nothing
-        relevant), 0 elsewhere.
-    planes
-        ``(nx, ny, 4)`` ground planes (a, b, c, d), height above ground = a·x + b·y + c·z − d.
-    """
-    raw = np.asarray(points)
-    if raw.ndim != 2 or raw.shape[1] < 3:
-        raise InputError(None, f"lidar_visibility expects (M, 4) velodyne points, got shape {raw.shape}")
-    bev = velodyne_to_bev(raw, calibration)
-    rings = laser_rings(raw)
-    planes = fit_ground(bev, spec)
-    return lidar_tile_visibility(bev, rings, planes, spec), planes
 
 
 class _TileGeometry(NamedTuple):

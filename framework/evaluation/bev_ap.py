@@ -21,6 +21,10 @@ reimplemented on BEV boxes:
 
 Detections are not filtered by image height here (the devkit drops detections under the level's
 minimum height); callers with image boxes can drop them before.
+
+Why in :mod:`framework.evaluation`: it is an evaluation metric, not part of a detector. The
+VoxelJones tables use it, and so does the lidar check (:mod:`framework.lidar.tracking_check`),
+which may not import a plugin (``tests/framework/test_layering.py``).
 """
 
 from __future__ import annotations

@@ -1,9 +1,20 @@
-"""The BEV tile grid shared by the occupancy grid, visibility and detector tile masks (SPEC §1.6).
+"""The BEV tile grid: the sensor region of the paper, shared by detectors, lidar code and trackers (SPEC §1.6).
 
 Why a grid at all: PDFMHT keeps "untracked" vehicles as an expected count per 3 m × 3 m tile
 (the occupancy grid), and both negative information (a viewed, empty tile) and the track-before-
-detect subselection of SPEC §6 are expressed per tile. Every module of the tracker must agree on
-one tile ↔ metre mapping, so it lives here, in a frozen :class:`GridSpec`.
+detect subselection of SPEC §6 are expressed per tile. The same tiles are the region the paper's
+detectors look at: VoxelJones runs its cascade tile by tile and only on the check tiles, the
+sparse-lidar segmenter and mono3d read the per-tile ground planes, and the lidar visibility of
+:mod:`framework.lidar.occlusion` is computed per check tile. Detectors, the lidar code and the
+tracker must therefore agree on one tile ↔ metre mapping.
+
+Why it lives in :mod:`framework.geometry` and not in a tracker plugin: it is geometry of the sensor
+region, not a choice of one tracker, and the layering rule (``tests/framework/test_layering.py``)
+is that framework code never imports a plugin and detector and tracker plugins never import each
+other; so whatever both sides share is framework code. Every user builds the default
+:class:`GridSpec` (no config key changes it), so it is not carried in
+:class:`~framework.types.SequenceInfo`: a frozen value with the paper's defaults is all there is
+to share.
 
 Indexing: ``grid[i, j]`` is the tile with x ∈ [x0 + i·tile, x0 + (i+1)·tile) and
 y ∈ [y0 + j·tile, y0 + (j+1)·tile), in the BEV frame of :mod:`framework.types` (x forward, y left,
@@ -28,7 +39,7 @@ BoolArray = NDArray[np.bool_]
 
 @dataclass(frozen=True, slots=True)
 class GridSpec:
-    """Geometry of the tile grid (SPEC §1.6 "Grid").
+    """Geometry of the tile grid (SPEC §1.6 "Grid"); hashable, so per-grid tables can be cached.
 
     Attributes
     ----------
@@ -81,7 +92,7 @@ class GridSpec:
 
 
 def check_tiles(spec: GridSpec, border: int = 2, min_far_x: float = 3.0) -> BoolArray:
-    """``(nx, ny)`` True on the tiles the tracker can observe ("check tiles", SPEC §1.6).
+    """``(nx, ny)`` True on the tiles the detectors observe and the tracker checks ("check tiles", SPEC §1.6).
 
     Why this rule: the authors' detectors see a ±45° cone in front of the car (camera field of
     view), and a 2-tile border of the grid is kept unobserved so that objects entering from the
