@@ -38,7 +38,9 @@ def persistbench_detectors() -> list[DetectorSpec]:
 
     Each :class:`~framework.plugins.DetectorSpec` names a user-facing, stable ``name`` (what
     ``detector=<name>`` selects), a ``factory`` called with an instance of ``params`` (a dataclass
-    giving the schema and defaults of ``detector.*`` config keys) and a one-line ``summary``.
+    giving the schema and defaults of ``detector.*`` config keys), a one-line ``summary`` and the
+    ``inputs`` it reads (``frozenset({"lidar"})``, or a function of its params instance returning
+    one; :meth:`~framework.plugins.PluginSpec.requires`).
     """
 
 

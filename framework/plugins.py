@@ -19,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,19 +57,37 @@ class PluginSpec:
         A dataclass type: the schema and defaults of the plugin's config keys.
     summary
         One line for listings and error messages.
-    requires
-        Inputs the plugin needs (e.g. ``{"lidar"}``), checked before frame 0.
+    inputs
+        The inputs the plugin reads besides labels, calibration and ego poses (today only
+        ``"lidar"``, the sweeps): a fixed set, or a function of the plugin's ``params`` instance
+        for a plugin whose needs depend on its settings (PDFMHT reads lidar only with
+        ``visibility=lidar``). Ask with :meth:`requires`.
     """
 
     name: str
     factory: Callable[[Any], Any]
     params: type
     summary: str = ""
-    requires: frozenset[str] = field(default_factory=frozenset)
+    inputs: frozenset[str] | Callable[[Any], Iterable[str]] = field(default_factory=frozenset)
 
     def __post_init__(self) -> None:
         if not dataclasses.is_dataclass(self.params):
             raise ConfigError(f"plugin {self.name!r}: params must be a dataclass type, got {self.params!r}")
+
+    def make_params(self, values: Mapping[str, Any]) -> Any:
+        """An instance of :attr:`params` from config values (keys it has no field for, e.g. ``name``, are left out)."""
+        known = {f.name for f in dataclasses.fields(self.params)}
+        return self.params(**{k: v for k, v in values.items() if k in known})
+
+    def requires(self, params: Any) -> frozenset[str]:
+        """The inputs (e.g. ``{"lidar"}``) the plugin needs when built with ``params``.
+
+        Why the plugin answers and not the runner: only the plugin knows which of its settings
+        read which input, so the runner asks every plugin of a run (:func:`framework.runner.needs_lidar`)
+        instead of knowing plugin keys. ``params`` is an instance of :attr:`params`
+        (:meth:`make_params` makes one from config values).
+        """
+        return frozenset(self.inputs(params) if callable(self.inputs) else self.inputs)
 
     def build(self, values: dict[str, Any]) -> Any:
         """Build the plugin from config values (unknown keys and values outside a declared range fail in one line)."""
@@ -78,7 +96,7 @@ class PluginSpec:
         if unknown:
             raise ConfigError(f"{self.name}: unknown config key(s) {unknown}; known: {sorted(known)}")
         validate_plugin_config(self, values, "detector" if isinstance(self, DetectorSpec) else "tracker")
-        return self.factory(self.params(**{k: v for k, v in values.items() if k in known}))
+        return self.factory(self.make_params(values))
 
 
 class DetectorSpec(PluginSpec):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +27,7 @@ from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot, resolve_scenes
 from framework.kitti.poses import ego_poses_path, load_ego_poses
-from framework.plugins import Registry, build_registry
+from framework.plugins import PluginSpec, Registry, build_registry
 from framework.reports.plots import four_panel
 from framework.tables import EstimateTable
 from framework.timing import CompileClock, Stopwatch
@@ -140,9 +140,17 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     return estimates, max(end - first - 1, 0)
 
 
-def needs_lidar(det_spec: Any, tracker_values: dict[str, Any]) -> bool:
-    """Whether the detector or the tracker reads lidar sweeps."""
-    return "lidar" in det_spec.requires or tracker_values.get("visibility") == "lidar"
+def needs_lidar(det_spec: PluginSpec, det_values: Mapping[str, Any], trk_spec: PluginSpec | None = None,
+                trk_values: Mapping[str, Any] | None = None) -> bool:
+    """Whether the detector or the tracker reads lidar sweeps, as each says from its own settings.
+
+    Each plugin answers through :meth:`framework.plugins.PluginSpec.requires` with its params
+    built from its config values; the runner knows no plugin's keys (a tracker's ``visibility``
+    is PDFMHT's business). ``trk_spec`` is None where there is no tracker (the persistence
+    analysis runs the detector alone).
+    """
+    configured = [(det_spec, det_values)] + ([(trk_spec, trk_values or {})] if trk_spec is not None else [])
+    return any("lidar" in spec.requires(spec.make_params(values)) for spec, values in configured)
 
 
 def lidar_for(settings: RunSettings, root: KittiTrackingRoot, scenes: list[tuple[int, int, int]],
@@ -267,7 +275,7 @@ def plan_run(settings: RunSettings, registry: Registry | None = None) -> RunPlan
     validate_plugin_config(trk_spec, settings.tracker, "tracker")
     root = KittiTrackingRoot(settings.dataset_root)
     scenes = resolve_scenes(settings.scenes, root)
-    lidar = lidar_for(settings, root, scenes, needs_lidar(det_spec, settings.tracker))
+    lidar = lidar_for(settings, root, scenes, needs_lidar(det_spec, settings.detector, trk_spec, settings.tracker))
     identity = {
         "config_hash": settings.config_hash,
         "code": code_identity(make_plugin_manager().get_plugins()),

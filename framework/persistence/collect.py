@@ -14,7 +14,7 @@ what they mean in every metric of the project:
 Detections are matched with their calibrated *probability* as the score (the matcher prefers the
 more probable of two candidates), and the batches of a multi-sensor detector are stacked first.
 The tracker's lidar needs are not consulted: no tracker runs, so lidar is resolved for the detector
-alone (``needs_lidar(spec, {})``), otherwise exactly as :func:`framework.runner.run` resolves it.
+alone (``needs_lidar(spec, settings.detector)``), otherwise exactly as :func:`framework.runner.run` resolves it.
 """
 
 from __future__ import annotations
@@ -129,7 +129,7 @@ def _collect(settings: RunSettings, registry: Registry | None, iou_threshold: fl
     detector = det_spec.build(settings.detector)
     root = KittiTrackingRoot(settings.dataset_root)
     scenes = resolve_scenes(settings.scenes, root)
-    lidar = lidar_for(settings, root, scenes, needs_lidar(det_spec, {}))
+    lidar = lidar_for(settings, root, scenes, needs_lidar(det_spec, settings.detector))
     records, pose_sources, n_raw = [], set(), 0
     for sequence, first, end in scenes:
         scene = load_scene(root, sequence, first, end, settings.seed)

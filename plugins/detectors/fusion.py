@@ -82,4 +82,4 @@ def persistbench_detectors() -> list[DetectorSpec]:
     """The built-in ``fusion`` detector."""
     return [DetectorSpec(name="fusion", factory=Fusion, params=FusionParams,
                          summary="camera 3-D detector (mono3d/monogrnet) + 6-laser sparse lidar, one batch per sensor",
-                         requires=frozenset({"lidar"}))]
+                         inputs=frozenset({"lidar"}))]

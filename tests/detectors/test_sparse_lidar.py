@@ -192,7 +192,8 @@ def test_missing_lidar_or_calibration_raises_config_error() -> None:
 
 def test_plugin_spec() -> None:
     (spec,) = plugin.persistbench_detectors()
-    assert isinstance(spec, DetectorSpec) and spec.name == "sparse_lidar" and spec.requires == frozenset({"lidar"})
+    assert isinstance(spec, DetectorSpec) and spec.name == "sparse_lidar"
+    assert spec.requires(spec.make_params({})) == frozenset({"lidar"})
     det = spec.build({"segment_gap": 0.45})
     assert isinstance(det, SparseLidar) and det.params.segment_gap == 0.45
     assert det.provenance == "6-laser segmentation (rings 1, 6, 11, 16, 21, 26) of the lidar sweep"

@@ -231,4 +231,4 @@ def test_no_lidar_is_a_config_error(detector: VoxelJones) -> None:
 
 def test_registered_plugin_requires_lidar() -> None:
     spec = build_registry().get("detector", "voxeljones")
-    assert spec.requires == frozenset({"lidar"})
+    assert spec.requires(spec.make_params({})) == frozenset({"lidar"})

@@ -14,7 +14,7 @@ from framework.hookspecs import hookimpl
 from framework.interfaces import Detector
 from framework.kitti.layout import default_root
 from framework.plugins import DetectorSpec, build_registry, make_plugin_manager
-from framework.runner import RunSettings, run
+from framework.runner import RunSettings, needs_lidar, run
 from framework.types import Boxes, Detections, FrameInputs
 
 
@@ -85,3 +85,43 @@ def test_third_party_detector_registered_through_the_hook_runs_end_to_end(tmp_pa
     assert "STAND-IN" in metrics["data"]["detections"]
     assert (tmp_path / "estimates" / "0000.txt").read_text().count("\n") == 20
     assert (tmp_path / "four_panel.png").stat().st_size > 0
+
+
+@dataclass
+class ModeParams:
+    mode: str = "plain"
+
+
+def test_requires_is_a_set_or_a_function_of_the_params() -> None:
+    fixed = DetectorSpec(name="a", factory=DummyDetector, params=DummyParams, inputs=frozenset({"lidar"}))
+    nothing = DetectorSpec(name="b", factory=DummyDetector, params=DummyParams)
+    depends = DetectorSpec(name="c", factory=DummyDetector, params=ModeParams,
+                           inputs=lambda p: ["lidar"] if p.mode == "lidar" else [])
+    assert fixed.requires(DummyParams()) == frozenset({"lidar"})
+    assert nothing.requires(DummyParams()) == frozenset()
+    assert depends.requires(depends.make_params({"name": "c", "mode": "lidar"})) == frozenset({"lidar"})
+    assert depends.requires(depends.make_params({})) == frozenset()
+
+
+def test_pdfmht_needs_lidar_only_for_lidar_visibility() -> None:
+    spec = build_registry(make_plugin_manager(autoload=False)).get("tracker", "pdfmht")
+    for mode in ("constant", "tracks"):
+        assert spec.requires(spec.make_params({"name": "pdfmht", "visibility": mode})) == frozenset()
+    assert spec.requires(spec.make_params({"visibility": "lidar"})) == frozenset({"lidar"})
+
+
+@pytest.mark.parametrize("detector, tracker, expected", [
+    ({"name": "pointrcnn"}, {"name": "pdfmht"}, False),
+    ({"name": "pointrcnn"}, {"name": "pdfmht", "visibility": "lidar"}, True),
+    ({"name": "pointrcnn"}, {"name": "ab3dmot"}, False),
+    ({"name": "voxeljones"}, {"name": "ab3dmot"}, True),
+    ({"name": "voxeljones"}, None, True),
+    ({"name": "pointrcnn"}, None, False),
+])
+def test_needs_lidar_asks_both_plugins(detector: dict, tracker: dict | None, expected: bool) -> None:
+    registry = build_registry(make_plugin_manager(autoload=False))
+    det_spec = registry.get("detector", detector["name"])
+    if tracker is None:
+        assert needs_lidar(det_spec, detector) is expected
+    else:
+        assert needs_lidar(det_spec, detector, registry.get("tracker", tracker["name"]), tracker) is expected

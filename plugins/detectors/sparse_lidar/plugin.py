@@ -12,4 +12,4 @@ def persistbench_detectors() -> list[DetectorSpec]:
     """The built-in ``sparse_lidar`` detector (6-laser segmentation of SPEC §5.2)."""
     return [DetectorSpec(name="sparse_lidar", factory=SparseLidar, params=SparseLidarParams,
                          summary="6-laser lidar segmentation into car boxes and position-only fragments (fusion)",
-                         requires=frozenset({"lidar"}))]
+                         inputs=frozenset({"lidar"}))]

@@ -12,4 +12,4 @@ def persistbench_detectors() -> list[DetectorSpec]:
     """The built-in ``voxeljones`` lidar detector."""
     return [DetectorSpec(name="voxeljones", factory=VoxelJones, params=VoxelJonesParams,
                          summary="VoxelJones lidar car detector (boosted-tree cascade, authors' BT630 model)",
-                         requires=frozenset({"lidar"}))]
+                         inputs=frozenset({"lidar"}))]
