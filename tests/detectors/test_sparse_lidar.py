@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from framework.errors import ConfigError
+from framework.geometry.grid import GridSpec
 from framework.kitti.calib import read_calibration
 from framework.lidar.ground import flat_ground
 from framework.lidar.simulator import simulate_object_frame
@@ -28,7 +29,6 @@ from plugins.detectors.sparse_lidar.detector import (
 from plugins.detectors.sparse_lidar.rectangle import fit_rectangle, interval_gaussian
 from plugins.detectors.sparse_lidar.segment import segment_ring
 from plugins.detectors.voxeljones.table import real_object_frames
-from plugins.trackers.pdfmht.grid import GridSpec
 
 ROOT = Path(__file__).resolve().parents[2]
 OBJECT_ROOT = ROOT / "data" / "kitti_object"
@@ -192,7 +192,8 @@ def test_missing_lidar_or_calibration_raises_config_error() -> None:
 
 def test_plugin_spec() -> None:
     (spec,) = plugin.persistbench_detectors()
-    assert isinstance(spec, DetectorSpec) and spec.name == "sparse_lidar" and spec.requires == frozenset({"lidar"})
+    assert isinstance(spec, DetectorSpec) and spec.name == "sparse_lidar"
+    assert spec.requires(spec.make_params({})) == frozenset({"lidar"})
     det = spec.build({"segment_gap": 0.45})
     assert isinstance(det, SparseLidar) and det.params.segment_gap == 0.45
     assert det.provenance == "6-laser segmentation (rings 1, 6, 11, 16, 21, 26) of the lidar sweep"
