@@ -90,6 +90,20 @@ def code_identity(plugin_modules: list[Any] | None = None) -> dict[str, Any]:
 
 
 @functools.cache
+def current_code_identity() -> dict[str, Any]:
+    """:func:`code_identity` of this process's code and registered plugins, as a run stores it (JSON-plain).
+
+    Reports compare it with each run's ``metrics.json["identity"]["code"]``: a run made by other code is
+    shown with a mark, because its numbers are what *that* code gave, not necessarily what this one gives.
+    """
+    import json
+
+    from framework.plugins import make_plugin_manager  # lazy: identity is imported by the plugin layer's users
+
+    return json.loads(json.dumps(code_identity(make_plugin_manager().get_plugins()), default=str))
+
+
+@functools.cache
 def embedded_digests() -> dict[str, str]:
     """Absolute path → sha256 of every embedded data file, from ``data/SHA256SUMS``."""
     if not EMBEDDED_MANIFEST.is_file():

@@ -44,7 +44,15 @@ from framework.errors import PersistBenchError
 from framework.evaluation.units import BLOCK_FRAMES
 from framework.experiments import CONF_ROW
 from framework.io import atomic_write_text
-from framework.reports.tables import build_table, collect_runs, draw_figures, lidar_label, paper_values
+from framework.reports.tables import (
+    OLDER_CODE,
+    build_table,
+    collect_runs,
+    draw_figures,
+    is_current_code,
+    lidar_label,
+    paper_values,
+)
 from framework.reports.uncertainty import CONTRADICTED, N_BOOT, SEED, Interval, interval, paired_difference
 from framework.tuning import RowConfig, row_configs, row_variant
 
@@ -120,7 +128,7 @@ def _data_label(metrics: dict) -> str:
     lidar = lidar_label(data).replace(" [STAND-IN]", "")
     if lidar:
         label += f", {lidar}"
-    return label + (" [stand-in]" if stand_ins else "")
+    return label + (" [stand-in]" if stand_ins else "") + ("" if is_current_code(metrics) else OLDER_CODE)
 
 
 def _with_intervals(row: dict, metrics: dict) -> dict:

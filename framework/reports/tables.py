@@ -82,12 +82,31 @@ def lidar_label(data: dict) -> str:
     return "; ".join(parts)
 
 
+#: What a report says of a run whose code identity is not the current code's (:func:`is_current_code`).
+OLDER_CODE = " [older code: rerun to refresh]"
+
+
+def is_current_code(metrics: dict) -> bool:
+    """Whether a finished run was made by the code that is running now (same version, sources, plugins).
+
+    Every source edit changes the digest, so after an edit every run is "older code" until rerun — which
+    is what the run cache would do too (a rerun of the same command recomputes it). The mark is
+    conservative on purpose: a number shown without it is what the current code and inputs give.
+    """
+    from framework.identity import current_code_identity
+
+    stored = (metrics.get("identity") or {}).get("code")
+    return stored == current_code_identity()
+
+
 def _data_label(metrics: dict) -> str:
     data = metrics.get("data", {})
     stand_ins = data.get("stand_ins", [])
     label = data.get("detections", "")
     if data.get("embedded") is not True:
         label += " [NOT the embedded data]"
+    if not is_current_code(metrics):
+        label += OLDER_CODE
     if lidar_label(data):
         label += f"; {lidar_label(data)}"
     return label + (f" (stand-ins: {', '.join(stand_ins)})" if stand_ins else "")

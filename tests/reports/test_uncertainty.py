@@ -185,7 +185,8 @@ def test_runs_without_counts_show_no_interval_and_fail_the_check(tmp_path: Path,
     table = paper_table.build_paper_table(tmp_path)
     assert table["mota_low"].isna().all()
     lines = paper_table.to_markdown(table).splitlines()
-    assert "[" not in next(line for line in lines if line.startswith("| PointRCNN / PDFMHT |"))
+    cells = next(line for line in lines if line.startswith("| PointRCNN / PDFMHT |")).split("|")
+    assert not any("[" in cells[k] for k in (3, 5, 7))  # MOTA, HOTA and held-out MOTA: no interval
     failures = paper_table.check_gaps(table, "pointrcnn")
     assert len(failures) == 3 and all("no interval" in f for f in failures)
     report = tables.to_markdown(tables.build_table(tables.collect_runs(tmp_path), tmp_path))
