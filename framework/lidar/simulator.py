@@ -26,6 +26,7 @@ from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot
 from framework.kitti.poses import load_ego_poses
 from framework.lidar import scene as sc
+from framework.lidar import static_world as sw
 from framework.lidar.objects import object_paths, read_object_calibration, read_object_labels
 from framework.lidar.raycast import cast_sweep
 from framework.lidar.sensor import SensorParams
@@ -159,7 +160,7 @@ class TrackingDrive:
                                    f"(0..{len(self.world_to_velo) - 1})")
         p = self.params
         gt = self.labels.get(frame)
-        parts = [sc.ego_primitives(p.sensor), sc.world_to_frame(self.world_prims, self.world_to_velo[frame])]
+        parts = [sc.ego_primitives(p.sensor), sw.world_to_frame(self.world_prims, self.world_to_velo[frame])]
         if gt is not None and len(gt):
             parts.append(sc.label_primitives(gt.category, gt.boxes, self.calibration, gt.track_id, p.seed,
                                              self.sequence, p.scene_params()))
@@ -184,15 +185,15 @@ def tracking_drive(root: str, sequence: int, params: SimulatorParams) -> Trackin
     trajectory = velo_to_world[:, :3, 3]
     b2v = sc.bev_to_velo(calib)
     frames = [f for f in sorted(labels) if f < len(poses)]
-    obstacles = sc.labelled_world_boxes([(labels[f].category, labels[f].boxes) for f in frames],
+    obstacles = sw.labelled_world_boxes([(labels[f].category, labels[f].boxes) for f in frames],
                                         [velo_to_world[f] @ b2v for f in frames])
     sensors, targets = [], []
     for f in frames[::SIGHT_FRAME_STEP]:
-        world = sc.labelled_world_boxes([(labels[f].category, labels[f].boxes)], [velo_to_world[f] @ b2v])
+        world = sw.labelled_world_boxes([(labels[f].category, labels[f].boxes)], [velo_to_world[f] @ b2v])
         sensors.append(np.repeat(trajectory[f:f + 1, :2], len(world), axis=0))
         targets.append(world[:, :2])
-    sight = sc.sight_segments(np.vstack(sensors), np.vstack(targets)) if sensors else None
-    world = sc.build_static_world(trajectory, obstacles, params.seed, sequence, params.sensor,
+    sight = sw.sight_segments(np.vstack(sensors), np.vstack(targets)) if sensors else None
+    world = sw.build_static_world(trajectory, obstacles, params.seed, sequence, params.sensor,
                                   params.clutter_density, sight, params.scene_params())
     return TrackingDrive(sequence, labels, calib, world_to_velo, world, params)
 
@@ -217,9 +218,9 @@ def object_scene(object_root: str | Path, index: int, params: SimulatorParams) -
     key = OBJECT_SEQUENCE_BASE + index
     trajectory = np.column_stack([np.linspace(-60.0, 130.0, 96), np.zeros(96), np.zeros(96)])
     b2v = sc.bev_to_velo(calib)
-    obstacles = sc.labelled_world_boxes([(category, boxes)], [b2v])
-    sight = sc.sight_segments(np.zeros((len(obstacles), 2)), obstacles[:, :2])
-    world = sc.build_static_world(trajectory, obstacles, params.seed, key, params.sensor, params.clutter_density,
+    obstacles = sw.labelled_world_boxes([(category, boxes)], [b2v])
+    sight = sw.sight_segments(np.zeros((len(obstacles), 2)), obstacles[:, :2])
+    world = sw.build_static_world(trajectory, obstacles, params.seed, key, params.sensor, params.clutter_density,
                                   sight, params.scene_params())
     labelled = sc.label_primitives(category, boxes, calib, np.arange(len(boxes)), params.seed, key,
                                    params.scene_params())

@@ -9,6 +9,7 @@ import pytest
 
 from framework.kitti.layout import default_root
 from framework.lidar import scene as sc
+from framework.lidar import static_world as sw
 from framework.lidar.raycast import BOX, DROPOUT, FREE_PATH, PRIM_COLUMNS
 from framework.lidar.sensor import SensorParams, in_azimuth_window, rings_by_elevation
 from framework.lidar.simulator import SimulatorParams, cast, simulate_tracking_frame
@@ -45,24 +46,24 @@ def _bend(n: int = 60) -> np.ndarray:
 def test_static_world_is_placed_the_same_twice() -> None:
     sensor = SensorParams()
     obstacles = np.array([[30.0, 5.0, 0.0, 2.0, 0.9]])
-    sight = sc.sight_segments(np.array([[0.0, 0.0]]), obstacles[:, :2])
-    a = sc.build_static_world(_bend(), obstacles, 0, 7, sensor, 1.0, sight, sc.SceneParams())
-    b = sc.build_static_world(_bend(), obstacles, 0, 7, sensor, 1.0, sight, sc.SceneParams())
+    sight = sw.sight_segments(np.array([[0.0, 0.0]]), obstacles[:, :2])
+    a = sw.build_static_world(_bend(), obstacles, 0, 7, sensor, 1.0, sight, sc.SceneParams())
+    b = sw.build_static_world(_bend(), obstacles, 0, 7, sensor, 1.0, sight, sc.SceneParams())
     assert a.shape[1] == PRIM_COLUMNS and len(a) > 200
     assert a.tobytes() == b.tobytes()
-    other = sc.build_static_world(_bend(), obstacles, 1, 7, sensor, 1.0, sight, sc.SceneParams())
+    other = sw.build_static_world(_bend(), obstacles, 1, 7, sensor, 1.0, sight, sc.SceneParams())
     assert other.tobytes() != a.tobytes()
     # the new kinds are there: foliage volumes (hedges, shrubs, crowns) and see-through fences
     assert (a[:, FREE_PATH] > 0).sum() > 20 and (a[:, 9] == sc.SceneParams().fence_transmission).sum() > 3
     # and nothing at all without clutter
-    assert len(sc.build_static_world(_bend(), obstacles, 0, 7, sensor, 0.0, sight, sc.SceneParams())) == 0
+    assert len(sw.build_static_world(_bend(), obstacles, 0, 7, sensor, 0.0, sight, sc.SceneParams())) == 0
 
 
 def test_kerb_band_shrubs_and_facades_only_add_to_the_old_world() -> None:
     """They draw from their own random streams: switching them off leaves the rest of the world as it was."""
     sensor = SensorParams()
-    full = sc.build_static_world(_bend(), np.zeros((0, 5)), 0, 3, sensor, 1.0, None, sc.SceneParams())
-    bare = sc.build_static_world(_bend(), np.zeros((0, 5)), 0, 3, sensor, 1.0, None, BARE)
+    full = sw.build_static_world(_bend(), np.zeros((0, 5)), 0, 3, sensor, 1.0, None, sc.SceneParams())
+    bare = sw.build_static_world(_bend(), np.zeros((0, 5)), 0, 3, sensor, 1.0, None, BARE)
     assert len(full) > len(bare) + 100
     np.testing.assert_array_equal(full[:len(bare)], bare)
 
@@ -70,21 +71,21 @@ def test_kerb_band_shrubs_and_facades_only_add_to_the_old_world() -> None:
 def test_clutter_never_crosses_a_sight_line() -> None:
     sensor = SensorParams()
     targets = np.array([[20.0, 12.0], [45.0, -15.0], [75.0, 30.0]])
-    sight = sc.sight_segments(np.zeros((3, 2)), targets)
-    world = sc.build_static_world(_bend(), np.zeros((0, 5)), 0, 5, sensor, 1.0, sight, sc.SceneParams())
+    sight = sw.sight_segments(np.zeros((3, 2)), targets)
+    world = sw.build_static_world(_bend(), np.zeros((0, 5)), 0, 5, sensor, 1.0, sight, sc.SceneParams())
     footprints = np.column_stack([world[:, 1:3], world[:, 4], world[:, 5], np.where(world[:, 0] == BOX,
                                                                                    world[:, 6], world[:, 5])])
-    assert not any(sc._crosses(f, sight, 0.29) for f in footprints)
+    assert not any(sw._crosses(f, sight, 0.29) for f in footprints)
 
 
 def test_sight_line_test_is_exact_for_thin_fences() -> None:
     line = np.array([[0.0, 0.0, 40.0, 0.0]])
     fence = np.array([17.3, 0.0, np.pi / 2, 1.5, 0.04])  # a 3 m fence across the line, 4 cm thick
-    assert sc._crosses(fence, line, 0.0)
+    assert sw._crosses(fence, line, 0.0)
     beside, beyond = fence + np.array([0.0, 1.6, 0.0, 0.0, 0.0]), fence + np.array([30.0, 0.0, 0.0, 0.0, 0.0])
-    assert not sc._crosses(beside, line, 0.0)
-    assert sc._crosses(beside, line, 0.3)  # ...but within the margin
-    assert not sc._crosses(beyond, line, 0.3)  # past the line's end
+    assert not sw._crosses(beside, line, 0.0)
+    assert sw._crosses(beside, line, 0.3)  # ...but within the margin
+    assert not sw._crosses(beyond, line, 0.3)  # past the line's end
 
 
 def test_roadside_clutter_shortens_the_upper_rings_on_a_tuning_frame() -> None:
