@@ -33,7 +33,6 @@ import contextlib
 import io
 import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +40,10 @@ import pandas as pd
 
 from framework import tuning
 from framework.errors import PersistBenchError
-from framework.evaluation.units import BLOCK_FRAMES
 from framework.experiments import CONF_ROW
 from framework.io import atomic_write_text
+from framework.reports.claims import CLAIM_TEXT, CLAIMS, DIFFERENCE_COLUMNS, Claim, build_differences
+from framework.reports.paper_table_text import to_latex, to_markdown, verdict_lines
 from framework.reports.tables import (
     OLDER_CODE,
     build_table,
@@ -53,7 +53,7 @@ from framework.reports.tables import (
     lidar_label,
     paper_values,
 )
-from framework.reports.uncertainty import CONTRADICTED, N_BOOT, SEED, Interval, interval, paired_difference
+from framework.reports.uncertainty import CONTRADICTED, interval
 from framework.tuning import RowConfig, row_configs, row_variant
 
 #: Short data labels per detector; stand-ins are appended from each run's own provenance.
@@ -72,51 +72,6 @@ COLUMNS = ["block", "paper_row", "paper_mota", "mota", "mota_low", "mota_high", 
 #: ``row_kind``: a row of the paper's table, a tuned-cutoff row (``conf/row/<block>-cutoff_*.yaml``) or a scene-0
 #: real-against-simulated row.
 PAPER, CUTOFF, SCENE0 = "paper", "cutoff", "scene 0"
-DIFFERENCE_COLUMNS = ["block", "first", "second", "first_row", "second_row", "claim", "paper_diff", "mota_diff",
-                      "mota_low", "mota_high", "verdict", "heldout_mota_diff", "heldout_mota_low", "heldout_mota_high",
-                      "heldout_verdict", "hota_diff", "hota_low", "hota_high", "ci_units", "why", "paper_claim"]
-
-
-@dataclass(frozen=True)
-class Claim:
-    """The paper claims ``MOTA(first) − MOTA(second)`` has sign ``sign`` (+1; 0: no effect); ``why`` quotes it.
-
-    ``paper_pair`` names the paper's rows whose difference the paper reports, when ``first``/``second`` are not
-    themselves paper rows (a claim re-tested on the tuned-cutoff rows, :func:`cutoff_claims`).
-    """
-
-    block: str
-    first: str
-    second: str
-    sign: int
-    why: str
-    paper_pair: tuple[str, str] | None = None
-
-
-#: Every ablation difference of the paper's Table II, with the sentence of the paper that claims it. The
-#: verdicts (framework.reports.uncertainty.verdict) replace the fixed tolerance bands of earlier versions.
-CLAIMS = (
-    Claim("pointrcnn", "PointRCNN / PDFMHT", "PointRCNN / w/o Genuity", 1,
-          "“Utilizing genuity in the tracker improves performance substantially”"),
-    Claim("pointrcnn", "PointRCNN / PDFMHT", "PointRCNN / w/o Detectability", 0,
-          "“The addition of a detectability feature is not shown to impact this tracker and detector”"),
-    Claim("pointrcnn", "PointRCNN / PDFMHT", "PointRCNN / AB3DMOT", 1,
-          "AB3DMOT's rules “are shown to perform poorly compared to the probabilistic model used in PDFMHT”"),
-    Claim("voxeljones", "Voxel Jones / PDFMHT", "Voxel Jones / w/o Genuity", 1,
-          "“again highly improved by adding persistent false object reasoning”"),
-    Claim("voxeljones", "Voxel Jones / PDFMHT", "Voxel Jones / w/o Detectability", 1,
-          "“Detectability improves performance in a few instances, unlike for the strong detector”"),
-    Claim("voxeljones", "Voxel Jones / PDFMHT", "Voxel Jones / subselect environment", 1,
-          "subselecting costs “only a minor performance penalty”"),
-    Claim("monogrnet", "MonoGRNet + sparse lidar / PDFMHT", "MonoGRNet + sparse lidar / w/o Genuity", 1,
-          "without genuity the fused tracker is “less accurate than a tracker using only the MonoGRNet detections”"),
-    Claim("monogrnet", "MonoGRNet + sparse lidar / PDFMHT", "MonoGRNet + sparse lidar / w/o Detectability", 1,
-          "Table II only; the text does not discuss it"),
-    Claim("monogrnet", "MonoGRNet + sparse lidar / PDFMHT", "MonoGRNet / PDFMHT", 1,
-          "“With genuity reasoning, the fusion of detector models is shown to improve upon the MonoGRNet-only "
-          "tracker”"),
-)
-CLAIM_TEXT = {1: "> 0", -1: "< 0", 0: "≈ 0 (no effect)"}
 #: Scored ground-truth objects of the paper's scenes (our evaluation of SPEC §2): every row must see them all.
 PAPER_N_GT = 8307
 
@@ -313,49 +268,6 @@ def cutoff_claims(configs: _Rows) -> tuple[Claim, ...]:
     return tuple(out)
 
 
-def build_differences(table: pd.DataFrame, metrics_by_row: dict[str, dict],
-                      heldout_by_row: dict[str, dict] | None = None, claims: tuple[Claim, ...] = CLAIMS
-                      ) -> pd.DataFrame:
-    """One row per claim: the paper's MOTA difference, ours with its paired interval and a verdict, at both
-    thresholds (the paper's protocol and the one chosen on scenes 10–20, from ``heldout_by_row``).
-
-    Runs are looked up by the table's ``paper_key`` (the paper's row names; ``paper_row`` when the table has
-    no ``paper_key``). The HOTA difference and its paired interval stand beside it (the paper reports no
-    HOTA, so no verdict). A claim whose runs are missing, or have no per-unit counts, or were scored on
-    different units, has an empty interval and the verdict "no interval".
-    """
-    keys = table["paper_key"] if "paper_key" in table else table["paper_row"]
-    paper = dict(zip(keys, table["paper_mota"], strict=True))
-    label = dict(zip(keys, table["paper_row"], strict=True))
-    heldout_by_row = heldout_by_row or {}
-    out = []
-    for claim in claims:
-        a, b = metrics_by_row.get(claim.first), metrics_by_row.get(claim.second)
-        pair = claim.paper_pair or (claim.first, claim.second)
-        record = {"block": claim.block, "first": claim.first, "second": claim.second,
-                  "first_row": label.get(claim.first, claim.first), "second_row": label.get(claim.second, claim.second),
-                  "claim": CLAIM_TEXT[claim.sign], "paper_claim": claim.paper_pair is None,
-                  "paper_diff": paper.get(pair[0], math.nan) - paper.get(pair[1], math.nan),
-                  "why": claim.why, "verdict": "missing run" if a is None or b is None else "no interval",
-                  "ci_units": ""}
-        for key in ("mota", "hota"):
-            diff = paired_difference(a, b, key, claim.sign) if a is not None and b is not None else None
-            record[f"{key}_diff"] = (float(a.get(key, math.nan)) - float(b.get(key, math.nan))
-                                     if a is not None and b is not None else math.nan)
-            record[f"{key}_low"], record[f"{key}_high"] = (diff.low, diff.high) if diff else (math.nan, math.nan)
-            if diff and key == "mota":
-                record["verdict"], record["ci_units"] = diff.verdict, f"{diff.n_units} {diff.units}"
-        ha, hb = heldout_by_row.get(claim.first), heldout_by_row.get(claim.second)
-        held = paired_difference(ha, hb, "mota", claim.sign) if ha is not None and hb is not None else None
-        record["heldout_mota_diff"] = float(ha["mota"]) - float(hb["mota"]) if held else math.nan
-        record["heldout_mota_low"], record["heldout_mota_high"] = (held.low, held.high) if held else (math.nan,
-                                                                                                        math.nan)
-        record["heldout_verdict"] = held.verdict if held else ("missing run" if a is None or b is None
-                                                               else "no train run")
-        out.append(record)
-    return pd.DataFrame(out, columns=DIFFERENCE_COLUMNS)
-
-
 def _paper_row_of(row: str) -> str:
     """``row.paper_row`` of ``conf/row/<row>.yaml`` ("" when the file has none)."""
     import yaml
@@ -392,137 +304,6 @@ def _scene0_rows(results_dir: Path, detector: str, tracker: str, variant: str, n
     return out
 
 
-def _fmt(value: object, digits: int = 1, signed: bool = False) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return ""
-    if isinstance(value, float):
-        return f"{value:+.{digits}f}" if signed else f"{value:.{digits}f}"
-    return str(value)
-
-
-def _with_ci(value: object, low: object, high: object, signed: bool = False) -> str:
-    """``86.7 [84.7, 88.9]``; the bare number when there is no interval."""
-    text = _fmt(value, signed=signed)
-    if text and not pd.isna(low) and not pd.isna(high):
-        text += " " + (Interval(math.nan, float(low), float(high), "", 0).text() if not signed else
-                       f"[{float(low):+.1f}, {float(high):+.1f}]")
-    return text
-
-
-THRESHOLDS = (
-    "**Two thresholds.** *MOTA, paper protocol* is the paper's number: each run at the estimate-score threshold "
-    "that maximises its MOTA **on these test scenes** (τ beside it) — a choice made where the result is measured, "
-    "so it is optimistic, by more for a noisier curve. *MOTA, τ from scenes 10–20* is the same run at the "
-    "threshold that maximised the *same row's* MOTA on the training scenes 10–20 (τ 10–20 beside it; the row's "
-    "run with `dataset.scenes=train`), applied unchanged to scenes 0–9 by re-scoring the written estimates "
-    "(`framework/tuning.py`): a held-out number, never above the paper-protocol one. Its interval is from the "
-    "per-scene counts at that threshold. Rows named *cutoff c (tuned on 10–20)* apply one detection cutoff "
-    "(detections of probability ≤ c dropped, in the detector), chosen on scenes 10–20 by `python run.py mode=tune "
-    "tune.block=<block>` (`results/tune/<block>.md`), to every row of the block; *cutoff 0.15 (authors' note)* "
-    "is the paper's w/o-genuity setting, applied to that row only.")
-
-READING = (
-    "How to read it: each row is a difference the paper claims, MOTA(first) − MOTA(second), with the paper's sign. "
-    "*Ours* is the same difference between our two runs with its paired 95 % bootstrap interval: the ten scenes "
-    f"are resampled with replacement {N_BOOT} times, the *same* scenes for both runs, and the difference is "
-    "recomputed from the resampled counts (`framework/reports/uncertainty.py`). Pairing removes what the two "
-    "runs share (how hard each scene is), so the interval is the uncertainty of the difference itself. "
-    "**supported**: the interval lies entirely on the paper's side of 0. **contradicted**: it lies entirely on "
-    "the other side — our runs show the opposite of the paper's claim. **not significant**: it contains 0; ten "
-    "scenes cannot tell the sign (for a claim of *no* effect, `≈ 0`, that agrees with the paper, and the interval "
-    "bounds how large an effect remains possible). Each difference is given twice: at the paper's protocol and "
-    "with both runs at their thresholds from scenes 10–20 (held out). Rows ending *both at cutoff c* re-test the "
-    "paper's claim between the two rows' tuned-cutoff versions (not the paper's rows; the paper Δ shown is that "
-    "of its own rows). The HOTA difference (paper protocol) is shown for comparison, without a verdict "
-    "(the paper reports no HOTA). An empty interval means a run is missing or predates per-scene counts.")
-
-
-def _threshold_text(value: object) -> str:
-    if value is None or pd.isna(value):
-        return ""
-    return "none kept" if math.isinf(float(value)) else f"{float(value):.3f}"
-
-
-def _difference_name(d: dict) -> str:
-    """``PointRCNN / PDFMHT − w/o Detectability``; a same-cutoff re-test names its cutoff once, at the end."""
-    first, second = d.get("first_row") or d["first"], d.get("second_row") or d["second"]
-    suffix = ""
-    if not d.get("paper_claim", True) and ", cutoff " in first:
-        first, _, cut = first.partition(", cutoff ")
-        second, suffix = second.split(", cutoff ")[0], f", both at cutoff {cut}"
-    if first.split(" / ")[0] == second.split(" / ")[0]:
-        return f"{first} − {second.split(' / ', 1)[-1]}{suffix}"
-    return f"{first} − {second}{suffix}"
-
-
-def to_markdown(table: pd.DataFrame) -> str:
-    """The table as the README and the notes show it, then the paper's claimed differences."""
-    head = ["paper row", "paper MOTA", "MOTA, paper protocol [95 % CI]", "MOTP", "HOTA [95 % CI]", "τ",
-            "MOTA, τ from scenes 10–20 [95 % CI]", "τ 10–20", "IDS (paper / CLEAR)", "n_gt", "data"]
-    lines = ["# The paper's tracking table, reproduced", "",
-             "Motro & Ghosh 2019, Table II (CLEAR MOTA at BEV IoU 0.3, scenes 0–9) beside PersistBench's runs. "
-             "`data` says what each row's inputs are; `[stand-in]` rows do not use the paper's detector or sensor. "
-             "Empty numbers: no finished run yet (`python run.py +experiment=paper_table`). "
-             f"Brackets: 95 % bootstrap interval over the ten scenes (percentile, {N_BOOT} resamples, seed {SEED}); "
-             f"the scene-0 rows resample blocks of {BLOCK_FRAMES} frames of that one scene instead, which only "
-             "measures which stretches of scene 0 were scored and is optimistic. MOTP, HOTA and IDS are at the "
-             "paper-protocol threshold.", "", THRESHOLDS, "",
-             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in table.itertuples(index=False):
-        ids = "" if pd.isna(r.mota) else f"{_fmt(r.id_switches, 0)} / {_fmt(r.clear_id_switches, 0)}"
-        lines.append("| " + " | ".join([
-            r.paper_row, _fmt(r.paper_mota), _with_ci(r.mota, r.mota_low, r.mota_high), _fmt(r.motp),
-            _with_ci(r.hota, r.hota_low, r.hota_high), "" if pd.isna(r.mota) else _threshold_text(r.threshold),
-            _with_ci(r.heldout_mota, r.heldout_mota_low, r.heldout_mota_high), _threshold_text(r.heldout_threshold),
-            ids, _fmt(r.n_gt, 0), "" if pd.isna(r.data) else str(r.data)]) + " |")
-    differences = table.attrs.get("differences")
-    if differences:
-        lines += ["", "## The paper's claimed differences", "", READING, "",
-                  "| difference | paper claims | paper Δ MOTA | our Δ MOTA, paper protocol [95 % CI] | verdict "
-                  "| our Δ MOTA, τ from 10–20 [95 % CI] | verdict (τ from 10–20) | our Δ HOTA [95 % CI] "
-                  "| the paper's words |", "|" + "---|" * 9]
-        for d in differences:
-            name = _difference_name(d)
-            lines.append("| " + " | ".join([
-                name, d["claim"], _fmt(d["paper_diff"], signed=True),
-                _with_ci(d["mota_diff"], d["mota_low"], d["mota_high"], signed=True), f"**{d['verdict']}**",
-                _with_ci(d.get("heldout_mota_diff"), d.get("heldout_mota_low"), d.get("heldout_mota_high"),
-                         signed=True), f"**{d.get('heldout_verdict', '')}**",
-                _with_ci(d["hota_diff"], d["hota_low"], d["hota_high"], signed=True), d["why"]]) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def _tex(cell: str) -> str:
-    return cell.replace("&", r"\&").replace("_", r"\_").replace("%", r"\%")
-
-
-def to_latex(table: pd.DataFrame) -> str:
-    """A tabular in the paper's layout, with our columns added, then one of the claimed differences."""
-    out = [r"\begin{tabular}{|l|r|r|r|r|r|l|}",
-           r"\hline Row & Paper MOTA & MOTA, paper protocol [95\% CI] & MOTA, $\tau$ from scenes 10--20 [95\% CI] "
-           r"& MOTP & HOTA [95\% CI] & Data \\"]
-    for r in table.itertuples(index=False):
-        cells = [r.paper_row, _fmt(r.paper_mota), _with_ci(r.mota, r.mota_low, r.mota_high),
-                 _with_ci(r.heldout_mota, r.heldout_mota_low, r.heldout_mota_high), _fmt(r.motp),
-                 _with_ci(r.hota, r.hota_low, r.hota_high), "" if pd.isna(r.data) else str(r.data)]
-        out.append(r"\hline " + " & ".join(_tex(c) for c in cells) + r" \\")
-    out += [r"\hline", r"\end{tabular}"]
-    differences = table.attrs.get("differences")
-    if differences:
-        out += ["", r"\begin{tabular}{|l|l|r|r|l|r|l|}",
-                r"\hline Difference & Paper claims & Paper $\Delta$ & Our $\Delta$ MOTA [95\% CI] & Verdict "
-                r"& Our $\Delta$, $\tau$ from 10--20 [95\% CI] & Verdict \\"]
-        for d in differences:
-            cells = [_difference_name(d), d["claim"],
-                     _fmt(d["paper_diff"], signed=True),
-                     _with_ci(d["mota_diff"], d["mota_low"], d["mota_high"], signed=True), d["verdict"],
-                     _with_ci(d.get("heldout_mota_diff"), d.get("heldout_mota_low"), d.get("heldout_mota_high"),
-                              signed=True), d.get("heldout_verdict", "")]
-            out.append(r"\hline " + " & ".join(_tex(c) for c in cells) + r" \\")
-        out += [r"\hline", r"\end{tabular}"]
-    return "\n".join(out) + "\n"
-
-
 def write_paper_table(results_dir: Path) -> pd.DataFrame:
     """Write ``paper_table.md``, ``.csv``, ``.tex``, ``paper_differences.csv`` and the per-block figures."""
     results_dir = Path(results_dir)
@@ -536,22 +317,6 @@ def write_paper_table(results_dir: Path) -> pd.DataFrame:
     atomic_write_text(results_dir / "paper_table.tex", to_latex(table))
     draw_figures(collect_runs(results_dir), results_dir)
     return table
-
-
-def verdict_lines(table: pd.DataFrame, block: str) -> list[str]:
-    """One line per claimed difference of ``block``: ours, its interval and the verdict, at both thresholds."""
-    lines = []
-    for d in table.attrs.get("differences", []):
-        if d["block"] != block:
-            continue
-        ours = _with_ci(d["mota_diff"], d["mota_low"], d["mota_high"], signed=True) or "no run"
-        held = _with_ci(d.get("heldout_mota_diff"), d.get("heldout_mota_low"), d.get("heldout_mota_high"),
-                        signed=True) or "none"
-        tag = "" if d.get("paper_claim", True) else " (not the paper's rows)"
-        lines.append(f"{_difference_name(d)}{tag}: paper {_fmt(d['paper_diff'], signed=True)} (claims "
-                     f"{d['claim']}), ours {ours}: {d['verdict']}; with τ from scenes 10–20 {held}: "
-                     f"{d.get('heldout_verdict', '')}")
-    return lines
 
 
 def check_gaps(table: pd.DataFrame, block: str) -> list[str]:
