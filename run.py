@@ -19,10 +19,15 @@ Modes (``mode=``):
 * ``lidar_check``: simulate the eight embedded real KITTI object frames (and, when the tree has them, the real
   tracking sweeps of sequence 0000) and compare the simulated
   sweeps with the real ones (exit status 1 when a statistic is out of tolerance).
+Modes come from a registry (``Registry.modes``): the framework's in :mod:`framework.modes`, a
+plugin's through the ``persistbench_modes`` hook (VoxelJones adds the last three below, from
+``plugins/detectors/voxeljones/modes.py``); ``mode=<unknown>`` is a one-line error listing them.
+
 * ``detector_check``: run a lidar detector (``detector=voxeljones``) on the eight real KITTI object
   frames and write recall, false positives and timing to ``results/detector_check/<name>/``.
 * ``train_detector``: train VoxelJones with xgboost on simulated sweeps of scenes 10–20
   (``train.out=<path.npz>``, ``train.frames_step=N``).
+* ``detector_table``: VoxelJones models (the authors' BT630, ours when trained) on the object frames.
 
 Errors in the input (a malformed file, an unknown plugin, a wrong path) end the program with one
 line on stderr and exit status 2, never a traceback.
@@ -31,7 +36,6 @@ line on stderr and exit status 2, never a traceback.
 from __future__ import annotations
 
 import errno
-import json
 import logging
 import os
 import sys
@@ -43,10 +47,11 @@ import yaml
 from hydra.core.hydra_config import HydraConfig
 from hydra.errors import ConfigCompositionException, MissingConfigException
 from hydra.types import RunMode
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
-from framework.config import CONF_DIR, register_configs, run_variant, settings_from_config
+from framework.api import ModeContext
+from framework.config import CONF_DIR, register_configs
 from framework.errors import PersistBenchError
 from framework.plugins import build_registry
 
@@ -65,7 +70,11 @@ def _check_plugin_choice(argv: list[str], registry) -> None:
                         sys.exit(2)
 
 
-REGISTRY = build_registry()
+try:
+    REGISTRY = build_registry()
+except PersistBenchError as _error:  # e.g. a checkout that was never installed (`pip install -e .`)
+    print(f"error: {_error}", file=sys.stderr)
+    sys.exit(2)
 register_configs(REGISTRY)
 
 
@@ -74,117 +83,10 @@ def main(cfg: DictConfig) -> None:
     """Hydra entry point (one job of a run or a multirun)."""
     hc = HydraConfig.get()
     try:
-        if cfg.mode == "report":
-            from framework.reports.tables import write_report
-
-            table = write_report(Path(cfg.results_dir))
-            print(f"{len(table)} runs -> {Path(cfg.results_dir) / 'table.md'}")
-            return
-        if cfg.mode == "check":
-            from framework.tree_check import check_tree, format_report
-
-            scenes = cfg.dataset.scenes
-            report = check_tree(Path(cfg.dataset.root),
-                                scenes if isinstance(scenes, str) else OmegaConf.to_container(scenes, resolve=True),
-                                lidar=str(cfg.dataset.lidar))
-            print(format_report(report, cfg.dataset.root))
-            sys.exit(0 if report.ok else 1)
-        if cfg.mode == "persistence":
-            from framework.persistence.report import analyse_persistence
-
-            settings = settings_from_config(cfg, Path(cfg.results_dir) / "persistence", "")
-            scenes = cfg.dataset.scenes if isinstance(cfg.dataset.scenes, str) else "custom"
-            name = cfg.detector.name + ("" if scenes == "paper" else f"_{scenes}")
-            out_dir = Path(cfg.results_dir) / "persistence" / name
-            analyse_persistence(settings, out_dir, REGISTRY)
-            print(f"persistence of {cfg.detector.name} on scenes {scenes}: {out_dir / 'summary.md'}, "
-                  f"fitted parameters {out_dir / 'fitted.yaml'} (use: tracker.calibration={out_dir / 'fitted.yaml'})")
-            return
-        if cfg.mode == "paper_table":
-            from framework.reports.paper_table import write_paper_table
-
-            table = write_paper_table(Path(cfg.results_dir))
-            print(f"{int(table['mota'].notna().sum())} of {len(table)} paper rows reproduced -> "
-                  f"{Path(cfg.results_dir) / 'paper_table.md'}")
-            return
-        if cfg.mode == "tune":
-            from framework.tuning import tune_from_config
-
-            tune_from_config(cfg, list(hc.overrides.task))
-            return
-        if cfg.mode == "lidar_check":
-            from framework.lidar.tracking_check import TRACKING_FRAMES, tracking_check
-            from framework.lidar.tracking_stats import frames_with_real_sweeps
-            from framework.lidar.validation import lidar_check
-
-            table, passed = lidar_check(Path(cfg.lidar_check.object_root), Path(cfg.lidar_check.out_dir))
-            print(table.to_string(index=False))
-            print(f"lidar check, object frames: {'PASSED' if passed else 'FAILED'} -> {cfg.lidar_check.out_dir}")
-            wanted = OmegaConf.select(cfg, "lidar_check.tracking_frames", default=None)
-            frames = frames_with_real_sweeps(cfg.dataset.root, TRACKING_FRAMES if wanted is None else list(wanted))
-            if frames:  # the tree has real tracking sweeps of sequence 0000
-                out_dir = Path(cfg.lidar_check.out_dir) / "tracking"
-                tracking, tracking_passed = tracking_check(Path(cfg.dataset.root), out_dir, frames=frames,
-                                                           cache_dir=Path(cfg.dataset.lidar_cache))
-                print(tracking.to_string(index=False))
-                print(f"lidar check, tracking sequence 0000 ({len(frames)} frames, held-out frames decide): "
-                      f"{'PASSED' if tracking_passed else 'FAILED'} -> {out_dir / 'tracking_check.md'}")
-                passed = passed and tracking_passed
-            else:
-                print(f"lidar check, tracking: no real sweeps of sequence 0000 under {cfg.dataset.root}, skipped")
-            sys.exit(0 if passed else 1)
-        if cfg.mode == "detector_check":
-            from plugins.detectors.voxeljones.check import detector_check
-
-            values = OmegaConf.to_container(cfg.detector, resolve=True)
-            detector = REGISTRY.get("detector", cfg.detector.name).build(values)
-            out_dir = Path(cfg.results_dir) / "detector_check" / cfg.detector.name
-            result = detector_check(detector, Path(cfg.lidar_check.object_root), out_dir)
-            print(json.dumps({k: v for k, v in result.items() if not isinstance(v, (list, dict))}, indent=1))
-            print(f"-> {out_dir / 'detector_check.json'}")
-            return
-        if cfg.mode == "detector_table":
-            from plugins.detectors.voxeljones.table import write_detector_table
-
-            models = {"VoxelJones BT630 (authors')": "bt630"}
-            ours = Path(cfg.train.out)
-            if ours.is_file():
-                models["VoxelJones, ours (xgboost, simulated scenes 10-20)"] = str(ours)
-            table = write_detector_table(Path(cfg.results_dir), Path(cfg.lidar_check.object_root),
-                                         Path(cfg.dataset.root), models, cache_dir=Path(cfg.dataset.lidar_cache))
-            print(table.to_string(index=False))
-            return
-        if cfg.mode == "train_detector":
-            from plugins.detectors.voxeljones.training import train_voxeljones
-
-            out = Path(cfg.train.out)
-            stats = train_voxeljones(Path(cfg.dataset.root), out, frames_step=int(cfg.train.frames_step),
-                                     seed=int(cfg.seed))
-            print(json.dumps(stats, indent=1, default=str))
-            print(f"model -> {out}")
-            return
-        if cfg.mode != "run":
-            raise PersistBenchError(f"unknown mode {cfg.mode!r}; available modes: run, check, report, paper_table, "
-                                    "persistence, lidar_check, detector_check, detector_table, train_detector, tune")
-        from framework.runner import cached_result, execute, plan_run
-
-        row = OmegaConf.select(cfg, "row.overrides", default=None)
-        variant = run_variant(cfg, list(hc.overrides.task), row, REGISTRY)
-        output_dir = Path(hc.runtime.output_dir)
-        settings = settings_from_config(cfg, output_dir, variant)
-        plan = plan_run(settings, REGISTRY)  # validates every value before any work
-        label = f"{cfg.detector.name}/{cfg.tracker.name}{'-' + variant if variant else ''}"
-        if not cfg.force:
-            cached, why = cached_result(plan)
-            if cached is not None:
-                print(f"{label}: cached ({why}; force=true reruns): MOTA {cached.get('mota', float('nan')):.1f} "
-                      f"-> {output_dir}")
-                return
-        (output_dir / "failed.json").unlink(missing_ok=True)  # a rerun replaces an earlier failure
-        metrics = execute(plan)
-        print(f"{label}: MOTA {metrics['mota']:.1f}  MOTP {metrics['motp']:.1f}  HOTA {metrics['hota']:.1f}  "
-              f"IDF1 {metrics['idf1']:.1f}  IDS {metrics['id_switches']}  n_gt {metrics['n_gt']}  "
-              f"tracker {metrics['tracker_fps']:.0f} frames/s  -> {settings.output_dir}")
+        spec = REGISTRY.get("mode", str(cfg.mode))  # unknown: one line listing the available modes
+        status = spec.run(cfg, ModeContext(REGISTRY, tuple(hc.overrides.task), Path(hc.runtime.output_dir)))
+        if status is not None:
+            sys.exit(status)
     except (PersistBenchError, OSError) as error:
         message = str(error) if isinstance(error, PersistBenchError) else _os_error_line(error)
         if hc.mode != RunMode.MULTIRUN:

@@ -22,9 +22,10 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 import framework
+from framework.api import PluginSpec
 from framework.errors import ConfigError
 from framework.evaluation.prepare import EvalParams
-from framework.plugins import PluginSpec, Registry
+from framework.plugins import Registry
 from framework.runner import RunSettings
 
 REPO_ROOT = Path(framework.__file__).resolve().parents[1]

@@ -370,7 +370,7 @@ def validate_params(params: Any, prefix: str) -> None:
 
 
 def validate_plugin_config(spec: Any, values: Mapping[str, Any], kind: str, prefix: str | None = None) -> None:
-    """Check the config ``values`` of plugin ``spec`` (a :class:`framework.plugins.PluginSpec`) early.
+    """Check the config ``values`` of plugin ``spec`` (a :class:`framework.api.PluginSpec`) early.
 
     ``kind`` is "detector" or "tracker", the key prefix of the messages unless ``prefix`` is given
     (a detector nested in another's config, e.g. "detector.camera_params"). ``run.py`` can call it

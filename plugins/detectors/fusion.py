@@ -18,12 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from framework.errors import ConfigError
-from framework.hookspecs import hookimpl
-from framework.interfaces import Detector
-from framework.plugins import DetectorSpec
-from framework.types import Detections, FrameInputs, SequenceInfo
-from framework.validation import param, validate_plugin_config
+from framework.api import ConfigError, Detections, Detector, DetectorSpec, FrameInputs, SequenceInfo, hookimpl, param
+from framework.validation import validate_plugin_config
 
 
 @dataclass

@@ -32,13 +32,19 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import ConfigError, InputError
-from framework.hookspecs import hookimpl
-from framework.interfaces import Detector
+from framework.api import (
+    Boxes,
+    ConfigError,
+    Detections,
+    Detector,
+    DetectorSpec,
+    FrameInputs,
+    InputError,
+    SequenceInfo,
+    hookimpl,
+    param,
+)
 from framework.kitti.detections import RawDetections, read_object_folder
-from framework.plugins import DetectorSpec
-from framework.types import Boxes, Detections, FrameInputs, SequenceInfo
-from framework.validation import param
 from plugins.detectors.mono3d.geometry import radial_covariance
 
 SENSOR = "camera"

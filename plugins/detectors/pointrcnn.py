@@ -24,13 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.errors import InputError
-from framework.hookspecs import hookimpl
-from framework.interfaces import Detector
+from framework.api import Detections, Detector, DetectorSpec, FrameInputs, InputError, SequenceInfo, hookimpl, param
 from framework.kitti.detections import RawDetections, read_detections
-from framework.plugins import DetectorSpec
-from framework.types import Detections, FrameInputs, SequenceInfo
-from framework.validation import param
 
 
 @dataclass

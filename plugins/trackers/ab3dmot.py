@@ -94,14 +94,24 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from framework.errors import ConfigError
+from framework.api import (
+    Boxes,
+    ConfigError,
+    Detections,
+    FrameInputs,
+    SequenceInfo,
+    Tracker,
+    TrackerSpec,
+    TrackEstimates,
+    concatenate_batches,
+    future_motion,
+    hookimpl,
+    move_boxes,
+    param,
+    positive_score,
+    wrap_angle,
+)
 from framework.geometry.iou import giou3d_matrix, iou3d_matrix
-from framework.hookspecs import hookimpl
-from framework.interfaces import Tracker
-from framework.plugins import TrackerSpec
-from framework.tracking.common import concatenate_batches, future_motion, move_boxes, positive_score
-from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates, wrap_angle
-from framework.validation import param
 
 METRICS = ("iou_3d", "giou_3d", "dist_3d")
 ALGORITHMS = ("hungarian", "greedy")

@@ -17,11 +17,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from framework.hookspecs import hookimpl
-from framework.interfaces import Tracker
-from framework.plugins import TrackerSpec
-from framework.tracking.common import concatenate_batches, future_motion, move_boxes, positive_score
-from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
+from framework.api import (
+    Detections,
+    FrameInputs,
+    SequenceInfo,
+    Tracker,
+    TrackerSpec,
+    TrackEstimates,
+    concatenate_batches,
+    future_motion,
+    hookimpl,
+    move_boxes,
+    positive_score,
+)
 
 
 @dataclass

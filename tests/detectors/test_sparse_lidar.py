@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from framework.api import DetectorSpec
 from framework.errors import ConfigError
 from framework.geometry.grid import GridSpec
 from framework.kitti.calib import read_calibration
 from framework.lidar.ground import flat_ground
 from framework.lidar.simulator import simulate_object_frame
-from framework.plugins import DetectorSpec
 from framework.types import CAR, FrameInputs
 from plugins.detectors.sparse_lidar import plugin
 from plugins.detectors.sparse_lidar.detector import (

@@ -5,8 +5,8 @@ evaluation, the runner); plugins are interchangeable parts that plug into it. If
 imported a plugin, removing or replacing that plugin would break the framework, and a third-party
 plugin could never stand beside the built-ins as an equal. For the same reason detectors and trackers
 do not import each other: anything both need (the tile grid, ground planes, lidar visibility) is
-framework code. The only framework module that names plugin modules is the plugin discovery of
-:mod:`framework.plugins`, and it loads them by module name, not by an import statement.
+framework code. No framework module names a plugin module: the plugin discovery of
+:mod:`framework.plugins` finds the built-ins through the entry points of our ``pyproject.toml``.
 
 The check parses every module with :mod:`ast`, so it sees lazy imports inside functions and
 ``if TYPE_CHECKING:`` imports too, and it needs nothing imported.
@@ -20,8 +20,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-#: Framework modules allowed to name plugin modules (by string, for discovery).
-ALLOWED_FRAMEWORK_TO_PLUGINS = {"framework/plugins.py"}
+#: Framework modules allowed to name plugin modules (none: discovery goes through entry points).
+ALLOWED_FRAMEWORK_TO_PLUGINS: set[str] = set()
 
 
 def imported_modules(path: Path, source: str | None = None) -> list[tuple[int, str]]:
@@ -77,7 +77,7 @@ def test_trackers_do_not_import_detectors() -> None:
 
 
 def test_discovery_names_plugins_by_string_only() -> None:
-    """framework/plugins.py loads plugins by module name; it has no import statement of them either."""
+    """framework/plugins.py loads plugins through entry points; it has no import statement of them."""
     assert not [m for _, m in imported_modules(REPO / "framework/plugins.py") if m.split(".")[0] == "plugins"]
 
 

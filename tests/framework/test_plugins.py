@@ -8,14 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from framework.api import Boxes, Detections, Detector, DetectorSpec, FrameInputs, hookimpl
 from framework.errors import ConfigError
 from framework.evaluation.prepare import EvalParams
-from framework.hookspecs import hookimpl
-from framework.interfaces import Detector
 from framework.kitti.layout import default_root
-from framework.plugins import DetectorSpec, build_registry, make_plugin_manager
+from framework.plugins import build_registry, make_plugin_manager
 from framework.runner import RunSettings, needs_lidar, run
-from framework.types import Boxes, Detections, FrameInputs
 
 
 @dataclass
@@ -125,3 +123,68 @@ def test_needs_lidar_asks_both_plugins(detector: dict, tracker: dict | None, exp
         assert needs_lidar(det_spec, detector) is expected
     else:
         assert needs_lidar(det_spec, detector, registry.get("tracker", tracker["name"]), tracker) is expected
+
+
+def test_builtins_are_exactly_the_pyproject_entry_points() -> None:
+    """One list: the built-ins registered are exactly our ``[project.entry-points.persistbench]``."""
+    import tomllib
+
+    declared = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    declared = declared["project"]["entry-points"]["persistbench"]
+    pm = make_plugin_manager(autoload=False)
+    assert {name: plugin.__name__ for name, plugin in pm.list_name_plugin()} == declared
+
+
+def test_a_checkout_that_is_not_installed_fails_in_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.metadata
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", lambda **kwargs: [])
+    with pytest.raises(ConfigError, match=r"not installed.*pip install -e \."):
+        make_plugin_manager(autoload=False)
+
+
+def test_blocked_builtin_is_gone(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PERSISTBENCH_DISABLED_PLUGINS", "monogrnet, fusion")
+    registry = build_registry(make_plugin_manager(autoload=False))
+    assert "monogrnet" not in registry.detectors and "fusion" not in registry.detectors
+    assert "pointrcnn" in registry.detectors
+
+
+def test_modes_come_from_the_framework_table_and_plugins() -> None:
+    from framework.api import ModeSpec
+    from framework.modes import FRAMEWORK_MODES
+
+    class ModePlugin:
+        @hookimpl
+        def persistbench_modes(self) -> list[ModeSpec]:
+            return [ModeSpec("hello", lambda cfg, context: 3, "says hello")]
+
+    registry = build_registry(make_plugin_manager(autoload=False, extra=[ModePlugin()]))
+    assert {spec.name for spec in FRAMEWORK_MODES} <= set(registry.modes)
+    for name in ("detector_check", "detector_table", "train_detector"):
+        assert registry.origin[("mode", name)] == "voxeljones"
+    assert registry.origin[("mode", "run")] == "framework"
+    assert registry.get("mode", "hello").run(None, None) == 3
+    with pytest.raises(ConfigError, match="unknown mode 'x'; available modes: check, detector_check, "):
+        registry.get("mode", "x")
+
+
+def test_a_plugin_mode_may_not_shadow_a_framework_mode() -> None:
+    from framework.api import ModeSpec
+
+    class Shadow:
+        @hookimpl
+        def persistbench_modes(self) -> list[ModeSpec]:
+            return [ModeSpec("run", lambda cfg, context: None)]
+
+    with pytest.raises(ConfigError, match="mode 'run' is provided by both 'framework' and"):
+        build_registry(make_plugin_manager(autoload=False, extra=[Shadow()]))
+
+
+def test_api_module_needs_no_discovery_module() -> None:
+    """framework.api is the contract; framework.plugins (discovery) imports it, never the reverse."""
+    import ast
+
+    tree = ast.parse((Path(__file__).resolve().parents[2] / "framework" / "api.py").read_text())
+    imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    assert "framework.plugins" not in imported and "framework.hookspecs" not in imported

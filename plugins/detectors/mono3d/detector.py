@@ -87,16 +87,24 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import ConfigError, InputError
+from framework.api import (
+    Boxes,
+    Calibration,
+    ConfigError,
+    Detections,
+    Detector,
+    FrameInputs,
+    GroundTruth,
+    InputError,
+    SequenceInfo,
+    param,
+)
 from framework.geometry.grid import GridSpec
-from framework.interfaces import Detector
 from framework.kitti.detections import RawDetections2D, read_2d_detections
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import default_root
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import velodyne_to_bev
-from framework.types import Boxes, Calibration, Detections, FrameInputs, GroundTruth, SequenceInfo
-from framework.validation import param
 from plugins.detectors.mono3d.geometry import (
     SOURCE_NONE,
     Truncation,

@@ -42,9 +42,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from framework.errors import InputError
+from framework.api import RECT_TO_BEV, InputError
 from framework.lidar.ground import CAMERA_HEIGHT
-from framework.types import RECT_TO_BEV
 
 FloatArray = NDArray[np.float64]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.types import CAR, DONTCARE, VAN, GroundTruth
+from framework.api import CAR, DONTCARE, VAN, GroundTruth
 
 FloatArray = NDArray[np.float64]
 

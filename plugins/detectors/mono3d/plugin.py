@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from framework.plugins import DetectorSpec
+from framework.api import DetectorSpec, hookimpl
 from plugins.detectors.mono3d.detector import Mono3D, Mono3DParams
 
 

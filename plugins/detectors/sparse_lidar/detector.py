@@ -59,13 +59,20 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import ConfigError
+from framework.api import (
+    RECT_TO_BEV,
+    Boxes,
+    Calibration,
+    ConfigError,
+    Detections,
+    Detector,
+    FrameInputs,
+    SequenceInfo,
+    param,
+)
 from framework.geometry.grid import GridSpec
-from framework.interfaces import Detector
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import N_RINGS, laser_rings, velodyne_to_bev
-from framework.types import RECT_TO_BEV, Boxes, Calibration, Detections, FrameInputs, SequenceInfo
-from framework.validation import param
 from plugins.detectors.sparse_lidar.rectangle import (
     MAX_UNSEEN,
     MIN_EDGE,

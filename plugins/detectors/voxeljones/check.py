@@ -33,16 +33,14 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import InputError
+from framework.api import Boxes, Detections, Detector, FrameInputs, InputError, SequenceInfo, wrap_angle
 from framework.geometry.bev import camera_to_bev
 from framework.geometry.grid import GridSpec, check_tiles
 from framework.geometry.iou import bev_iou_matrix
-from framework.interfaces import Detector
 from framework.io import atomic_write_json
 from framework.kitti.lidar import read_velodyne
 from framework.kitti.parsing import read_text, split_lines
 from framework.lidar.objects import OBJECT_COLUMNS, object_paths, read_object_calibration
-from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, wrap_angle
 from plugins.detectors.voxeljones.model import MODEL_DIR
 
 #: The tracker's reporting threshold on detection probability (false positives count above it).

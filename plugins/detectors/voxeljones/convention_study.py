@@ -34,13 +34,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from framework.api import CAR, RECT_TO_BEV, Calibration, GroundTruth, wrap_angle
 from framework.evaluation.bev_ap import bev_average_precision, frame_from_labels
 from framework.geometry.iou import bev_iou_matrix
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.lidar import read_velodyne, velodyne_path
 from framework.lidar.objects import object_paths, read_object_labels
-from framework.types import CAR, RECT_TO_BEV, Calibration, GroundTruth, wrap_angle
 from plugins.detectors.voxeljones.cascade import CODE_DIRECTION_HEADING, OUT_DIR, windows_to_bev
 from plugins.detectors.voxeljones.check import (
     HARD_HEIGHT,

@@ -59,13 +59,21 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import ConfigError, InputError
+from framework.api import (
+    RECT_TO_BEV,
+    Boxes,
+    Calibration,
+    ConfigError,
+    Detections,
+    Detector,
+    FrameInputs,
+    InputError,
+    SequenceInfo,
+    param,
+)
 from framework.geometry.grid import GridSpec
-from framework.interfaces import Detector
 from framework.lidar.ground import fit_ground, ground_height
 from framework.lidar.points import velodyne_to_bev
-from framework.types import RECT_TO_BEV, Boxes, Calibration, Detections, FrameInputs, SequenceInfo
-from framework.validation import param
 from plugins.detectors.voxeljones.cascade import DIRECTION_HEADING, OUT_SCORE, run_tiles, windows_to_bev
 from plugins.detectors.voxeljones.model import POINT_FRAMES, Cascade, load_model, resolve_model_path
 from plugins.detectors.voxeljones.nms import EMPTY, GLOBAL_BUFFER, global_nms

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from framework.api import wrap_angle
 from framework.geometry.iou import bev_iou_matrix
 from framework.kitti.lidar import read_velodyne
 from framework.lidar.objects import object_paths, read_object_calibration
 from framework.lidar.points import velodyne_to_bev
-from framework.types import wrap_angle
 from plugins.detectors.voxeljones.cascade import (
     ANGLE_STEP,
     CODE_DIRECTION_HEADING,

@@ -31,8 +31,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import InputError
-from framework.inputs import record_input
+from framework.api import InputError, record_input
 
 #: Anchor box extent in voxels: u (forward, 6 m), v (left, 4 m), z (height, 2.5 m).
 ANCHOR_U, ANCHOR_V, ANCHOR_Z = 48, 32, 20

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from framework.api import Boxes, Calibration, FrameInputs, GroundTruth, SequenceInfo
 from framework.evaluation.bev_ap import bev_average_precision, frame_from_labels
 from framework.io import atomic_write_text
 from framework.kitti.calib import read_calibration
@@ -34,7 +35,6 @@ from framework.kitti.lidar import read_velodyne
 from framework.lidar.cache import LidarCache
 from framework.lidar.objects import object_paths, read_object_calibration
 from framework.lidar.simulator import SimulatorParams
-from framework.types import Boxes, Calibration, FrameInputs, GroundTruth, SequenceInfo
 from plugins.detectors.voxeljones.check import (
     CUT_TO_CAMERA,
     TRAINVAL_SPLIT,

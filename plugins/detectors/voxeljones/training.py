@@ -45,7 +45,7 @@ from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import rankdata
 
-from framework.errors import InputError
+from framework.api import InputError
 from framework.io import atomic_path, atomic_write_json
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels

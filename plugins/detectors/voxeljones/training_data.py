@@ -26,11 +26,10 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
-from framework.errors import InputError
+from framework.api import CAR, VAN, Calibration, GroundTruth, InputError
 from framework.geometry.grid import GridSpec
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import velodyne_to_bev
-from framework.types import CAR, VAN, Calibration, GroundTruth
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

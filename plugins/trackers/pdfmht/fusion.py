@@ -49,9 +49,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import ConfigError, InputError
+from framework.api import ConfigError, Detections, FrameInputs, InputError, TrackEstimates
 from framework.lidar.points import ring_elevations
-from framework.types import Detections, FrameInputs, TrackEstimates
 from plugins.trackers.pdfmht import motion
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 

@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
-from framework.types import FloatArray
+from framework.api import FloatArray
 
 TWO_PI = 2.0 * math.pi
 LOG_2PI = math.log(2.0 * math.pi)

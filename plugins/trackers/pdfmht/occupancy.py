@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from framework.errors import ConfigError, InputError
+from framework.api import ConfigError, InputError
 from framework.geometry.grid import GridSpec
 
 FloatArray = NDArray[np.float64]

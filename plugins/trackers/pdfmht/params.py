@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from framework.validation import param
+from framework.api import param
 
 #: ``visibility`` choices (the tracker's ``VISIBILITY_MODES``; lidar arrives with the lidar issue).
 VISIBILITY_MODES = ("tracks", "constant", "lidar")

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from framework.plugins import TrackerSpec
+from framework.api import TrackerSpec, hookimpl
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.tracker import PDFMHT
 

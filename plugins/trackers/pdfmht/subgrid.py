@@ -47,7 +47,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from framework.errors import InputError
+from framework.api import InputError
 from framework.geometry.grid import GridSpec
 
 FloatArray = NDArray[np.float64]

@@ -49,11 +49,18 @@ from numba import njit
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from framework.errors import ConfigError, InputError
+from framework.api import (
+    Boxes,
+    ConfigError,
+    Detections,
+    FrameInputs,
+    InputError,
+    SequenceInfo,
+    Tracker,
+    TrackEstimates,
+    record_input,
+)
 from framework.geometry.grid import GridSpec, check_tiles
-from framework.inputs import record_input
-from framework.interfaces import Tracker
-from framework.types import Boxes, Detections, FrameInputs, SequenceInfo, TrackEstimates
 from plugins.trackers.pdfmht import mht, motion
 from plugins.trackers.pdfmht.fusion import LASER_PREFIX
 from plugins.trackers.pdfmht.integrator import Integrator

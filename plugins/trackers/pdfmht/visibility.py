@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from framework.errors import InputError
+from framework.api import InputError
 from framework.geometry.grid import GridSpec, cached_check_tiles
 
 FloatArray = NDArray[np.float64]
