@@ -45,3 +45,28 @@ class InputError(PersistBenchError):
 
 class ConfigError(PersistBenchError):
     """A configuration value that cannot work (unknown plugin, impossible combination)."""
+
+
+class PluginError(PersistBenchError):
+    """A detector or tracker broke its contract: returned the wrong type, duplicate ids, NaN, ...
+
+    Why its own type: the fault is in a plugin's code, not in a file or a config value, so the
+    message names the plugin (``tracker 'mine': frame 3: track ids are not unique``) instead of
+    reading like bad input with no file. It is a :class:`PersistBenchError`, so ``run.py`` prints
+    it in one line like every other error of the project.
+
+    Parameters
+    ----------
+    kind
+        ``"detector"`` or ``"tracker"``.
+    name
+        The plugin's registered name (``detector=<name>``).
+    problem
+        What the plugin did wrong, phrased to follow ``"<kind> '<name>': "``.
+    """
+
+    def __init__(self, kind: str, name: str, problem: str) -> None:
+        self.kind = kind
+        self.name = name
+        self.problem = problem
+        super().__init__(f"{kind} {name!r}: {problem}".replace("\n", " "))

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from framework.errors import InputError
+from framework.errors import InputError, PluginError
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.prepare import EvalParams
 from framework.interfaces import Detector, PrioritisingTracker, TileSelectingDetector, Tracker
@@ -60,6 +60,58 @@ def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...
     if isinstance(result, Detections):
         return (result,)
     return tuple(result)
+
+
+def checked_batches(result: Any, frame: int, name: str) -> tuple[Detections, ...]:
+    """``Detector.detect``'s result as a tuple of batches, or a :class:`PluginError` naming detector ``name``.
+
+    Why here: a detector returning a dict or a batch of another frame would otherwise fail inside
+    a tracker, with a message about the tracker's code. Only types and frame numbers are checked
+    (the batches' own values were checked when they were built), so it costs nothing per frame.
+    """
+    if isinstance(result, Detections):
+        return (result,)
+    if not isinstance(result, Sequence) or isinstance(result, str):
+        raise PluginError("detector", name, f"detect returned {type(result).__name__} at frame {frame}; expected "
+                                            "Detections or a sequence of Detections")
+    for batch in result:
+        if not isinstance(batch, Detections):
+            raise PluginError("detector", name, f"detect returned a sequence holding {type(batch).__name__} at "
+                                                f"frame {frame}; expected Detections")
+        if batch.frame != frame:
+            raise PluginError("detector", name, f"detect returned a batch of frame {batch.frame} at frame {frame}")
+    return tuple(result)
+
+
+def checked_estimates(est: Any, frame: int, horizon: int, name: str) -> TrackEstimates:
+    """``Tracker.step``'s result, or a :class:`PluginError` naming tracker ``name``.
+
+    Checks what the record cannot check by itself: its type, its frame, and that predictions are
+    keyed by the run's horizon (``FrameInputs.horizon``; a prediction at any other horizon would be
+    dropped silently by the evaluation, leaving an empty prediction panel).
+    """
+    if not isinstance(est, TrackEstimates):
+        raise PluginError("tracker", name, f"step returned {type(est).__name__} at frame {frame}; "
+                                           "expected TrackEstimates")
+    if est.frame != frame:
+        raise PluginError("tracker", name, f"step returned estimates for frame {est.frame} at frame {frame}")
+    if est.predicted and set(est.predicted) != {horizon}:
+        raise PluginError("tracker", name, f"frame {frame}: predictions at horizon(s) {sorted(est.predicted)}, "
+                                           f"but the run's horizon is {horizon} (FrameInputs.horizon; "
+                                           f"{'no predictions' if horizon == 0 else 'predicted[horizon]'} expected)")
+    return est
+
+
+def _plugin_fault(error: InputError, kind: str, name: str, frame: int) -> PluginError:
+    """An ``InputError(None, ...)`` raised inside a plugin's call, as the plugin's fault.
+
+    A record built by a plugin (duplicate track ids, NaN in a box) raises ``InputError(None, ...)``
+    from :mod:`framework.types`, which knows no plugin; the runner does, so it re-raises that as a
+    :class:`PluginError` naming the plugin and the frame. An error naming a file (a plugin reading
+    a malformed detection file) is the file's fault and is re-raised unchanged by the caller.
+    """
+    where = f"frame {frame}: "
+    return PluginError(kind, name, error.expected if error.expected.startswith(where) else where + error.expected)
 
 
 @dataclass(frozen=True)
@@ -109,14 +161,21 @@ def frame_inputs(info: SequenceInfo, frame: int, first: int, horizon: int, motio
 
 def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,
               horizon: int, progress: bool = False, lidar: Any = None, tracker_watch: Stopwatch | None = None,
-              detector_watch: Stopwatch | None = None) -> tuple[list[TrackEstimates], int]:
+              detector_watch: Stopwatch | None = None, detector_name: str | None = None,
+              tracker_name: str | None = None) -> tuple[list[TrackEstimates], int]:
     """Run one scene frame by frame.
 
     Returns the estimates and the number of frames timed. ``tracker_watch`` accumulates the time
     of ``Tracker.step`` and ``detector_watch`` that of detecting (tile selection +
     ``Detector.detect``), both without numba compilation; the first frame of a scene is not
     timed, because kernels are loaded from numba's cache there.
+
+    What each plugin returns is checked (:func:`checked_batches`, :func:`checked_estimates`) and a
+    fault raises :class:`PluginError` naming ``detector_name`` / ``tracker_name`` (the registered
+    names; the class names when not given).
     """
+    det_name = detector_name or type(detector).__name__
+    trk_name = tracker_name or type(tracker).__name__
     clock = tracker_watch.clock if tracker_watch else detector_watch.clock if detector_watch else CompileClock()
     tracker_watch = tracker_watch or Stopwatch(clock)
     detector_watch = detector_watch or Stopwatch(clock)
@@ -127,17 +186,26 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     frames = range(first, end)
     for frame in tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress):
         inputs = frame_inputs(info, frame, first, horizon, motions, lidar)
-        with detector_watch.timing(counted=frame != first):
-            if isinstance(detector, TileSelectingDetector) and isinstance(tracker, PrioritisingTracker):
-                mask = detector.select_tiles(inputs, tracker.detection_priorities())
-                if mask is not None:
-                    inputs = dataclasses.replace(inputs, tile_mask=mask)
-            batches = _batches(detector.detect(inputs))
-        with tracker_watch.timing(counted=frame != first):
-            est = tracker.step(inputs, batches)
-        if est.frame != frame:
-            raise InputError(None, f"tracker returned estimates for frame {est.frame} at frame {frame}")
-        estimates.append(est)
+        try:
+            with detector_watch.timing(counted=frame != first):
+                if isinstance(detector, TileSelectingDetector) and isinstance(tracker, PrioritisingTracker):
+                    mask = detector.select_tiles(inputs, tracker.detection_priorities())
+                    if mask is not None:
+                        inputs = dataclasses.replace(inputs, tile_mask=mask)
+                result = detector.detect(inputs)
+        except InputError as error:
+            if error.path is not None:  # a file's fault, named by the error
+                raise
+            raise _plugin_fault(error, "detector", det_name, frame) from error
+        batches = checked_batches(result, frame, det_name)
+        try:
+            with tracker_watch.timing(counted=frame != first):
+                est = tracker.step(inputs, batches)
+        except InputError as error:
+            if error.path is not None:  # a file's fault, named by the error
+                raise
+            raise _plugin_fault(error, "tracker", trk_name, frame) from error
+        estimates.append(checked_estimates(est, frame, horizon, trk_name))
     return estimates, max(end - first - 1, 0)
 
 
@@ -366,7 +434,8 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
         info, labels, calibration = scene.info, scene.labels, scene.info.calibration
         pose_sources.add(scene.pose_source)
         estimates, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
-                                     settings.progress, lidar, tracker_watch, detector_watch)
+                                     settings.progress, lidar, tracker_watch, detector_watch,
+                                     detector_name=det_spec.name, tracker_name=trk_spec.name)
         frames_done += timed
         table = EstimateTable.from_estimates(estimates)
         pred = EstimateTable.from_estimates(estimates, horizon=settings.prediction_frames)

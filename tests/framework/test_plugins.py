@@ -13,7 +13,7 @@ from framework.evaluation.prepare import EvalParams
 from framework.hookspecs import hookimpl
 from framework.interfaces import Detector
 from framework.kitti.layout import default_root
-from framework.plugins import DetectorSpec, build_registry, make_plugin_manager
+from framework.plugins import BUILTIN_PLUGINS, DetectorSpec, build_registry, make_plugin_manager
 from framework.runner import RunSettings, needs_lidar, run
 from framework.types import Boxes, Detections, FrameInputs
 
@@ -45,15 +45,18 @@ class DummyPlugin:
 
 
 def test_registry_lists_builtin_detectors_and_trackers() -> None:
+    """Every built-in module provides at least one plugin, recorded as its origin (no name list to keep up)."""
     registry = build_registry(make_plugin_manager(autoload=False))
-    assert "pointrcnn" in registry.detectors
-    assert {"ab3dmot", "none"} <= set(registry.trackers)
+    assert registry.detectors and registry.trackers
+    assert set(registry.origin.values()) == set(BUILTIN_PLUGINS)
+    for (kind, name), origin in registry.origin.items():
+        assert registry.get(kind, name).name == name and origin in BUILTIN_PLUGINS
 
 
 def test_unknown_plugin_name_lists_available_ones() -> None:
     registry = build_registry(make_plugin_manager(autoload=False))
-    with pytest.raises(ConfigError, match="unknown detector 'pointrcn'; available detectors: fusion, mono3d, "
-                                          "monogrnet, pointrcnn, sparse_lidar, voxeljones"):
+    listed = ", ".join(sorted(registry.detectors))
+    with pytest.raises(ConfigError, match=f"^unknown detector 'pointrcn'; available detectors: {listed}$"):
         registry.get("detector", "pointrcn")
 
 
