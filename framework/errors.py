@@ -2,7 +2,8 @@
 
 Every parser and every user-facing check raises :class:`InputError` instead of letting a
 ``ValueError`` or ``IndexError`` escape from deep inside NumPy. ``run.py`` catches it and prints
-``str(error)`` alone, so a user sees one line, never a traceback.
+``str(error)`` alone, so a user sees one line, never a traceback. A fault in a detector's or a
+tracker's code is a :class:`PluginError` naming the plugin, not an input error naming no file.
 """
 
 from __future__ import annotations

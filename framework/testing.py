@@ -130,7 +130,7 @@ def _detect_all(detector: Detector, scene: Scene, inputs: list[FrameInputs],
     checker.call("start_sequence accepts the sequence info", detector.start_sequence, scene.info)
     out = []
     for frame_in in inputs:
-        result = checker.call("detect runs on real frames", detector.detect, frame_in)
+        result = checker.call("detect runs on real frames and builds valid records", detector.detect, frame_in)
         if isinstance(result, Detections):
             batches: tuple = (result,)
         else:
@@ -199,7 +199,8 @@ def check_detector(spec: Any, values: Mapping[str, Any] | None = None, frames: i
       finite values, probabilities in (0, 1] and symmetric covariances with non-negative variances;
     * two detectors built from the same values give identical detections (determinism).
 
-    Raises :class:`ContractError` at the first rule broken; returns None when all hold.
+    Raises :class:`ContractError` at the first rule broken (also when a lidar plugin finds no real
+    sweeps of the scene under ``root``); returns None when all hold.
     """
     checker = _Checker("detector", spec.name)
     values = _values(spec, values)
@@ -252,7 +253,8 @@ def _track_all(tracker: Tracker, scene: Scene, inputs: list[FrameInputs], detect
     checker.call("start_sequence accepts the sequence info", tracker.start_sequence, scene.info)
     out = []
     for frame_in, batches in zip(inputs, detections, strict=True):
-        est = checker.call("step runs on real frames (empty ones included)", tracker.step, frame_in, batches)
+        est = checker.call("step runs on real frames (empty ones included) and builds valid records",
+                           tracker.step, frame_in, batches)
         _check_estimates(est, frame_in, checker)
         out.append(est)
     return out

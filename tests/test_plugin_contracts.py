@@ -9,6 +9,7 @@ lidar plugins (VoxelJones, sparse lidar, fusion) read the real sweeps of scene 0
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -18,7 +19,7 @@ import pytest
 from framework.errors import InputError, PersistBenchError, PluginError
 from framework.interfaces import Detector, Tracker
 from framework.kitti.layout import KittiTrackingRoot, default_root
-from framework.plugins import TrackerSpec
+from framework.plugins import DetectorSpec, TrackerSpec
 from framework.runner import load_scene, run_scene
 from framework.testing import ContractError, check_detector, check_tracker
 from framework.types import Boxes, Detections, FrameInputs, TrackEstimates
@@ -41,7 +42,7 @@ class NoParams:
 
 
 class DuplicateIds(Tracker):
-    """Reports two estimates with the same id at every frame (built with a stub to bypass the record's check)."""
+    """Reports two estimates with the same id at every frame (the record refuses them inside step)."""
 
     def __init__(self, params: NoParams) -> None:
         pass
@@ -105,14 +106,12 @@ class ReturnsDict(Detector):
 
 
 @pytest.mark.parametrize("factory, rule", [
-    (DuplicateIds, "step runs on real frames"),  # the record itself refuses duplicate ids
+    (DuplicateIds, "step runs on real frames (empty ones included) and builds valid records"),  # the record
     (WrongHorizon, "predictions only at inputs.horizon"),
     (Forgetful, "start_sequence forgets every track"),
 ])
 def test_the_suite_names_the_tracker_and_the_rule(factory: type, rule: str) -> None:
-    from framework.plugins import TrackerSpec
-
-    with pytest.raises(ContractError, match=rf"^tracker 'broken': breaks rule '{rule}") as caught:
+    with pytest.raises(ContractError, match="^tracker 'broken': breaks rule '" + re.escape(rule)) as caught:
         check_tracker(TrackerSpec(name="broken", factory=factory, params=NoParams), frames=4)
     assert isinstance(caught.value, AssertionError) and caught.value.rule.startswith(rule)
 
@@ -123,10 +122,7 @@ def test_the_suite_names_the_tracker_and_the_rule(factory: type, rule: str) -> N
     (ReturnsDict, "detect returns Detections or a sequence of them"),
 ])
 def test_the_suite_names_the_detector_and_the_rule(factory: type, rule: str) -> None:
-    from framework.plugins import DetectorSpec
-
-    with pytest.raises(ContractError, match=r"^detector 'broken': breaks rule '" + rule.replace("(", r"\(")
-                       .replace(")", r"\)").replace("[", r"\[").replace("]", r"\]")):
+    with pytest.raises(ContractError, match="^detector 'broken': breaks rule '" + re.escape(rule)):
         check_detector(DetectorSpec(name="broken", factory=factory, params=NoParams), frames=2)
 
 
@@ -198,6 +194,3 @@ run.main()
     assert result.returncode == 2, result.stderr
     assert lines == ["error: tracker 'none': frame 0: track ids are not unique"], result.stderr
 
-
-def test_tracker_spec_is_importable_for_authors() -> None:
-    assert TrackerSpec is not None and check_tracker.__doc__ and check_detector.__doc__
