@@ -2,7 +2,8 @@
 
 Every parser and every user-facing check raises :class:`InputError` instead of letting a
 ``ValueError`` or ``IndexError`` escape from deep inside NumPy. ``run.py`` catches it and prints
-``str(error)`` alone, so a user sees one line, never a traceback.
+``str(error)`` alone, so a user sees one line, never a traceback. A fault in a detector's or a
+tracker's code is a :class:`PluginError` naming the plugin, not an input error naming no file.
 """
 
 from __future__ import annotations
@@ -45,3 +46,28 @@ class InputError(PersistBenchError):
 
 class ConfigError(PersistBenchError):
     """A configuration value that cannot work (unknown plugin, impossible combination)."""
+
+
+class PluginError(PersistBenchError):
+    """A detector or tracker broke its contract: returned the wrong type, duplicate ids, NaN, ...
+
+    Why its own type: the fault is in a plugin's code, not in a file or a config value, so the
+    message names the plugin (``tracker 'mine': frame 3: track ids are not unique``) instead of
+    reading like bad input with no file. It is a :class:`PersistBenchError`, so ``run.py`` prints
+    it in one line like every other error of the project.
+
+    Parameters
+    ----------
+    kind
+        ``"detector"`` or ``"tracker"``.
+    name
+        The plugin's registered name (``detector=<name>``).
+    problem
+        What the plugin did wrong, phrased to follow ``"<kind> '<name>': "``.
+    """
+
+    def __init__(self, kind: str, name: str, problem: str) -> None:
+        self.kind = kind
+        self.name = name
+        self.problem = problem
+        super().__init__(f"{kind} {name!r}: {problem}".replace("\n", " "))

@@ -12,7 +12,7 @@ from framework.api import Boxes, Detections, Detector, DetectorSpec, FrameInputs
 from framework.errors import ConfigError
 from framework.evaluation.prepare import EvalParams
 from framework.kitti.layout import default_root
-from framework.plugins import build_registry, make_plugin_manager
+from framework.plugins import build_registry, builtin_entry_points, make_plugin_manager
 from framework.runner import RunSettings, needs_lidar, run
 
 
@@ -43,15 +43,20 @@ class DummyPlugin:
 
 
 def test_registry_lists_builtin_detectors_and_trackers() -> None:
+    """Every built-in module provides at least one plugin, recorded as its origin (no name list to keep up)."""
     registry = build_registry(make_plugin_manager(autoload=False))
-    assert "pointrcnn" in registry.detectors
-    assert {"ab3dmot", "none"} <= set(registry.trackers)
+    assert registry.detectors and registry.trackers
+    builtins = {ep.name for ep in builtin_entry_points()}
+    plugin_origins = {o for (kind, _), o in registry.origin.items() if kind != "mode"}
+    assert plugin_origins == builtins  # every entry point provides a plugin
+    for (kind, name), origin in registry.origin.items():
+        assert registry.get(kind, name).name == name and origin in builtins | {"framework"}
 
 
 def test_unknown_plugin_name_lists_available_ones() -> None:
     registry = build_registry(make_plugin_manager(autoload=False))
-    with pytest.raises(ConfigError, match="unknown detector 'pointrcn'; available detectors: fusion, mono3d, "
-                                          "monogrnet, pointrcnn, sparse_lidar, voxeljones"):
+    listed = ", ".join(sorted(registry.detectors))
+    with pytest.raises(ConfigError, match=f"^unknown detector 'pointrcn'; available detectors: {listed}$"):
         registry.get("detector", "pointrcn")
 
 
