@@ -18,10 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from framework.api import Detector, PrioritisingTracker, TileSelectingDetector, Tracker
 from framework.errors import InputError, PluginError
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.prepare import EvalParams
-from framework.interfaces import Detector, PrioritisingTracker, TileSelectingDetector, Tracker
 from framework.io import atomic_write_json, atomic_write_text
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels

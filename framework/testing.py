@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from framework.api import Detector, Tracker
 from framework.errors import PersistBenchError, PluginError
-from framework.interfaces import Detector, Tracker
 from framework.kitti.layout import KittiTrackingRoot, default_root
 from framework.runner import Scene, frame_inputs, load_scene, scene_motions
 from framework.types import CAR, VAN, Boxes, Detections, FrameInputs, TrackEstimates
@@ -192,7 +192,7 @@ def check_detector(spec: Any, values: Mapping[str, Any] | None = None, frames: i
     * the params dataclass builds with its defaults, and ``values`` (config values without
       ``name``; the defaults when None) validate (:func:`framework.validation.validate_plugin_config`);
       ``requires(params)`` is a set of input names;
-    * ``build`` returns a :class:`framework.interfaces.Detector` with a one-line ``provenance``;
+    * ``build`` returns a :class:`framework.api.Detector` with a one-line ``provenance``;
     * a detector that requires ``"lidar"`` gets the real sweeps of the scene (and one that does
       not gets none, so it must not read them);
     * ``detect`` returns Detections or a sequence of them, each of the frame asked for, with
@@ -299,7 +299,7 @@ def check_tracker(spec: Any, values: Mapping[str, Any] | None = None, frames: in
 
     * the params dataclass builds with its defaults and ``values`` validate; ``requires(params)``
       is a set of input names; a tracker that requires ``"lidar"`` gets the real sweeps;
-    * ``build`` returns a :class:`framework.interfaces.Tracker`;
+    * ``build`` returns a :class:`framework.api.Tracker`;
     * after ``start_sequence``, ``step`` returns per frame TrackEstimates of that frame with int64
       ids unique within the frame, finite boxes, scores in (0, 1], and predictions, if any, only
       at ``inputs.horizon`` (none at horizon 0), finite;

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from framework.api import Detector, Tracker
 from framework.errors import InputError, PersistBenchError, PluginError
-from framework.interfaces import Detector, Tracker
 from framework.kitti.layout import KittiTrackingRoot, default_root
 from framework.plugins import DetectorSpec, TrackerSpec
 from framework.runner import load_scene, run_scene
@@ -175,7 +175,7 @@ sys.path.insert(0, {str(repo)!r})
 sys.argv = ["run.py", "tracker=none", "dataset.scenes=[\\"0:0-5\\"]", "progress=false",
             "hydra.run.dir={tmp_path / 'run'}"]
 import run
-from framework.interfaces import Tracker
+from framework.api import Tracker
 from framework.types import Boxes, TrackEstimates
 
 class DuplicateIds(Tracker):
