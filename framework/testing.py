@@ -183,6 +183,18 @@ def _same_batches(a: Sequence[tuple[Detections, ...]], b: Sequence[tuple[Detecti
     return None
 
 
+def _prepare(kind: str, spec: Any, values: Mapping[str, Any] | None, frames: int, first: int,
+             root: str | Path | None, horizon: int) -> tuple[_Checker, dict[str, Any], Scene, list[FrameInputs]]:
+    """The checker, the validated values, the scene and its frame inputs (lidar only if the plugin requires it)."""
+    checker = _Checker(kind, spec.name)
+    values = _values(spec, values)
+    params = _check_params(spec, values, kind, checker)
+    end = first + frames
+    lidar = _lidar(root, first, end, checker) if "lidar" in spec.requires(params) else None
+    scene = contract_scene(frames, first, root)
+    return checker, values, scene, _frames_inputs(scene, first, end, horizon, lidar)
+
+
 def check_detector(spec: Any, values: Mapping[str, Any] | None = None, frames: int = 3, first: int = 0,
                    root: str | Path | None = None) -> None:
     """Run detector ``spec`` (a :class:`framework.plugins.DetectorSpec`) through the contract.
@@ -202,13 +214,7 @@ def check_detector(spec: Any, values: Mapping[str, Any] | None = None, frames: i
     Raises :class:`ContractError` at the first rule broken (also when a lidar plugin finds no real
     sweeps of the scene under ``root``); returns None when all hold.
     """
-    checker = _Checker("detector", spec.name)
-    values = _values(spec, values)
-    params = _check_params(spec, values, "detector", checker)
-    end = first + frames
-    lidar = _lidar(root, first, end, checker) if "lidar" in spec.requires(params) else None
-    scene = contract_scene(frames, first, root)
-    inputs = _frames_inputs(scene, first, end, 0, lidar)
+    checker, values, scene, inputs = _prepare("detector", spec, values, frames, first, root, 0)
     runs = []
     for _ in range(2):
         detector = _build(spec, values, Detector, checker)
@@ -308,13 +314,8 @@ def check_tracker(spec: Any, values: Mapping[str, Any] | None = None, frames: in
 
     Raises :class:`ContractError` at the first rule broken; returns None when all hold.
     """
-    checker = _Checker("tracker", spec.name)
-    values = _values(spec, values)
-    params = _check_params(spec, values, "tracker", checker)
+    checker, values, scene, inputs = _prepare("tracker", spec, values, frames, first, root, horizon)
     end = first + frames
-    lidar = _lidar(root, first, end, checker) if "lidar" in spec.requires(params) else None
-    scene = contract_scene(frames, first, root)
-    inputs = _frames_inputs(scene, first, end, horizon, lidar)
     detections = contract_detections(scene, first, end, empty=(first + 2,))
     first_tracker = _build(spec, values, Tracker, checker)
     runs = [_track_all(first_tracker, scene, inputs, detections, checker),
