@@ -10,6 +10,7 @@ from framework.errors import InputError
 from framework.evaluation.bev_ap import bev_average_precision, difficulty_masks, interpolated_ap
 from framework.kitti.calib import read_calibration
 from framework.kitti.layout import KittiTrackingRoot, default_root
+from plugins.detectors.voxeljones import booster as bo
 from plugins.detectors.voxeljones import training as tr
 from plugins.detectors.voxeljones import training_data as td
 
@@ -48,21 +49,21 @@ def test_reference_scorer_on_hand_made_tree() -> None:
     leaves[0, 8] = -100.0
     model = {"splits": splits, "leaves": leaves}
     occ = np.zeros((N_U, N_V, N_Z), dtype=bool)
-    assert tr.score_anchor_grid(occ, model) == 8.0          # absent, absent, absent → node 14
+    assert bo.score_anchor_grid(occ, model) == 8.0          # absent, absent, absent → node 14
     occ[30, 5, 12] = True                                    # front, high → nodes 0→1→3→7
-    assert tr.score_anchor_grid(occ, model) == 1.0
+    assert bo.score_anchor_grid(occ, model) == 1.0
     occ[:] = False
     occ[30, 5, 2] = True                                     # front, low → 0→1→4→(dummy absent)10
-    assert tr.score_anchor_grid(occ, model) == 4.0
+    assert bo.score_anchor_grid(occ, model) == 4.0
     occ[:] = False
     occ[3, 5, 2] = True                                      # rear only → 0→2→5→(dummy absent)12
-    assert tr.score_anchor_grid(occ, model) == 6.0
+    assert bo.score_anchor_grid(occ, model) == 6.0
     # the cascade threshold rejects with −50 + t
     leaves[0, 8] = 7.0
-    assert tr.score_anchor_grid(occ, model) == -50.0
-    assert tr.score_anchor_grid(occ, model, use_thresholds=False) == 6.0
+    assert bo.score_anchor_grid(occ, model) == -50.0
+    assert bo.score_anchor_grid(occ, model, use_thresholds=False) == 6.0
     # the numba scorer agrees
-    assert tr.tree_contributions(td.occupancy_to_columns(occ[None]), model)[0, 0] == 6.0
+    assert bo.tree_contributions(td.occupancy_to_columns(occ[None]), model)[0, 0] == 6.0
 
 
 def test_converted_model_equals_xgboost_margin() -> None:
@@ -78,18 +79,18 @@ def test_converted_model_equals_xgboost_margin() -> None:
     weight = np.where(y > 0, 2.0, 1.0)
     b1 = xgb.train(params, xgb.DMatrix(x, label=y, weight=weight), 4)
     b2 = xgb.train(params, xgb.DMatrix(x, label=y, weight=weight), 6, xgb_model=b1)
-    model = tr.booster_to_model(b2, boxes)
+    model = bo.booster_to_model(b2, boxes)
     assert model["splits"].shape == (10, 8, 6) and model["leaves"].shape == (10, 9)
     assert model["splits"].dtype == np.int64 and (model["splits"][:, 7] == 0).all()
     margin = b2.predict(xgb.DMatrix(x), output_margin=True).astype(np.float64)
-    ref = np.array([tr.score_anchor_grid(o, model, use_thresholds=False)
+    ref = np.array([bo.score_anchor_grid(o, model, use_thresholds=False)
                     for o in td.columns_to_occupancy(cols[:60])])
     # xgboost sums in float32: the margin is exact up to float32 rounding of the running sum
     tol = 4 * np.finfo(np.float32).eps * (1 + np.abs(margin[:60])) * len(model["leaves"])
     assert (np.abs(ref - margin[:60]) <= tol).all()
     assert np.abs(ref - margin[:60]).max() < 1e-5
     # routing is discrete: every sample reaches the same leaf in every tree
-    check = tr.conversion_error(b2, model, cols, x)
+    check = bo.conversion_error(b2, model, cols, x)
     assert check["leaf_mismatch_fraction"] == 0.0
     assert check["max_abs_margin_diff"] < 1e-5
 
@@ -99,7 +100,7 @@ def test_early_leaf_is_duplicated_down() -> None:
         {"nodeid": 1, "leaf": -0.5},
         {"nodeid": 2, "split": "f1", "split_condition": 1, "yes": 3, "no": 4, "missing": 4, "children": [
             {"nodeid": 3, "leaf": 0.25}, {"nodeid": 4, "leaf": 1.0}]}]}
-    heap = tr.heap_tree(tree)
+    heap = bo.heap_tree(tree)
     # root present (f3 = 1) → "no" child 2 → heap 1; its present child (f1 = 1) is "no" = leaf 4
     assert heap.features.tolist() == [3, 1, -1, -1, -1, -1, -1]
     assert heap.leaf_values.tolist() == [1.0, 1.0, 0.25, 0.25, -0.5, -0.5, -0.5, -0.5]
@@ -109,7 +110,7 @@ def test_early_leaf_is_duplicated_down() -> None:
 def test_cascade_thresholds_cull_about_half_a_percent_per_tree() -> None:
     rng = np.random.default_rng(2)
     cum = np.cumsum(rng.normal(0.3, 1.0, (4000, 10)), axis=1)
-    thr = tr.cascade_thresholds(cum, 0.005)
+    thr = bo.cascade_thresholds(cum, 0.005)
     alive = np.ones(len(cum), dtype=bool)
     for t in range(10):
         before = alive.sum()
@@ -143,7 +144,7 @@ def test_malformed_training_input_raises_input_error() -> None:
     with pytest.raises(InputError):
         td.box_features(np.zeros((3, 48, 32), dtype=np.int32), np.array([[0, 0, 0, 49, 1, 1]]))
     with pytest.raises(InputError):
-        tr.score_anchor_grid(np.zeros((48, 32, 19), dtype=bool), {"splits": np.zeros((1, 8, 6)),
+        bo.score_anchor_grid(np.zeros((48, 32, 19), dtype=bool), {"splits": np.zeros((1, 8, 6)),
                                                                   "leaves": np.zeros((1, 9))})
     with pytest.raises(InputError, match="evaluated scenes"):
         tr.train_voxeljones(root, None, sequences=(3, 10))
