@@ -21,7 +21,7 @@ Model (the authors' fusion code, SPEC §1.3–1.4):
   half length and half width independent with std 0.3 rad, 0.6 m, 0.3 m.
 
 Output batches have ``sensor="camera"`` (the fusion tracker's camera update) and the image box in
-``extras["box2d"]``.
+``extras["bbox2d"]``.
 """
 
 from __future__ import annotations
@@ -138,7 +138,7 @@ class MonoGRNet(Detector):
             probability=prob[idx],
             covariance=covariance,
             sensor=SENSOR,
-            extras={"box2d": raw.bbox2d[idx]},
+            extras={"bbox2d": raw.bbox2d[idx]},
         )
 
 

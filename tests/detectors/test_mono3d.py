@@ -212,7 +212,7 @@ def test_default_path_is_the_embedded_rrc_folder_and_output_contract() -> None:
     det = detector.detect(inputs(114))  # 7 RRC boxes (scores 0.10-1.0), all inside the region
     n = len(det)
     assert n == 7 and det.sensor == "camera" and det.frame == 114
-    assert det.extras["box2d"].shape == (n, 4)
+    assert det.extras["bbox2d"].shape == (n, 4)
     bev = det.boxes.bev
     assert ((bev[:, 0] > -3) & (bev[:, 0] < 57) & (np.abs(bev[:, 1]) < 48)).all()
     np.testing.assert_allclose(bev[:, 3:], np.tile([1.93, 0.82], (n, 1)))
@@ -220,7 +220,7 @@ def test_default_path_is_the_embedded_rrc_folder_and_output_contract() -> None:
     # along the lane; the std at least the floor, the box cut at the image's left edge the prior's.
     assert (np.abs(bev[:, 2]) < 0.05).all()
     std = np.sqrt(det.covariance[:, 2, 2])
-    cut = det.extras["box2d"][:, 0] < 6
+    cut = det.extras["bbox2d"][:, 0] < 6
     assert cut.sum() == 1 and std[cut][0] > 0.5 and (std[~cut] >= 0.3).all() and (std[~cut] < 0.4).all()
     np.testing.assert_allclose(det.boxes.z, -1.65 + 0.76)
     assert ((det.probability > 0.03) & (det.probability <= 0.99)).all()
@@ -259,7 +259,7 @@ def test_filters_cut_boxes_and_noise(tmp_path: Path) -> None:
     det = detector.detect(inputs(0))
     # Kept: rows 0, 3, 4. Row 1 is beyond x = 57 m, row 2 has p = 0.001 <= 0.03, row 5 has no range.
     np.testing.assert_allclose(det.score, [0.9, 0.8, 0.9])
-    np.testing.assert_allclose(det.extras["box2d"], np.array([r[1:5] for r in rows])[[0, 3, 4]])
+    np.testing.assert_allclose(det.extras["bbox2d"], np.array([r[1:5] for r in rows])[[0, 3, 4]])
     kept = box[[0, 3]]
     r, along = fused_by_hand(p, boxes_to_bev(kept, CALIB0.P2, p.centre_offset).range,
                              height_bev(kept, CALIB0.P2, p.car_height, p.height_centre_offset).range)
@@ -291,7 +291,7 @@ def test_probability_mapping_is_monotone_and_capped() -> None:
 def test_lidar_ground_on_a_real_frame(tmp_path: Path) -> None:
     # Object frame 000002: one labelled Car at 34.4 m on a road that falls away (label bottom at z = -2.34).
     (car,) = [f for f in object_frame_cars(OBJECT_ROOT, [2])]
-    folder = write_rrc(tmp_path / "rrc", 0, [(0, *car["box2d"][0], 0.99)])
+    folder = write_rrc(tmp_path / "rrc", 0, [(0, *car["bbox2d"][0], 0.99)])
     truth = car["xy"][0]
 
     def error(ground: str, lidar: np.ndarray | None, method: str) -> float:

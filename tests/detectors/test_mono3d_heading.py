@@ -181,7 +181,7 @@ def test_oracle_uses_ground_truth_only_when_asked(tmp_path: Path) -> None:
     with pytest.raises(InputError, match=r"detector\.oracle needs the sequence's labels"):
         Mono3D(Mono3DParams(oracle="range", label_path=missing)).start_sequence(info(0))
     gt = read_tracking_labels(ROOT / "training" / "label_02" / "0000.txt")[114]
-    match, _ = match_frame(est.extras["box2d"], est.score, gt)
+    match, _ = match_frame(est.extras["bbox2d"], est.score, gt)
     hit = match >= 0
     assert 2 <= hit.sum() < len(hit)  # some boxes match a labelled car, at least one does not
     truth = gt.boxes.bev[match[hit]]
@@ -190,7 +190,7 @@ def test_oracle_uses_ground_truth_only_when_asked(tmp_path: Path) -> None:
         oracle, det = detect(oracle=mode)
         assert oracle.provenance.startswith(ORACLE_PROVENANCE) and f"oracle={mode}" in oracle.provenance
         assert oracle.is_stand_in
-        np.testing.assert_allclose(det.extras["box2d"], est.extras["box2d"])
+        np.testing.assert_allclose(det.extras["bbox2d"], est.extras["bbox2d"])
         bev = det.boxes.bev
         # Matched: the label's range on the detector's own bearing; unmatched: the estimate.
         np.testing.assert_allclose(np.hypot(bev[hit, 0], bev[hit, 1]), np.hypot(truth[:, 0], truth[:, 1]))

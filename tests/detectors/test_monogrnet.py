@@ -89,7 +89,7 @@ def test_detections_match_the_labels_they_were_made_from(tmp_path: Path, layout:
         scores = np.array([s for _, s in cars[f]])[region]
         np.testing.assert_allclose(det.score, scores)
         np.testing.assert_allclose(det.probability, score_to_probability(scores))
-        assert det.extras["box2d"].shape == (len(det), 4)
+        assert det.extras["bbox2d"].shape == (len(det), 4)
 
 
 def test_radial_covariance_and_fixed_noise(tmp_path: Path) -> None:

@@ -96,7 +96,7 @@ class MatchedDetections:
 
     sequence: NDArray[np.int64]
     score: FloatArray
-    box2d: FloatArray
+    bbox2d: FloatArray
     positive: NDArray[np.bool_]
     ignored: NDArray[np.bool_]
     xy: FloatArray  #: mono3d centre with centre_offset = 0 (the bottom-edge ground point), flat ground
@@ -156,7 +156,7 @@ def collect(root: str | Path | None = None, sequences: Sequence[int] = FIT_SEQUE
                 size[hit] = np.column_stack([gt.boxes.bev[rows, 3:5], gt.boxes.half_height[rows]])
                 category[hit] = gt.category[rows]
                 track[hit] = sequence * 100_000 + gt.track_id[rows]
-            for key, value in (("sequence", np.full(n, sequence)), ("score", det.score), ("box2d", det.bbox2d),
+            for key, value in (("sequence", np.full(n, sequence)), ("score", det.score), ("bbox2d", det.bbox2d),
                                ("positive", hit), ("ignored", ignored), ("xy", m.xy), ("valid", m.valid),
                                ("height_xy", unit.bottom[:, :2]), ("origin_xy", origin),
                                ("bottom_cut", cut.bottom), ("side_cut", cut.side), ("top_cut", cut.top),
@@ -393,7 +393,7 @@ def fit_heading(data: MatchedDetections, car_height: float, height_centre_offset
     prior = minimize(lambda q: -float(np.sum(np.log(heading_prior(hm, q[0], q[1])))), [0.8, 0.05],
                      method="L-BFGS-B", bounds=[(1e-3, 1 - 1e-3), (1e-3, 1.0)]).x
     ok = data.positive & data.height_ok & ~data.side_cut
-    box = data.box2d[ok]
+    box = data.bbox2d[ok]
     log_a = np.log((box[:, 2] - box[:, 0]) / (box[:, 3] - box[:, 1]))
     local_yaw = data.label_heading[ok] - measured_bearing(data, car_height)[ok]
     rng = data.height_range(car_height)[ok] + height_centre_offset
@@ -498,7 +498,7 @@ def range_error_table(sequences: Sequence[int], params: object | None = None, ro
         label = data.label_xy[rows]
         label_range.append(np.hypot(label[:, 0], label[:, 1]))
         for method in methods:
-            m = measure(data.box2d[rows], calibration, dataclasses.replace(base, ground="flat", range_method=method))
+            m = measure(data.bbox2d[rows], calibration, dataclasses.replace(base, ground="flat", range_method=method))
             with np.errstate(invalid="ignore"):
                 along, _ = along_across(label, m.xy)
             errors[method].append(along)
@@ -580,7 +580,7 @@ def error_report(sequences: Sequence[int] = range(10), params: object | None = N
     for sequence in np.unique(data.sequence):
         rows = np.flatnonzero((data.sequence == sequence) & data.positive)
         calibration = read_calibration(tree.calib_path(int(sequence)))
-        m = measure(data.box2d[rows], calibration, flat["new"])
+        m = measure(data.bbox2d[rows], calibration, flat["new"])
         ok = m.valid
         label = data.label_xy[rows][ok]
         cols["range"].append(m.range[ok])
@@ -588,7 +588,7 @@ def error_report(sequences: Sequence[int] = range(10), params: object | None = N
         cols["truth"].append(data.label_heading[rows][ok])
         cols["cut"].append((m.cut.bottom | m.cut.side | m.cut.top)[ok])
         for name, p in flat.items():
-            cols[name].append(heading(data.box2d[rows], m, p).heading[ok])
+            cols[name].append(heading(data.bbox2d[rows], m, p).heading[ok])
     c = {k: np.concatenate(v) for k, v in cols.items()}
     range_error = c["range"] - c["label"]
     errors = {name: wrap_half(c[name] - c["truth"]) for name in flat}

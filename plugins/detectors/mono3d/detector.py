@@ -292,7 +292,7 @@ def lateral_std(rng: NDArray, cut: NDArray, params: Mono3DParams) -> NDArray[np.
     return np.where(cut, params.truncated_lateral_std, params.lateral_std + params.bearing_std * r)
 
 
-def measure(box2d: NDArray, calibration: Calibration, params: Mono3DParams, planes: NDArray | None = None,
+def measure(bbox2d: NDArray, calibration: Calibration, params: Mono3DParams, planes: NDArray | None = None,
             grid: GridSpec | None = None) -> CameraMeasurement:
     """BEV positions of image boxes as the detector computes them (vectorised over the boxes).
 
@@ -303,10 +303,10 @@ def measure(box2d: NDArray, calibration: Calibration, params: Mono3DParams, plan
     to ``range_method``; the centre lies at the fused range on the bearing of the bottom-edge ray.
     """
     p = params
-    cut = truncation(box2d, calibration.image_size, p.truncation_margin)
-    ground = boxes_to_bev(box2d, calibration.P2, 0.0, planes, grid if planes is not None else None,
+    cut = truncation(bbox2d, calibration.image_size, p.truncation_margin)
+    ground = boxes_to_bev(bbox2d, calibration.P2, 0.0, planes, grid if planes is not None else None,
                           height=-p.camera_height)
-    height = height_bev(box2d, calibration.P2, p.car_height, p.height_centre_offset)
+    height = height_bev(bbox2d, calibration.P2, p.car_height, p.height_centre_offset)
     ground_ok = ground.valid.copy()
     height_ok = height.valid & ~cut.bottom & ~cut.top
     if p.range_method == "ground":
@@ -364,7 +364,7 @@ def prior_std(params: Mono3DParams) -> float:
     return float(summarise(prior[None, :] / prior.sum()).std[0])
 
 
-def heading(box2d: NDArray, m: CameraMeasurement, params: Mono3DParams) -> HeadingEstimate:
+def heading(bbox2d: NDArray, m: CameraMeasurement, params: Mono3DParams) -> HeadingEstimate:
     """Heading [rad] and its std of measured boxes, by ``heading_method`` (module docstring).
 
     ``aspect``: :func:`~plugins.detectors.mono3d.heading.estimate_heading` on the box's aspect ratio,
@@ -376,7 +376,7 @@ def heading(box2d: NDArray, m: CameraMeasurement, params: Mono3DParams) -> Headi
         return HeadingEstimate(np.zeros(n), np.full(n, params.heading_std))
     usable = ~(m.cut.bottom | m.cut.side | m.cut.top) & m.valid
     rng = np.where(np.isfinite(m.height_range), m.height_range, m.range)
-    est = estimate_heading(box2d, m.bearing, np.where(usable, rng, 1.0), usable, aspect_model(params),
+    est = estimate_heading(bbox2d, m.bearing, np.where(usable, rng, 1.0), usable, aspect_model(params),
                            params.heading_prior_weight, params.heading_prior_std)
     return HeadingEstimate(est.heading, np.hypot(est.std, params.heading_std_floor))
 
@@ -481,5 +481,5 @@ class Mono3D(Detector):
             probability=prob[idx],
             covariance=covariance,
             sensor=SENSOR,
-            extras={"box2d": raw.bbox2d[idx]},
+            extras={"bbox2d": raw.bbox2d[idx]},
         )

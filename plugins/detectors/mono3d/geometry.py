@@ -151,7 +151,7 @@ class BevMeasurement:
     valid: NDArray[np.bool_]
 
 
-def boxes_to_bev(box2d: ArrayLike, P2: ArrayLike, centre_offset: float | ArrayLike, planes: FloatArray | None = None,
+def boxes_to_bev(bbox2d: ArrayLike, P2: ArrayLike, centre_offset: float | ArrayLike, planes: FloatArray | None = None,
                  spec: object | None = None, height: float = -CAMERA_HEIGHT) -> BevMeasurement:
     """BEV car centres of image boxes ``(N, 4)`` = x1, y1, x2, y2 [px].
 
@@ -161,7 +161,7 @@ def boxes_to_bev(box2d: ArrayLike, P2: ArrayLike, centre_offset: float | ArrayLi
     the BEV origin (the bottom edge sees the car's near face, not its centre); one offset for all
     boxes or one per box.
     """
-    box = np.asarray(box2d, np.float64).reshape(-1, 4)
+    box = np.asarray(bbox2d, np.float64).reshape(-1, 4)
     origin, dirs = camera_rays(P2, 0.5 * (box[:, 0] + box[:, 2]), box[:, 3])
     bottom, valid = intersect_ground(origin, dirs, planes, spec, height)
     r0 = np.hypot(bottom[:, 0], bottom[:, 1])
@@ -171,7 +171,7 @@ def boxes_to_bev(box2d: ArrayLike, P2: ArrayLike, centre_offset: float | ArrayLi
     return BevMeasurement(xy, bottom, rng, bearing, valid)
 
 
-def height_bev(box2d: ArrayLike, P2: ArrayLike, car_height: float, centre_offset: float | ArrayLike = 0.0
+def height_bev(bbox2d: ArrayLike, P2: ArrayLike, car_height: float, centre_offset: float | ArrayLike = 0.0
                ) -> BevMeasurement:
     """BEV car centres of image boxes ``(N, 4)`` from their pixel height (no ground involved).
 
@@ -184,7 +184,7 @@ def height_bev(box2d: ArrayLike, P2: ArrayLike, car_height: float, centre_offset
     ``valid`` is False for boxes without height. Whether the box's top and bottom are real edges
     (not the image border) is the caller's business (:func:`truncation`).
     """
-    box = np.asarray(box2d, np.float64).reshape(-1, 4)
+    box = np.asarray(bbox2d, np.float64).reshape(-1, 4)
     origin, dirs = camera_rays(P2, 0.5 * (box[:, 0] + box[:, 2]), box[:, 3])
     pixel_height = box[:, 3] - box[:, 1]
     valid = pixel_height > 0
@@ -279,7 +279,7 @@ class Truncation(NamedTuple):
     top: NDArray[np.bool_]  #: the top edge is the image's: the pixel height is a lower bound
 
 
-def truncation(box2d: ArrayLike, image_size: tuple[int, int] = (1242, 375), margin: float = 6.0) -> Truncation:
+def truncation(bbox2d: ArrayLike, image_size: tuple[int, int] = (1242, 375), margin: float = 6.0) -> Truncation:
     """Which boxes the image border cuts at the bottom, a side, the top.
 
     Why it matters: a box cut at the bottom no longer shows where the car meets the road, so its
@@ -289,7 +289,7 @@ def truncation(box2d: ArrayLike, image_size: tuple[int, int] = (1242, 375), marg
     gives such boxes their own range and noise. The border is ``margin`` px inside
     min(image_size, :data:`KITTI_MIN_IMAGE`) (row 0 for the top, the same in every image).
     """
-    box = np.asarray(box2d, np.float64).reshape(-1, 4)
+    box = np.asarray(bbox2d, np.float64).reshape(-1, 4)
     width = min(image_size[0], KITTI_MIN_IMAGE[0])
     height = min(image_size[1], KITTI_MIN_IMAGE[1])
     bottom = box[:, 3] >= height - margin
@@ -353,7 +353,7 @@ def object_frame_cars(object_root: str | Path, indices: Iterable[int] = range(6)
         cars = lines.strings(0) == "Car"
         numbers = lines.floats(range(1, 15))[cars]
         xyz = numbers[:, 10:13]
-        out.append({"index": index, "box2d": numbers[:, 3:7], "xy": np.column_stack([xyz[:, 2], -xyz[:, 0]]),
+        out.append({"index": index, "bbox2d": numbers[:, 3:7], "xy": np.column_stack([xyz[:, 2], -xyz[:, 0]]),
                     "calibration": read_calibration(paths["calib"]),
                     "lidar": read_velodyne(paths["velodyne"]) if paths["velodyne"].is_file() else None})
     return out
@@ -380,14 +380,14 @@ def geometry_errors(frames: list[dict], params: object | None = None, ground: st
             "source", "valid", "bottom_cut")
     parts: dict[str, list[NDArray]] = {k: [] for k in keys}
     for f in frames:
-        if not len(f["box2d"]):
+        if not len(f["bbox2d"]):
             continue
         planes = None
         if ground == "lidar":
             if f["lidar"] is None:
                 raise InputError(None, f"geometry check with lidar ground: object frame {f['index']:06d} has no sweep")
             planes = fit_ground(velodyne_to_bev(f["lidar"], f["calibration"]), grid)
-        m = measure(f["box2d"], f["calibration"], params, planes, grid)
+        m = measure(f["bbox2d"], f["calibration"], params, planes, grid)
         r_true = np.hypot(f["xy"][:, 0], f["xy"][:, 1])
         b_true = np.arctan2(f["xy"][:, 1], f["xy"][:, 0])
         parts["range"].append(r_true)

@@ -110,11 +110,11 @@ class HeadingEstimate:
     std: FloatArray
 
 
-def posterior(box2d: ArrayLike, bearing: ArrayLike, rng: ArrayLike, usable: ArrayLike, model: AspectModel,
+def posterior(bbox2d: ArrayLike, bearing: ArrayLike, rng: ArrayLike, usable: ArrayLike, model: AspectModel,
               prior_weight: float, prior_std: float, grid: FloatArray | None = None) -> FloatArray:
     """``(N, K)`` posterior over the heading grid (rows sum to 1); rows not ``usable`` are the prior."""
     g = heading_grid() if grid is None else grid
-    box = np.asarray(box2d, np.float64).reshape(-1, 4)
+    box = np.asarray(bbox2d, np.float64).reshape(-1, 4)
     phi = np.asarray(bearing, np.float64).reshape(-1, 1)
     ok = np.asarray(usable, bool).ravel() & np.isfinite(phi[:, 0]) & np.isfinite(np.asarray(rng, np.float64))
     w, h = box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]
@@ -135,11 +135,11 @@ def summarise(post: FloatArray, grid: FloatArray | None = None) -> HeadingEstima
     return HeadingEstimate(wrap_half(mean), np.sqrt(np.sum(post * spread**2, axis=1)))
 
 
-def estimate_heading(box2d: ArrayLike, bearing: ArrayLike, rng: ArrayLike, usable: ArrayLike, model: AspectModel,
+def estimate_heading(bbox2d: ArrayLike, bearing: ArrayLike, rng: ArrayLike, usable: ArrayLike, model: AspectModel,
                      prior_weight: float, prior_std: float) -> HeadingEstimate:
     """Heading (modulo π) and std of image boxes at ``bearing`` [rad] and reference range ``rng`` [m].
 
     ``usable`` marks the boxes whose aspect ratio is the car's (not cut by the image border);
     the others get the prior's mean (0) and std.
     """
-    return summarise(posterior(box2d, bearing, rng, usable, model, prior_weight, prior_std))
+    return summarise(posterior(bbox2d, bearing, rng, usable, model, prior_weight, prior_std))

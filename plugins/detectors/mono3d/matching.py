@@ -44,7 +44,7 @@ def _covered(a: FloatArray, b: FloatArray) -> FloatArray:
     return inter / area[:, None]
 
 
-def match_frame(box2d: FloatArray, score: FloatArray, gt: GroundTruth | None) -> tuple[NDArray[np.int64], NDArray]:
+def match_frame(bbox2d: FloatArray, score: FloatArray, gt: GroundTruth | None) -> tuple[NDArray[np.int64], NDArray]:
     """Match one frame's detections to its labelled Car/Van image boxes.
 
     Returns ``match (N,)`` (row of ``gt`` or −1) and ``ignored (N,)`` (unmatched and ≥ 50 % inside a
@@ -56,7 +56,7 @@ def match_frame(box2d: FloatArray, score: FloatArray, gt: GroundTruth | None) ->
         return match, np.zeros(n, bool)
     cars = np.flatnonzero(np.isin(gt.category, [CAR, VAN]))
     if len(cars):
-        iou = image_iou(box2d, gt.bbox2d[cars])
+        iou = image_iou(bbox2d, gt.bbox2d[cars])
         free = np.ones(len(cars), bool)
         for k in np.argsort(-score, kind="stable"):
             cand = np.where(free, iou[k], -1.0)
@@ -67,5 +67,5 @@ def match_frame(box2d: FloatArray, score: FloatArray, gt: GroundTruth | None) ->
     dontcare = gt.bbox2d[gt.category == DONTCARE]
     ignored = np.zeros(n, bool)
     if len(dontcare):
-        ignored = (match < 0) & (_covered(box2d, dontcare).max(axis=1) >= DONTCARE_COVER)
+        ignored = (match < 0) & (_covered(bbox2d, dontcare).max(axis=1) >= DONTCARE_COVER)
     return match, ignored
