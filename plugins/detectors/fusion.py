@@ -5,7 +5,7 @@ this detector does no fusing itself: it runs the camera detector (``mono3d`` —
 stand-in built from real RRC 2-D detections — or ``monogrnet`` for users with MonoGRNet outputs)
 and ``sparse_lidar`` on the same frame and returns one camera batch followed by one batch per
 laser. PDFMHT sees laser batches and runs its fused loop
-(:mod:`plugins.trackers.pdfmht.fusion`); any other tracker receives the same batches, so a
+(:mod:`plugins.trackers.pdfmht.multisensor`); any other tracker receives the same batches, so a
 third-party multi-sensor tracker can consume them too.
 
 Why composition through the plugin registry: the camera part is any registered detector whose

@@ -7,7 +7,7 @@ import pytest
 
 from framework.errors import ConfigError, InputError
 from framework.types import Boxes, Detections, FrameInputs
-from plugins.trackers.pdfmht.fusion import beam_factor, ring_of
+from plugins.trackers.pdfmht.multisensor import beam_factor, ring_of
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.tracker import PDFMHT
 

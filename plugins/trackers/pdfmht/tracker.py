@@ -62,10 +62,10 @@ from framework.api import (
 )
 from framework.geometry.grid import GridSpec, check_tiles
 from plugins.trackers.pdfmht import mht, motion
-from plugins.trackers.pdfmht.fusion import LASER_PREFIX
 from plugins.trackers.pdfmht.integrator import Integrator
 from plugins.trackers.pdfmht.localisation import match_probability
 from plugins.trackers.pdfmht.mht import HypothesisSet
+from plugins.trackers.pdfmht.multisensor import LASER_PREFIX
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, object_visibility
@@ -182,7 +182,7 @@ class PDFMHT(Tracker):
         self.q2dt = np.square(np.asarray(params.process_noise, np.float64)) * params.dt
         self.occupancy = OccupancyGrid(self.spec, OccupancyParams(entry=params.occupancy_entry))
         self.mhts = HypothesisSet(params.hypotheses) if params.hypotheses > 1 else None
-        self.fusion = None  # a plugins.trackers.pdfmht.fusion.FusionState once laser batches arrive
+        self.fusion = None  # a plugins.trackers.pdfmht.multisensor.FusionState once laser batches arrive
         self.start_sequence(None)
 
     # ------------------------------------------------------------------ state
@@ -207,7 +207,7 @@ class PDFMHT(Tracker):
         """One frame of SPEC §1.8; batches from lidar lasers switch to the fused loop (SPEC §5.3)."""
         if any(d.sensor.startswith(LASER_PREFIX) for d in detections):
             if self.fusion is None:
-                from plugins.trackers.pdfmht.fusion import FusionState  # only fused runs need it
+                from plugins.trackers.pdfmht.multisensor import FusionState  # only fused runs need it
 
                 self.fusion = FusionState(self)
             return self.fusion.step(inputs, detections)

@@ -1,5 +1,8 @@
 """PDFMHT with a camera detector and sparse lidar lasers: the paper's fused tracker (SPEC §5.3–5.6).
 
+(Named ``multisensor`` rather than ``fusion`` so that it is not confused with the ``fusion`` *detector*,
+:mod:`plugins.detectors.fusion`, which hands this loop its batches; issue 16.)
+
 A fused frame arrives as several batches: one camera batch (``sensor="camera"``, from ``mono3d`` or
 ``monogrnet``) and one batch per laser (``sensor="laser<ring>"``, from ``sparse_lidar``, with
 ``extras["fragment"]`` marking position-only fragments). Per frame:
