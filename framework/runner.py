@@ -20,6 +20,7 @@ from tqdm import tqdm
 
 from framework.api import Detector, PrioritisingTracker, TileSelectingDetector, Tracker
 from framework.errors import InputError, PluginError
+from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.prepare import EvalParams
 from framework.io import atomic_write_json, atomic_write_text
@@ -29,7 +30,6 @@ from framework.kitti.layout import KittiTrackingRoot, resolve_scenes
 from framework.kitti.poses import ego_poses_path, load_ego_poses
 from framework.plugins import PluginSpec, Registry, build_registry
 from framework.reports.plots import four_panel
-from framework.tables import EstimateTable
 from framework.timing import CompileClock, Stopwatch
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
 

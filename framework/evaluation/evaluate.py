@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from framework.estimates import EstimateTable
 from framework.evaluation.metrics.clear import clear_metrics, combine_clear
 from framework.evaluation.metrics.data import SequenceMatches
 from framework.evaluation.metrics.hota import combine_hota, hota_metrics
@@ -29,7 +30,6 @@ from framework.evaluation.metrics.identity import combine_identity, identity_met
 from framework.evaluation.paper import Curves, Records, best_operating_point, sequence_records, sweep
 from framework.evaluation.prepare import EvalParams, FrameMatches, match_sequence
 from framework.evaluation.units import unit_counts
-from framework.tables import EstimateTable
 from framework.types import Calibration, GroundTruth
 
 

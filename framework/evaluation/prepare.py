@@ -28,9 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
+from framework.estimates import EstimateTable
 from framework.geometry.bev import project_to_image
 from framework.geometry.iou import bev_iou_matrix
-from framework.tables import EstimateTable
 from framework.types import CAR, DONTCARE, VAN, Boxes, Calibration, GroundTruth
 from framework.validation import param, validate_params
 

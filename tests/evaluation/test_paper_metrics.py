@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.paper import Records, best_operating_point, sequence_records, sweep
 from framework.evaluation.prepare import EvalParams, keep_estimates, match_frame, scored_and_ignored
-from framework.tables import EstimateTable
 from framework.types import CAR, DONTCARE, VAN, Boxes, Calibration, GroundTruth
 
 P2 = np.array([[721.5377, 0.0, 609.5593, 44.85728], [0.0, 721.5377, 172.854, 0.2163791], [0.0, 0.0, 1.0, 0.002745884]])

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from framework.config import REPO_ROOT
+from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.metrics import SequenceMatches, hota_metrics
 from framework.evaluation.prepare import EvalParams
 from framework.evaluation.units import BLOCK_FRAMES, HOTA_FIELDS, MIN_SCENES, MOTA_FIELDS, frame_hota_sums, recombine
-from framework.tables import EstimateTable
 from framework.types import CAR, Boxes, Calibration, GroundTruth
 
 # The golden sequence of test_paper_metrics.py: two scored cars for three frames; track 1 follows car 10, car 11

@@ -17,10 +17,10 @@ from fuzz_support import (
 )
 from hypothesis import strategies as st
 
+from framework.estimates import EstimateTable
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.parsing import MAX_FRAME
-from framework.tables import EstimateTable
 from framework.types import DONTCARE, Boxes
 
 

@@ -14,6 +14,7 @@ import yaml
 
 from framework import tuning
 from framework.config import REPO_ROOT
+from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.prepare import EvalParams
 from framework.evaluation.units import recombine
@@ -23,7 +24,6 @@ from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.reports import paper_table
 from framework.reports.tables import PAPER_SCENES
-from framework.tables import EstimateTable
 from framework.types import CAR, Boxes, Calibration, GroundTruth
 
 P2 = np.array([[721.5377, 0.0, 609.5593, 44.85728], [0.0, 721.5377, 172.854, 0.2163791], [0.0, 0.0, 1.0, 0.002745884]])
