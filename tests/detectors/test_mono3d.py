@@ -13,7 +13,7 @@ from framework.geometry.grid import GridSpec
 from framework.kitti.calib import read_calibration
 from framework.kitti.layout import default_root
 from framework.types import Calibration, FrameInputs, SequenceInfo
-from plugins.detectors.mono3d import calibrate, plugin
+from plugins.detectors.mono3d import calibrate, error_report, plugin
 from plugins.detectors.mono3d.detector import (
     HALF_LENGTH_BOUNDS,
     Mono3D,
@@ -438,7 +438,7 @@ def test_fit_quality(fit: dict[str, float]) -> None:
 
 @pytest.fixture(scope="module")
 def fit_table() -> dict:
-    return calibrate.range_error_table(calibrate.FIT_SEQUENCES)
+    return error_report.range_error_table(calibrate.FIT_SEQUENCES)
 
 
 def test_fused_range_beats_the_ground_range_on_the_fit_scenes(fit_table: dict) -> None:
@@ -450,7 +450,7 @@ def test_fused_range_beats_the_ground_range_on_the_fit_scenes(fit_table: dict) -
     gate, the height range the closer one in 82 % of them.
     """
     rows = fit_table["rows"]
-    assert [r["lo"] for r in rows] == list(calibrate.TABLE_BINS[:-1]) and fit_table["n_rows"] > 11000
+    assert [r["lo"] for r in rows] == list(error_report.TABLE_BINS[:-1]) and fit_table["n_rows"] > 11000
     for r in rows[1:]:
         assert r["fused_sd"] < r["ground_sd"] and abs(r["fused_median"]) < 1.0
         assert 0.8 < r["fused_model_sd"] / r["fused_sd"] < 1.25
@@ -458,7 +458,7 @@ def test_fused_range_beats_the_ground_range_on_the_fit_scenes(fit_table: dict) -
         assert r["fused_sd"] < 0.4 * r["ground_sd"] and r["fused_within_2m"] > r["ground_within_2m"] + 0.3
     n_gate, height_closer = fit_table["disagree"]
     assert n_gate > 500 and height_closer > 0.75  # the documented reason for the gate's choice
-    assert "| 20-30 |" in calibrate.format_range_table(fit_table)
+    assert "| 20-30 |" in error_report.format_range_table(fit_table)
 
 
 def test_calibration_refuses_the_evaluated_scenes() -> None:

@@ -14,7 +14,7 @@ from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import default_root
 from framework.types import FrameInputs, SequenceInfo
-from plugins.detectors.mono3d import calibrate
+from plugins.detectors.mono3d import calibrate, error_report
 from plugins.detectors.mono3d.detector import ORACLE_PROVENANCE, Mono3D, Mono3DParams, aspect_model, prior_std
 from plugins.detectors.mono3d.heading import (
     GRID_SIZE,
@@ -135,7 +135,7 @@ def test_shipped_heading_constants_are_the_fit() -> None:
 
 @pytest.fixture(scope="module")
 def report() -> dict:
-    return calibrate.error_report(range(10))
+    return error_report.error_report(range(10))
 
 
 def test_heldout_heading_error_is_below_the_constant_heading(report: dict) -> None:
@@ -156,7 +156,7 @@ def test_heldout_heading_error_is_below_the_constant_heading(report: dict) -> No
 
 def test_error_report_is_written_by_the_command(report: dict, tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
-    text = calibrate.format_error_report(report)
+    text = error_report.format_error_report(report)
     for band in ("| 0-10 |", "| 10-20 |", "| 20-30 |", "| 30-40 |", "| 40-60 |", "| 60+ |", "| all |"):
         assert text.count(band) == 2, band  # all boxes, and cars off the lane's axis
     out = tmp_path / "errors.md"
