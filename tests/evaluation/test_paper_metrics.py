@@ -4,36 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from evaluation_cases import CALIB, P2, car, ground_truth, table
 
-from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.paper import Records, best_operating_point, sequence_records, sweep
 from framework.evaluation.prepare import EvalParams, keep_estimates, match_frame, scored_and_ignored
-from framework.types import CAR, DONTCARE, VAN, Boxes, Calibration, GroundTruth
+from framework.types import CAR, DONTCARE, VAN, Boxes
 
-P2 = np.array([[721.5377, 0.0, 609.5593, 44.85728], [0.0, 721.5377, 172.854, 0.2163791], [0.0, 0.0, 1.0, 0.002745884]])
-CALIB = Calibration(P2=P2, R0_rect=np.eye(3), Tr_velo_to_cam=np.eye(3, 4), Tr_imu_to_velo=np.eye(3, 4))
 PARAMS = EvalParams()
-
-
-def car(x: float, y: float, heading: float = 0.0) -> list[float]:
-    return [x, y, heading, 2.0, 0.9]
-
-
-def ground_truth(frame: int, ids: list[int], boxes: list[list[float]], categories: list[int] | None = None,
-                 heights_px: list[float] | None = None, bbox2d: list[list[float]] | None = None) -> GroundTruth:
-    n = len(ids)
-    categories = categories or [CAR] * n
-    if bbox2d is None:
-        heights_px = heights_px or [60.0] * n
-        bbox2d = [[500.0, 150.0, 600.0, 150.0 + h] for h in heights_px]
-    return GroundTruth(frame, np.array(ids), np.array(categories), np.zeros(n), np.zeros(n, np.int64),
-                       np.array(bbox2d, dtype=float).reshape(n, 4), Boxes(np.array(boxes, dtype=float).reshape(n, 5)))
-
-
-def table(rows: list[tuple[int, int, list[float], float]]) -> EstimateTable:
-    frames, ids, boxes, scores = zip(*rows, strict=True)
-    return EstimateTable(np.array(frames), np.array(ids), Boxes(np.array(boxes)), np.array(scores))
 
 
 # Two scored cars for three frames. Track 1 follows car 10 throughout; car 11 is followed by track

@@ -10,35 +10,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from evaluation_cases import CALIB, car, ground_truth, table
 
 from framework.config import REPO_ROOT
-from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.metrics import SequenceMatches, hota_metrics
 from framework.evaluation.prepare import EvalParams
 from framework.evaluation.units import BLOCK_FRAMES, HOTA_FIELDS, MIN_SCENES, MOTA_FIELDS, frame_hota_sums, recombine
-from framework.types import CAR, Boxes, Calibration, GroundTruth
 
 # The golden sequence of test_paper_metrics.py: two scored cars for three frames; track 1 follows car 10, car 11
 # is followed by track 2, then track 3 (a switch), then missed; frame 1 has a false positive (track 4).
-P2 = np.array([[721.5377, 0.0, 609.5593, 44.85728], [0.0, 721.5377, 172.854, 0.2163791], [0.0, 0.0, 1.0, 0.002745884]])
-CALIB = Calibration(P2=P2, R0_rect=np.eye(3), Tr_velo_to_cam=np.eye(3, 4), Tr_imu_to_velo=np.eye(3, 4))
 PARAMS = EvalParams()
-
-
-def car(x: float, y: float) -> list[float]:
-    return [x, y, 0.0, 2.0, 0.9]
-
-
-def ground_truth(frame: int, ids: list[int], boxes: list[list[float]]) -> GroundTruth:
-    n = len(ids)
-    return GroundTruth(frame, np.array(ids), np.array([CAR] * n), np.zeros(n), np.zeros(n, np.int64),
-                       np.array([[500.0, 150.0, 600.0, 210.0]] * n), Boxes(np.array(boxes, dtype=float).reshape(n, 5)))
-
-
-def table(rows: list[tuple[int, int, list[float], float]]) -> EstimateTable:
-    frames, ids, boxes, scores = zip(*rows, strict=True)
-    return EstimateTable(np.array(frames), np.array(ids), Boxes(np.array(boxes)), np.array(scores))
 
 
 LABELS = {f: ground_truth(f, [10, 11], [car(15, 2), car(20, -3)]) for f in range(3)}

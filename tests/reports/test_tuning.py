@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from evaluation_cases import CALIB, car, ground_truth, table
 
 from framework import tuning
 from framework.config import REPO_ROOT
@@ -24,27 +25,10 @@ from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.reports import paper_table
 from framework.reports.tables import PAPER_SCENES
-from framework.types import CAR, Boxes, Calibration, GroundTruth
+from framework.types import CAR
 
-P2 = np.array([[721.5377, 0.0, 609.5593, 44.85728], [0.0, 721.5377, 172.854, 0.2163791], [0.0, 0.0, 1.0, 0.002745884]])
-CALIB = Calibration(P2=P2, R0_rect=np.eye(3), Tr_velo_to_cam=np.eye(3, 4), Tr_imu_to_velo=np.eye(3, 4))
 TRAIN_SCENES = [[s, 0, 100] for s in range(10, 21)]
 EMBEDDED = REPO_ROOT / "data" / "kitti"
-
-
-def car(x: float, y: float) -> list[float]:
-    return [x, y, 0.0, 2.0, 0.9]
-
-
-def ground_truth(frame: int, ids: list[int], boxes: list[list[float]]) -> GroundTruth:
-    n = len(ids)
-    return GroundTruth(frame, np.array(ids), np.array([CAR] * n), np.zeros(n), np.zeros(n, np.int64),
-                       np.array([[500.0, 150.0, 600.0, 210.0]] * n), Boxes(np.array(boxes, dtype=float).reshape(n, 5)))
-
-
-def table(rows: list[tuple[int, int, list[float], float]]) -> EstimateTable:
-    frames, ids, boxes, scores = zip(*rows, strict=True)
-    return EstimateTable(np.array(frames), np.array(ids), Boxes(np.array(boxes)), np.array(scores))
 
 
 # Two cars for three frames, a switch, a miss and false positives at several scores (test_units.py's golden case
