@@ -27,7 +27,7 @@ from framework.evaluation.metrics.clear import clear_metrics, combine_clear
 from framework.evaluation.metrics.data import SequenceMatches
 from framework.evaluation.metrics.hota import combine_hota, hota_metrics
 from framework.evaluation.metrics.identity import combine_identity, identity_metrics
-from framework.evaluation.paper import Curves, Records, best_operating_point, sequence_records, sweep
+from framework.evaluation.paper import Curves, Records, best_operating_point, point_of_sweep, sequence_records, sweep
 from framework.evaluation.prepare import EvalParams, FrameMatches, match_sequence
 from framework.evaluation.units import unit_counts
 from framework.types import Calibration, GroundTruth
@@ -74,18 +74,7 @@ def operating_point_at(curves: Curves, n_gt: int, threshold: float) -> dict[str,
     if len(above) == 0:
         return {"mota": 0.0, "motp": 0.0, "threshold": float(threshold), "recall": 0.0, "precision": 1.0,
                 "id_switches": 0, "tp": 0, "fp": 0, "fn": int(n_gt)}
-    i = int(above[-1])
-    return {
-        "mota": 100.0 * float(curves.mota[i]),
-        "motp": 100.0 * float(curves.motp[i]),
-        "threshold": float(threshold),
-        "recall": float(curves.recall[i]),
-        "precision": float(curves.precision[i]),
-        "id_switches": int(curves.id_switches[i]),
-        "tp": int(curves.tp[i]),
-        "fp": int(curves.fp[i]),
-        "fn": int(n_gt - curves.tp[i]),
-    }
+    return point_of_sweep(curves, n_gt, int(above[-1]), float(threshold))
 
 
 def evaluate_scenes(scenes: list[SceneData], params: EvalParams, threshold: float | None = None

@@ -125,10 +125,15 @@ def best_operating_point(curves: Curves, n_gt: int) -> dict[str, float]:
         return {"mota": 0.0, "motp": 0.0, "threshold": 1.0, "recall": 0.0, "precision": 1.0, "id_switches": 0,
                 "tp": 0, "fp": 0, "fn": n_gt}
     i = int(np.argmax(curves.mota))
+    return point_of_sweep(curves, n_gt, i, float(curves.threshold[i]))
+
+
+def point_of_sweep(curves: Curves, n_gt: int, i: int, threshold: float) -> dict[str, float]:
+    """Everything measured at point ``i`` of the sweep, reported at ``threshold`` (MOTA and MOTP in percent)."""
     return {
         "mota": 100.0 * float(curves.mota[i]),
         "motp": 100.0 * float(curves.motp[i]),
-        "threshold": float(curves.threshold[i]),
+        "threshold": float(threshold),
         "recall": float(curves.recall[i]),
         "precision": float(curves.precision[i]),
         "id_switches": int(curves.id_switches[i]),
