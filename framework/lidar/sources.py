@@ -8,6 +8,7 @@ elsewhere if something needs lidar, else none.
 
 from __future__ import annotations
 
+import abc
 import logging
 import os
 from collections.abc import Sequence
@@ -149,8 +150,8 @@ def _sequences(scenes: Sequence[SceneRange] | None) -> list[int]:
     return sorted({int(s) for s, _, _ in scenes or ()})
 
 
-class _SingleSource:
-    """Shared part of the sources that give every sequence the same kind of sweeps."""
+class _SingleSource(abc.ABC):
+    """Shared part of the sources that give every sequence the same kind of sweeps (each says its provenance)."""
 
     KIND: ClassVar[LidarKind]
     is_stand_in: bool
@@ -166,9 +167,9 @@ class _SingleSource:
         """Whether the sweeps of ``sequence`` are a stand-in (simulated)."""
         return self.KIND == "simulated"
 
+    @abc.abstractmethod
     def provenance(self) -> str:
         """What the sweeps are (``metrics.json["data"]["lidar"]``)."""
-        raise NotImplementedError
 
     def summary(self) -> dict[str, str]:
         """Sequence (``"0000"``) → provenance, for the scenes this source was built for."""
