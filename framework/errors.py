@@ -2,8 +2,19 @@
 
 Every parser and every user-facing check raises :class:`InputError` instead of letting a
 ``ValueError`` or ``IndexError`` escape from deep inside NumPy. ``run.py`` catches it and prints
-``str(error)`` alone, so a user sees one line, never a traceback. A fault in a detector's or a
-tracker's code is a :class:`PluginError` naming the plugin, not an input error naming no file.
+``str(error)`` alone, so a user sees one line, never a traceback.
+
+Which error, when (issue 16, item 5):
+
+- :class:`InputError` names a file or directory (and the line, where there is one): the fault is in data a
+  user gave us.
+- :class:`ConfigError` is a configuration value that cannot work; the message names the key.
+- :class:`PluginError` is a fault in a detector's or a tracker's code; the message names the plugin.
+- :class:`RecordError` is a record (``Boxes``, ``Detections``, ``TrackEstimates``, ...) built with
+  inconsistent columns. A record does not know who built it, so whoever does re-raises it: the runner as a
+  :class:`PluginError` naming the plugin, a reader as an :class:`InputError` naming the file.
+- A plain ``ValueError``/``TypeError`` is a programming error in a call to a library function (wrong
+  shapes passed to a geometry routine): the caller's bug, reported with a traceback on purpose.
 """
 
 from __future__ import annotations
@@ -42,6 +53,15 @@ class InputError(PersistBenchError):
                 where += f":{self.line}"
             where += ": "
         return f"{where}{self.expected}".replace("\n", " ")
+
+
+class RecordError(PersistBenchError, ValueError):
+    """A record built with inconsistent columns (wrong shape, NaN, a probability outside [0, 1], ...).
+
+    Why its own type: the record cannot know whether a plugin or a file reader built it, so it cannot name
+    the culprit; the code that built it catches this and re-raises it as a :class:`PluginError` or an
+    :class:`InputError`. It is a ``ValueError`` so that library callers can catch it as one.
+    """
 
 
 class ConfigError(PersistBenchError):
