@@ -12,7 +12,7 @@ from framework.api import Boxes, Detections, Detector, DetectorSpec, FrameInputs
 from framework.errors import ConfigError
 from framework.evaluation.prepare import EvalParams
 from framework.kitti.layout import default_root
-from framework.plugins import build_registry, builtin_entry_points, make_plugin_manager
+from framework.plugins import build_registry, builtin_plugin_modules, make_plugin_manager, plugin_modules
 from framework.runner import RunSettings, needs_lidar, run
 
 
@@ -46,7 +46,7 @@ def test_registry_lists_builtin_detectors_and_trackers() -> None:
     """Every built-in module provides at least one plugin, recorded as its origin (no name list to keep up)."""
     registry = build_registry(make_plugin_manager(autoload=False))
     assert registry.detectors and registry.trackers
-    builtins = {ep.name for ep in builtin_entry_points()}
+    builtins = {name for name, _ in builtin_plugin_modules()}
     plugin_origins = {o for (kind, _), o in registry.origin.items() if kind != "mode"}
     assert plugin_origins == builtins  # every entry point provides a plugin
     for (kind, name), origin in registry.origin.items():
@@ -130,14 +130,80 @@ def test_needs_lidar_asks_both_plugins(detector: dict, tracker: dict | None, exp
         assert needs_lidar(det_spec, detector, registry.get("tracker", tracker["name"]), tracker) is expected
 
 
-def test_builtins_are_exactly_the_pyproject_entry_points() -> None:
-    """One list: the built-ins registered are exactly our ``[project.entry-points.persistbench]``."""
+def test_builtins_are_exactly_the_modules_of_the_pyproject_plugin_packages() -> None:
+    """One list: the entry points name the plugin packages; every module of them with hooks is a built-in."""
     import tomllib
 
     declared = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
     declared = declared["project"]["entry-points"]["persistbench"]
+    assert declared == {"detectors": "plugins.detectors", "trackers": "plugins.trackers"}
     pm = make_plugin_manager(autoload=False)
-    assert {name: plugin.__name__ for name, plugin in pm.list_name_plugin()} == declared
+    registered = {name: plugin.__name__ for name, plugin in pm.list_name_plugin()}
+    assert registered == {
+        "fusion": "plugins.detectors.fusion", "mono3d": "plugins.detectors.mono3d.plugin",
+        "monogrnet": "plugins.detectors.monogrnet", "pointrcnn": "plugins.detectors.pointrcnn",
+        "sparse_lidar": "plugins.detectors.sparse_lidar.plugin", "voxeljones": "plugins.detectors.voxeljones.plugin",
+        "ab3dmot": "plugins.trackers.ab3dmot", "no_tracking": "plugins.trackers.no_tracking",
+        "pdfmht": "plugins.trackers.pdfmht.plugin"}
+
+
+#: A complete detector plugin in one file: what a new built-in in ``plugins/detectors/`` looks like.
+ONE_FILE_DETECTOR = """
+from dataclasses import dataclass
+
+import numpy as np
+
+from framework.api import Boxes, Detections, Detector, DetectorSpec, FrameInputs, hookimpl, param
+
+
+@dataclass
+class AheadParams:
+    distance: float = param(12.0, gt=0)  #: metres ahead of the ego car
+
+
+class Ahead(Detector):
+    provenance = "one box straight ahead [STAND-IN]"
+    is_stand_in = True
+
+    def __init__(self, params: AheadParams) -> None:
+        self.params = params
+
+    def detect(self, inputs: FrameInputs) -> Detections:
+        boxes = Boxes(np.array([[self.params.distance, 0.0, 0.0, 2.0, 0.9]]), np.array([0.0]), np.array([0.75]))
+        return Detections(inputs.frame, boxes, np.array([5.0]), np.array([0.9]), np.eye(5)[None], "ahead")
+
+
+@hookimpl
+def persistbench_detectors():
+    return [DetectorSpec(name="ahead", factory=Ahead, params=AheadParams, summary="one box ahead")]
+"""
+
+
+def test_a_new_module_in_a_plugin_package_is_a_plugin_with_no_registration(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Adding a detector is one file: a module dropped into a plugin package is found, and passes the suite."""
+    import importlib
+
+    from framework.testing import check_detector
+
+    package = tmp_path / "demo_plugins"
+    (package / "helpers").mkdir(parents=True)
+    (package / "__init__.py").write_text('"""A plugin package: no hooks here."""\n')
+    (package / "ahead.py").write_text(ONE_FILE_DETECTOR)
+    (package / "no_hooks.py").write_text("X = 1\n")  # a helper module: not a plugin
+    (package / "helpers" / "__init__.py").write_text("")  # a subpackage without plugin.py: not a plugin
+    monkeypatch.syspath_prepend(str(tmp_path))
+    found = plugin_modules("demo", importlib.import_module("demo_plugins"))
+    assert [name for name, _ in found] == ["ahead"]
+    registry = build_registry(make_plugin_manager(autoload=False, extra=[found[0][1]]))
+    spec = registry.get("detector", "ahead")
+    check_detector(spec, {"distance": 10.0})
+
+
+def test_a_plugin_module_named_by_an_entry_point_is_registered_as_itself() -> None:
+    import plugins.detectors.pointrcnn as module
+
+    assert plugin_modules("mine", module) == [("mine", module)]
 
 
 def test_a_checkout_that_is_not_installed_fails_in_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
