@@ -1,4 +1,4 @@
-"""The public plugin API: everything a detector, tracker or mode plugin needs, in one module.
+"""The public plugin API: everything a detector, tracker, mode or metric plugin needs, in one module.
 
 A plugin is any module (or object) with functions named like the hook specifications below and
 decorated with :data:`hookimpl`. It is found through the ``persistbench`` entry-point group of
@@ -19,11 +19,13 @@ plus ``[project.entry-points.persistbench] lidarnet = "lidarnet_plugin"`` in its
 What lives here:
 
 * the hook markers (:data:`hookimpl`) and the hook specifications
-  (:func:`persistbench_detectors`, :func:`persistbench_trackers`, :func:`persistbench_modes`);
+  (:func:`persistbench_detectors`, :func:`persistbench_trackers`, :func:`persistbench_modes`,
+  :func:`persistbench_metrics`);
 * the roles: :class:`Detector`, :class:`Tracker` and the optional capabilities
   :class:`TileSelectingDetector`, :class:`PrioritisingTracker` (DESIGN §3.2);
 * the specs a plugin returns: :class:`DetectorSpec`, :class:`TrackerSpec`, :class:`ModeSpec`
-  (and the :class:`ModeContext` a mode is called with);
+  (and the :class:`ModeContext` a mode is called with), :class:`MetricSpec` (and the :class:`MetricInputs`
+  a metric is computed from);
 * re-exported from the framework: the per-frame records (:class:`Boxes`, :class:`Detections`,
   :class:`TrackEstimates`, :class:`FrameInputs`, :class:`SequenceInfo`, :class:`Calibration`,
   :class:`GroundTruth`, ...), :func:`param` (a params field with its valid range), the errors a
@@ -49,6 +51,7 @@ import pluggy
 from numpy.typing import NDArray
 
 from framework.errors import ConfigError, InputError, PersistBenchError
+from framework.evaluation.metrics.base import MetricInputs, MetricSpec
 from framework.inputs import record_input, record_path
 from framework.tracking.common import concatenate_batches, future_motion, move_boxes, positive_score
 from framework.types import (
@@ -70,10 +73,12 @@ from framework.validation import param, validate_plugin_config
 
 __all__ = [
     "CAR", "DONTCARE", "PROJECT", "RECT_TO_BEV", "VAN", "Boxes", "Calibration", "ConfigError", "Detections",
-    "Detector", "DetectorSpec", "FloatArray", "FrameInputs", "GroundTruth", "InputError", "ModeContext", "ModeSpec",
+    "Detector", "DetectorSpec", "FloatArray", "FrameInputs", "GroundTruth", "InputError", "MetricInputs", "MetricSpec",
+    "ModeContext", "ModeSpec",
     "PersistBenchError", "PluginSpec", "PrioritisingTracker", "SequenceInfo", "TileSelectingDetector",
     "TrackEstimates", "Tracker", "TrackerSpec", "concatenate_batches", "future_motion", "hookimpl", "hookspec",
-    "move_boxes", "param", "persistbench_detectors", "persistbench_modes", "persistbench_trackers",
+    "move_boxes", "param", "persistbench_detectors", "persistbench_metrics", "persistbench_modes",
+    "persistbench_trackers",
     "positive_score", "record_input", "record_path", "wrap_angle",
 ]
 
@@ -271,3 +276,13 @@ def persistbench_trackers() -> list[TrackerSpec]:
 @hookspec
 def persistbench_modes() -> list[ModeSpec]:
     """Return the ``run.py`` modes (commands) this plugin provides, e.g. a detector's own check."""
+
+
+@hookspec
+def persistbench_metrics() -> list[MetricSpec]:
+    """Return the metrics this plugin adds to every run's ``metrics.json``.
+
+    Each :class:`MetricSpec` is computed from the evaluation's shared :class:`MetricInputs` (the same matches
+    and threshold as the paper's MOTA) and declares the keys it writes; a name or key the framework already
+    has fails when the metrics are collected (:func:`framework.evaluation.metrics.registry.metric_registry`).
+    """

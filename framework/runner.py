@@ -19,9 +19,10 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from framework.api import Detector, PrioritisingTracker, TileSelectingDetector, Tracker
-from framework.errors import InputError, PluginError
+from framework.errors import ConfigError, InputError, PluginError, RecordError
 from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
+from framework.evaluation.metrics.base import MetricSpec
 from framework.evaluation.prepare import EvalParams
 from framework.io import atomic_write_json, atomic_write_text
 from framework.kitti.calib import read_calibration
@@ -29,6 +30,7 @@ from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot, resolve_scenes
 from framework.kitti.poses import ego_poses_path, load_ego_poses
 from framework.plugins import PluginSpec, Registry, build_registry
+from framework.provenance import data_provenance
 from framework.reports.plots import four_panel
 from framework.timing import CompileClock, Stopwatch
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
@@ -102,16 +104,18 @@ def checked_estimates(est: Any, frame: int, horizon: int, name: str) -> TrackEst
     return est
 
 
-def _plugin_fault(error: InputError, kind: str, name: str, frame: int) -> PluginError:
-    """An ``InputError(None, ...)`` raised inside a plugin's call, as the plugin's fault.
+def _plugin_fault(error: RecordError | InputError, kind: str, name: str, frame: int) -> PluginError:
+    """A :class:`RecordError` (or an ``InputError(None, ...)``) raised inside a plugin's call, as the plugin's fault.
 
-    A record built by a plugin (duplicate track ids, NaN in a box) raises ``InputError(None, ...)``
-    from :mod:`framework.types`, which knows no plugin; the runner does, so it re-raises that as a
-    :class:`PluginError` naming the plugin and the frame. An error naming a file (a plugin reading
-    a malformed detection file) is the file's fault and is re-raised unchanged by the caller.
+    A record built by a plugin (duplicate track ids, NaN in a box) raises :class:`RecordError` from
+    :mod:`framework.types`, which knows no plugin; the runner does, so it re-raises that as a
+    :class:`PluginError` naming the plugin and the frame. Records raised ``InputError(None, ...)`` before
+    :class:`RecordError` existed, so that is still read the same way. An error naming a file (a plugin
+    reading a malformed detection file) is the file's fault and is re-raised unchanged by the caller.
     """
     where = f"frame {frame}: "
-    return PluginError(kind, name, error.expected if error.expected.startswith(where) else where + error.expected)
+    problem = error.expected if isinstance(error, InputError) else str(error)
+    return PluginError(kind, name, problem if problem.startswith(where) else where + problem)
 
 
 @dataclass(frozen=True)
@@ -193,16 +197,16 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
                     if mask is not None:
                         inputs = dataclasses.replace(inputs, tile_mask=mask)
                 result = detector.detect(inputs)
-        except InputError as error:
-            if error.path is not None:  # a file's fault, named by the error
+        except (RecordError, InputError) as error:
+            if isinstance(error, InputError) and error.path is not None:  # a file's fault, named by the error
                 raise
             raise _plugin_fault(error, "detector", det_name, frame) from error
         batches = checked_batches(result, frame, det_name)
         try:
             with tracker_watch.timing(counted=frame != first):
                 est = tracker.step(inputs, batches)
-        except InputError as error:
-            if error.path is not None:  # a file's fault, named by the error
+        except (RecordError, InputError) as error:
+            if isinstance(error, InputError) and error.path is not None:  # a file's fault, named by the error
                 raise
             raise _plugin_fault(error, "tracker", trk_name, frame) from error
         estimates.append(checked_estimates(est, frame, horizon, trk_name))
@@ -230,7 +234,7 @@ def lidar_for(settings: RunSettings, root: KittiTrackingRoot, scenes: list[tuple
     simulator when something needs lidar, else none (:func:`framework.lidar.sources.source_for`).
     """
     if settings.lidar not in ("auto", "real", "simulated", "none"):
-        raise InputError(None, f"dataset.lidar must be auto, real, simulated or none; got {settings.lidar!r}")
+        raise ConfigError(f"dataset.lidar must be auto, real, simulated or none; got {settings.lidar!r}")
     from framework.lidar.simulator import SimulatorParams
     from framework.lidar.sources import source_for
 
@@ -244,72 +248,6 @@ def lidar_for(settings: RunSettings, root: KittiTrackingRoot, scenes: list[tuple
         log.warning("lidar: SIMULATED sweeps (stand-in for KITTI tracking lidar) for scene(s) %s, cached in %s",
                     ", ".join(f"{s:04d}" for s, _, _ in scenes if source.kind(s) == "simulated"), cache)
     return source
-
-
-def _lidar_provenance(source: Any, settings: RunSettings, scenes: list[tuple[int, int, int]]) -> str:
-    from framework.lidar.sources import NO_PROVENANCE, REAL_PROVENANCE, simulated_provenance
-
-    if source is None:
-        return NO_PROVENANCE
-    kinds = {source.kind(s) for s, _, _ in scenes}
-    if kinds == {"real"}:
-        return REAL_PROVENANCE
-    if kinds <= {"simulated", "none"}:
-        return simulated_provenance(settings.seed)
-    return (f"mixed: real KITTI velodyne sweeps for some scenes, simulated [STAND-IN] (seed {settings.seed}) for "
-            "the others (per scene in lidar_per_scene)")
-
-
-def _user_paths(spec: Any, values: dict[str, Any]) -> dict[str, str]:
-    """Path-valued settings of a plugin that point outside the embedded data (key → path)."""
-    from framework.identity import is_embedded_path
-    from framework.validation import path_keys
-
-    out = {}
-    for key in path_keys(spec.params):
-        value: Any = values
-        for part in key.split("."):  # nested keys, e.g. fusion's camera_params.path
-            value = value.get(part) if isinstance(value, dict) else None
-        if isinstance(value, str) and value and not is_embedded_path(value):
-            out[key] = value
-    return out
-
-
-def data_provenance(detector: Detector, pose_sources: set[str], lidar: Any, settings: RunSettings,
-                    scenes: list[tuple[int, int, int]] | None = None, det_spec: Any = None,
-                    input_files: dict[str, str] | None = None) -> dict[str, Any]:
-    """What every input of a run was, with the stand-ins listed (``metrics.json["data"]``).
-
-    Provenance follows the data: detections read from a user path name that path instead of the
-    plugin's description of its embedded data, a user KITTI tree is named, and ``embedded`` says
-    whether every file the run read is an unmodified embedded file (only then do reports put the
-    paper's value beside the run).
-    """
-    from framework.identity import embedded_status, is_embedded_path
-
-    scenes = scenes or []
-    detections = detector.provenance + (" [STAND-IN]" if detector.is_stand_in else "")
-    user_paths = _user_paths(det_spec, settings.detector) if det_spec is not None else {}
-    if user_paths:
-        where = ", ".join(f"detector.{key}={path}" for key, path in sorted(user_paths.items()))
-        detections = f"user-supplied detections from {where} (read by the {settings.detector['name']} reader)"
-    labels = "real: KITTI tracking training label_02"
-    if not is_embedded_path(str(settings.dataset_root)):
-        labels = f"KITTI tracking label_02 from the user tree {Path(settings.dataset_root).resolve()}"
-    embedded, foreign = embedded_status(input_files) if input_files is not None else (False, ["(not recorded)"])
-    kinds = {f"{s:04d}": (lidar.kind(s) if lidar is not None else "none") for s, _, _ in scenes}
-    per_scene = lidar.summary() if lidar is not None else dict.fromkeys(kinds, "none")
-    return {
-        "labels": labels,
-        "detections": detections,
-        "ego_motion": "real: " + ", ".join(sorted(pose_sources)),
-        "lidar": _lidar_provenance(lidar, settings, scenes),
-        "lidar_per_scene": per_scene,
-        "stand_ins": [name for name, flag in (("detections", detector.is_stand_in),
-                                              ("lidar", "simulated" in kinds.values())) if flag],
-        "embedded": embedded,
-        "not_embedded": foreign[:20] + ([f"... and {len(foreign) - 20} more"] if len(foreign) > 20 else []),
-    }
 
 
 @dataclass(frozen=True)
@@ -328,10 +266,16 @@ class RunPlan:
     scenes: list[tuple[int, int, int]]
     lidar: Any
     identity: dict[str, Any]
+    metrics: tuple[MetricSpec, ...] | None = None  #: what is scored; None: every installed metric
 
 
-def plan_run(settings: RunSettings, registry: Registry | None = None) -> RunPlan:
-    """Resolve plugins (their values validated), scenes and lidar sources; nothing is read or written."""
+def plan_run(settings: RunSettings, registry: Registry | None = None,
+             metrics: Sequence[MetricSpec] | None = None) -> RunPlan:
+    """Resolve plugins (their values validated), scenes and lidar sources; nothing is read or written.
+
+    ``metrics``: the metrics the run writes (e.g. :func:`framework.evaluation.metrics.registry.metric_registry`
+    of a test's plugin manager); None scores with every installed metric.
+    """
     from framework.identity import code_identity
     from framework.plugins import make_plugin_manager
 
@@ -350,7 +294,8 @@ def plan_run(settings: RunSettings, registry: Registry | None = None) -> RunPlan
         "code": code_identity(make_plugin_manager().get_plugins()),
         "lidar_per_scene": {f"{s:04d}": (lidar.kind(s) if lidar is not None else "none") for s, _, _ in scenes},
     }
-    return RunPlan(settings, det_spec, trk_spec, root, scenes, lidar, identity)
+    return RunPlan(settings, det_spec, trk_spec, root, scenes, lidar, identity,
+                   None if metrics is None else tuple(metrics))
 
 
 def cached_result(plan: RunPlan) -> tuple[dict[str, Any] | None, str]:
@@ -450,7 +395,7 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
 
     eval_watch = Stopwatch(clock)
     with eval_watch.timing():
-        metrics, curves, pred_curves = evaluate_scenes(scene_data, settings.eval)
+        metrics, curves, pred_curves = evaluate_scenes(scene_data, settings.eval, metrics=plan.metrics)
     tracker_seconds = tracker_watch.seconds
     metrics.update({
         "detector": det_spec.name,

@@ -15,35 +15,27 @@ written estimates. Without ``threshold`` nothing changes.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from framework.estimates import EstimateTable
-from framework.evaluation.metrics.clear import clear_metrics, combine_clear
+from framework.evaluation.metrics.base import MetricInputs, MetricSpec, SceneData
 from framework.evaluation.metrics.data import SequenceMatches
-from framework.evaluation.metrics.hota import combine_hota, hota_metrics
-from framework.evaluation.metrics.identity import combine_identity, identity_metrics
-from framework.evaluation.paper import Curves, Records, best_operating_point, point_of_sweep, sequence_records, sweep
+from framework.evaluation.metrics.paper import (
+    Curves,
+    Records,
+    best_operating_point,
+    point_of_sweep,
+    sequence_records,
+    sweep,
+)
+from framework.evaluation.metrics.registry import compute_metrics, installed_metrics
 from framework.evaluation.prepare import EvalParams, FrameMatches, match_sequence
-from framework.evaluation.units import unit_counts
-from framework.types import Calibration, GroundTruth
 
-
-@dataclass(frozen=True)
-class SceneData:
-    """What the evaluation needs of one scene."""
-
-    sequence: int
-    first_frame: int
-    end_frame: int  #: exclusive
-    labels: dict[int, GroundTruth]
-    calibration: Calibration
-    estimates: EstimateTable
-    predictions: EstimateTable | None = None
+__all__ = ["SceneData", "evaluate_scenes", "load_run_scenes", "operating_point_at", "prepare_inputs", "rescore_at"]
 
 
 def _standard_inputs(matches: list[FrameMatches], threshold: float) -> SequenceMatches:
@@ -62,7 +54,7 @@ def _standard_inputs(matches: list[FrameMatches], threshold: float) -> SequenceM
 
 
 def operating_point_at(curves: Curves, n_gt: int, threshold: float) -> dict[str, float]:
-    """What :func:`~framework.evaluation.paper.best_operating_point` reports, at the fixed ``threshold``.
+    """What :func:`~framework.evaluation.metrics.paper.best_operating_point` reports, at the fixed ``threshold``.
 
     An estimate is kept when its score is ≥ ``threshold``. The sweep is evaluated at each distinct score,
     highest first, and each point keeps every record scoring at least its own threshold, so the point with the
@@ -77,13 +69,10 @@ def operating_point_at(curves: Curves, n_gt: int, threshold: float) -> dict[str,
     return point_of_sweep(curves, n_gt, int(above[-1]), float(threshold))
 
 
-def evaluate_scenes(scenes: list[SceneData], params: EvalParams, threshold: float | None = None
-                    ) -> tuple[dict, pd.DataFrame, pd.DataFrame]:
-    """Score every scene; return (metrics, current-estimate curves, prediction curves).
+def prepare_inputs(scenes: list[SceneData], params: EvalParams, threshold: float | None = None) -> MetricInputs:
+    """Match every scene once, sweep the threshold and choose the run's operating point: what every metric reads.
 
-    ``threshold=None`` (the default, the paper's protocol): every metric at the best threshold of the sweep.
-    ``threshold=τ``: every metric — MOTA, MOTP, HOTA, IDF1 and the per-unit counts — at τ instead
-    (:func:`operating_point_at`), with ``metrics["threshold_policy"] = "fixed"``; the curves are the same.
+    ``threshold=None``: the best threshold of the sweep (the paper's protocol); else the fixed ``threshold``.
     """
     matches, records = [], []
     pred_records = []
@@ -103,41 +92,35 @@ def evaluate_scenes(scenes: list[SceneData], params: EvalParams, threshold: floa
         best = best_operating_point(curves, all_records.n_gt)
     else:
         best = operating_point_at(curves, all_records.n_gt, float(threshold))
-    standard = [_standard_inputs(m, best["threshold"]) for m in matches]
-    clear = combine_clear([clear_metrics(s, params.iou_threshold) for s in standard])
-    hota_parts = [hota_metrics(s) for s in standard]
-    hota = combine_hota(hota_parts)
-    ident = combine_identity([identity_metrics(s, params.iou_threshold) for s in standard])
-    metrics = {
-        "n_gt": all_records.n_gt,
-        "n_vehicles": int(sum(len({int(i) for f in m for i in f.gt_track_id}) for m in matches)),
-        **best,
-        "clear_mota": 100.0 * float(clear["MOTA"]),
-        "clear_motp": 100.0 * float(clear["MOTP"]),
-        "clear_id_switches": int(clear["IDSW"]),
-        "hota": 100.0 * float(hota["HOTA"]),
-        "deta": 100.0 * float(hota["DetA"]),
-        "assa": 100.0 * float(hota["AssA"]),
-        "idf1": 100.0 * float(ident["IDF1"]),
-        "frames": int(sum(s.end_frame - s.first_frame for s in scenes)),
-    }
-    # Per-scene and per-block sums behind mota and hota, for the bootstrap intervals (framework.evaluation.units).
-    # best_operating_point reports nothing (tp = fp = 0) when no threshold gives a positive MOTA: keep nothing.
-    kept_threshold = best["threshold"] if best["tp"] + best["fp"] > 0 else math.inf
+    pred = Records.concatenate(pred_records) if pred_records else None
+    return MetricInputs(scenes=scenes, params=params, matches=matches, records=records, all_records=all_records,
+                        curves=curves, operating_point=best, fixed_threshold=threshold,
+                        standard=[_standard_inputs(m, best["threshold"]) for m in matches],
+                        prediction_records=pred, prediction_curves=sweep(pred) if pred is not None else None)
+
+
+def evaluate_scenes(scenes: list[SceneData], params: EvalParams, threshold: float | None = None,
+                    metrics: Sequence[MetricSpec] | None = None) -> tuple[dict, pd.DataFrame, pd.DataFrame]:
+    """Score every scene; return (metrics, current-estimate curves, prediction curves).
+
+    ``threshold=None`` (the default, the paper's protocol): every metric at the best threshold of the sweep.
+    ``threshold=τ``: every metric — MOTA, MOTP, HOTA, IDF1 and the per-unit counts — at τ instead
+    (:func:`operating_point_at`), with ``metrics["threshold_policy"] = "fixed"``; the curves are the same.
+    ``metrics``: the metrics to compute, in order; by default every installed one (the framework's and the
+    plugins', :func:`framework.evaluation.metrics.registry.installed_metrics`).
+    """
+    inputs = prepare_inputs(scenes, params, threshold)
+    result = compute_metrics(installed_metrics() if metrics is None else metrics, inputs)
     if threshold is not None:
-        kept_threshold = float(threshold)  # a fixed threshold keeps what it keeps, even nothing
-        metrics["threshold_policy"] = "fixed"
-    metrics.update(unit_counts(scenes, matches, records, standard, hota_parts, kept_threshold))
+        result["threshold_policy"] = "fixed"
+    curves = inputs.curves
     curve_frame = pd.DataFrame({k: getattr(curves, k) for k in (
         "threshold", "recall", "precision", "close_fit_recall", "id_switches", "mota", "tp", "fp", "motp")})
     pred_frame = pd.DataFrame(columns=["threshold", "recall", "precision"])
-    if pred_records:
-        pred = Records.concatenate(pred_records)
-        pc = sweep(pred)
+    if inputs.prediction_curves is not None:
+        pc = inputs.prediction_curves
         pred_frame = pd.DataFrame({"threshold": pc.threshold, "recall": pc.recall, "precision": pc.precision})
-        metrics["prediction_n_gt"] = pred.n_gt
-        metrics["prediction_max_recall"] = float(pc.recall.max()) if len(pc.recall) else 0.0
-    return metrics, curve_frame, pred_frame
+    return result, curve_frame, pred_frame
 
 
 def load_run_scenes(run_dir: Path, predictions: bool = True) -> tuple[list[SceneData], EvalParams]:

@@ -7,10 +7,10 @@ recompute the metric without re-running anything.
 
 **MOTA units.** At the run's chosen score threshold τ (``metrics["threshold"]``, the best of the sweep),
 each unit stores ``n_gt`` (scored ground truth), ``tp``, ``fp``, ``fn = n_gt − tp`` and ``ids``, counted
-exactly as the paper's MOTA counts them (:mod:`framework.evaluation.paper`: an estimate is kept when its
+exactly as the paper's MOTA counts them (:mod:`framework.evaluation.metrics.paper`: an estimate is kept when its
 score is ≥ τ, an ID switch is charged to the frame where it happens and depends on the previous frame
 only). ``MOTA = 100·(2·Σtp − Σ(tp + fp) − Σids) / Σn_gt`` — the same integer expression as
-:func:`~framework.evaluation.paper.sweep`, so it is bit-identical to ``metrics["mota"]``. τ is held fixed:
+:func:`~framework.evaluation.metrics.paper.sweep`, so it is bit-identical to ``metrics["mota"]``. τ is held fixed:
 it is the run's operating point, and MOTA is flat near its maximum, so re-optimising τ in each resample
 would change an interval little while making the units no longer additive.
 
@@ -45,7 +45,7 @@ from scipy.optimize import linear_sum_assignment
 
 from framework.evaluation.metrics.data import SequenceMatches, dense_ids
 from framework.evaluation.metrics.hota import ALPHAS, EPS
-from framework.evaluation.paper import Records
+from framework.evaluation.metrics.paper import Records
 from framework.evaluation.prepare import FrameMatches
 
 #: Frames per block (1 s at 10 Hz): three times PointRCNN's mean miss streak (3.25 frames, README "How
@@ -69,7 +69,7 @@ UNIT_NOTE = ("per-unit sums for bootstrap intervals (framework.evaluation.units)
 def frame_mota_counts(matches: Sequence[FrameMatches], records: Records, threshold: float) -> dict[str, NDArray]:
     """Per-frame ``n_gt, tp, fp, fn, ids`` of one sequence at score threshold ``threshold``.
 
-    ``records`` must be :func:`~framework.evaluation.paper.sequence_records` of ``matches``: one record per
+    ``records`` must be :func:`~framework.evaluation.metrics.paper.sequence_records` of ``matches``: one record per
     estimate not matched to ignored ground truth, frame after frame, which is how each record finds its frame.
     ``threshold = inf`` keeps nothing (a run whose best MOTA is reporting nothing).
     """
@@ -202,7 +202,7 @@ def unit_counts(scenes: Sequence[Any], matches: Sequence[Sequence[FrameMatches]]
 
 
 def mota_from_counts(n_gt: NDArray, tp: NDArray, fp: NDArray, ids: NDArray) -> NDArray[np.float64]:
-    """MOTA in percent from summed counts, as :func:`~framework.evaluation.paper.sweep` computes it.
+    """MOTA in percent from summed counts, as :func:`~framework.evaluation.metrics.paper.sweep` computes it.
 
     The integer numerator ``2·tp − (tp + fp) − ids`` and the division by ``max(n_gt, 1)`` are those of
     ``sweep``, so on the run's totals this is bit-identical to ``metrics["mota"]``.

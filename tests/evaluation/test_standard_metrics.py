@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from framework.errors import InputError
+from framework.errors import RecordError
 from framework.evaluation.metrics import (
     ALPHAS,
     SequenceMatches,
@@ -63,15 +63,15 @@ def test_sequence_matches_validates_and_freezes() -> None:
     assert seq.similarity[1].shape == (0, 0)
     with pytest.raises(ValueError):
         seq.similarity[0][0, 0] = 1.0
-    with pytest.raises(InputError, match="one entry per frame"):
+    with pytest.raises(RecordError, match="one entry per frame"):
         SequenceMatches([np.array([1])], [], [])
-    with pytest.raises(InputError, match="shape"):
+    with pytest.raises(RecordError, match="shape"):
         SequenceMatches([np.array([1])], [np.array([2, 3])], [np.zeros((1, 1))])
-    with pytest.raises(InputError, match=r"\[0, 1\]"):
+    with pytest.raises(RecordError, match=r"\[0, 1\]"):
         SequenceMatches([np.array([1])], [np.array([2])], [np.array([[1.5]])])
-    with pytest.raises(InputError, match="repeats"):
+    with pytest.raises(RecordError, match="repeats"):
         SequenceMatches([np.array([1, 1])], [np.array([2])], [np.zeros((2, 1))])
-    with pytest.raises(InputError, match="integer"):
+    with pytest.raises(RecordError, match="integer"):
         SequenceMatches([np.array([1.5])], [np.array([2])], [np.zeros((1, 1))])
 
 

@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import InputError
+from framework.errors import RecordError
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -28,10 +28,10 @@ def _frozen_ids(values: object, name: str, frame: int) -> IntArray:
     if raw.size == 0:
         raw = raw.reshape(0).astype(np.int64)
     if raw.ndim != 1 or raw.dtype.kind not in "iu":
-        raise InputError(None, f"{name}[{frame}] must be a 1-D integer array; got {raw.dtype} of shape {raw.shape}")
+        raise RecordError(f"{name}[{frame}] must be a 1-D integer array; got {raw.dtype} of shape {raw.shape}")
     ids = np.array(raw, dtype=np.int64, copy=True)
     if len(np.unique(ids)) != len(ids):
-        raise InputError(None, f"{name}[{frame}] repeats an id: {ids.tolist()}")
+        raise RecordError(f"{name}[{frame}] repeats an id: {ids.tolist()}")
     ids.flags.writeable = False
     return ids
 
@@ -52,7 +52,8 @@ class SequenceMatches:
         ``similarity[t][i, j]`` compares ``gt_ids[t][i]`` with ``tracker_ids[t][j]``.
 
     The arrays are copied and made read-only on construction; the three lists must have one entry
-    per frame. Empty frames are allowed (``similarity`` then has a zero-length axis).
+    per frame. Empty frames are allowed (``similarity`` then has a zero-length axis). Inconsistent
+    lists raise :class:`~framework.errors.RecordError`: the record is built by code, not read from a file.
     """
 
     gt_ids: list[IntArray]
@@ -62,8 +63,7 @@ class SequenceMatches:
     def __post_init__(self) -> None:
         n = len(self.gt_ids)
         if len(self.tracker_ids) != n or len(self.similarity) != n:
-            raise InputError(
-                None,
+            raise RecordError(
                 f"gt_ids, tracker_ids and similarity need one entry per frame; got {n}, "
                 f"{len(self.tracker_ids)} and {len(self.similarity)}",
             )
@@ -75,9 +75,9 @@ class SequenceMatches:
             if sim.size == 0:
                 sim = sim.reshape(len(g), len(k))
             if sim.shape != (len(g), len(k)):
-                raise InputError(None, f"similarity[{t}] must have shape {(len(g), len(k))}; got {sim.shape}")
+                raise RecordError(f"similarity[{t}] must have shape {(len(g), len(k))}; got {sim.shape}")
             if not np.all(np.isfinite(sim)) or np.any((sim < 0) | (sim > 1)):
-                raise InputError(None, f"similarity[{t}] must be finite and lie in [0, 1]")
+                raise RecordError(f"similarity[{t}] must be finite and lie in [0, 1]")
             sim.flags.writeable = False
             sims.append(sim)
         object.__setattr__(self, "gt_ids", gt)
