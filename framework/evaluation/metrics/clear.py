@@ -30,30 +30,17 @@ COUNT_FIELDS = ("TP", "FN", "FP", "IDSW", "MT", "PT", "ML", "Frag")
 def clear_metrics(seq: SequenceMatches, threshold: float = 0.5) -> dict[str, Any]:
     """CLEAR MOT metrics of one sequence.
 
-    Matching, frame by frame (Bernardin and Stiefelhagen 2008, §2.1.1, in TrackEval's form): a pair
-    (GT ``i``, tracker ``j``) can match only if ``s_ij >= threshold - eps`` (``eps`` = float64
-    machine epsilon). Among the allowed pairs the Hungarian algorithm
-    (:func:`scipy.optimize.linear_sum_assignment`) maximises
-
-        ``score_ij = 1000 · [j was matched to i in the previous frame] + s_ij``,
-
-    i.e. first the number of continued correspondences, then the total similarity.
-
-    Counts: ``TP`` = matches, ``FN`` = unmatched GT, ``FP`` = unmatched tracker detections.
-    ``IDSW`` counts a matched GT whose tracker id differs from the id it was *last* matched to, in
-    any earlier frame, however long ago (last-matched convention; a GT's first match is never a
-    switch).
+    Matching, frame by frame: :func:`_match_frame`. Counts: ``TP`` = matches, ``FN`` = unmatched GT,
+    ``FP`` = unmatched tracker detections. ``IDSW`` counts a matched GT whose tracker id differs from
+    the id it was *last* matched to, in any earlier frame, however long ago (last-matched convention;
+    a GT's first match is never a switch).
 
         MOTA = (TP − FP − IDSW) / max(1, TP + FN)  ( = 1 − (FN + FP + IDSW) / n_gt )
         MODA = (TP − FP) / max(1, TP + FN)
         MOTP = Σ_TP s_ij / max(1, TP)
         Recall = TP / max(1, TP + FN),  Precision = TP / max(1, TP + FP)
 
-    Trajectory counts (Li et al. 2009), with ``r`` = fraction of a GT id's frames in which it is
-    matched: ``MT`` = #{r > 0.8}, ``PT`` = #{0.2 <= r <= 0.8}, ``ML`` = the rest (note the strict
-    ``>`` for MT and ``>=`` for PT, as TrackEval). ``Frag`` = Σ over GT ids of (number of times the id
-    goes from "not matched in the previous frame" to "matched") − 1, for ids matched at least once.
-    ``MTR``, ``PTR``, ``MLR`` divide by the number of GT ids.
+    Trajectory counts MT/PT/ML and Frag: :func:`_trajectory_counts`.
 
     TrackEval behaviours reproduced on purpose:
 
@@ -61,10 +48,7 @@ def clear_metrics(seq: SequenceMatches, threshold: float = 0.5) -> dict[str, Any
       "previous frame" assignment used for the continuation bonus and for ``Frag`` is that of the
       last frame that had both. Hence a GT that is missed only because the tracker output was empty
       in a frame is *not* fragmented, while a miss in a frame with some other tracker box is.
-    - A sequence with no tracker detection returns ``FN = n_gt_dets``, ``ML = n_gt_ids`` and
-      ``MLR = 1``; a sequence with no GT returns ``FP = n_tracker_dets``, ``MLR = 1`` and MOTA = MODA
-      = 0 (not −FP). :func:`combine_clear` recomputes ratios from the counts, so those FPs still
-      count in a combined MOTA.
+    - A sequence with no tracker detection or no GT: :func:`_empty_sequence`.
 
     Parameters
     ----------
@@ -84,14 +68,8 @@ def clear_metrics(seq: SequenceMatches, threshold: float = 0.5) -> dict[str, Any
     res["MOTP_sum"] = 0.0
     ids = dense_ids(seq)
     num_gt_ids = len(ids.gt_values)
-
     if seq.num_tracker_dets == 0 or seq.num_gt_dets == 0:
-        res["FN"] = seq.num_gt_dets
-        res["FP"] = seq.num_tracker_dets
-        res["ML"] = num_gt_ids if seq.num_tracker_dets == 0 else 0
-        res.update(dict.fromkeys(("MOTA", "MODA", "MOTP", "Recall", "Precision", "MTR", "PTR"), 0.0))
-        res["MLR"] = 1.0
-        return res
+        return _empty_sequence(res, seq, num_gt_ids)
 
     frames_present = np.zeros(num_gt_ids, dtype=np.int64)
     frames_matched = np.zeros(num_gt_ids, dtype=np.int64)
@@ -109,12 +87,7 @@ def clear_metrics(seq: SequenceMatches, threshold: float = 0.5) -> dict[str, Any
             res["FN"] += len(gt)
             continue
 
-        continuing = prev_frame_match[gt][:, np.newaxis] == trk[np.newaxis, :]
-        score = CONTINUATION_BONUS * continuing + sim
-        score[sim < threshold - EPS] = 0.0
-        rows, cols = linear_sum_assignment(-score)
-        kept = score[rows, cols] > EPS
-        rows, cols = rows[kept], cols[kept]
+        rows, cols = _match_frame(prev_frame_match[gt], trk, sim, threshold)
         matched_gt, matched_trk = gt[rows], trk[cols]
 
         previous = last_match[matched_gt]
@@ -132,12 +105,60 @@ def clear_metrics(seq: SequenceMatches, threshold: float = 0.5) -> dict[str, Any
         res["FP"] += len(trk) - len(rows)
         res["MOTP_sum"] += float(sim[rows, cols].sum())
 
+    return _final_fields(_trajectory_counts(res, frames_matched, frames_present, track_starts))
+
+
+def _match_frame(previous: np.ndarray, trk: np.ndarray, sim: np.ndarray, threshold: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The (GT row, tracker column) pairs matched in one frame.
+
+    Bernardin and Stiefelhagen 2008, §2.1.1, in TrackEval's form: a pair (GT ``i``, tracker ``j``) can
+    match only if ``s_ij >= threshold - eps`` (``eps`` = float64 machine epsilon). Among the allowed
+    pairs the Hungarian algorithm (:func:`scipy.optimize.linear_sum_assignment`) maximises
+
+        ``score_ij = 1000 · [j was matched to i in the previous frame] + s_ij``,
+
+    i.e. first the number of continued correspondences, then the total similarity. ``previous`` is the
+    tracker index each of the frame's GT was matched to in the previous frame (-1: none).
+    """
+    continuing = previous[:, np.newaxis] == trk[np.newaxis, :]
+    score = CONTINUATION_BONUS * continuing + sim
+    score[sim < threshold - EPS] = 0.0
+    rows, cols = linear_sum_assignment(-score)
+    kept = score[rows, cols] > EPS
+    return rows[kept], cols[kept]
+
+
+def _trajectory_counts(res: dict[str, Any], frames_matched: np.ndarray, frames_present: np.ndarray,
+                       track_starts: np.ndarray) -> dict[str, Any]:
+    """Add MT/PT/ML and Frag (Li et al. 2009) to ``res``.
+
+    With ``r`` = fraction of a GT id's frames in which it is matched: ``MT`` = #{r > 0.8}, ``PT`` =
+    #{0.2 <= r <= 0.8}, ``ML`` = the rest (note the strict ``>`` for MT and ``>=`` for PT, as TrackEval).
+    ``Frag`` = Σ over GT ids of (number of times the id goes from "not matched in the previous frame" to
+    "matched") − 1, for ids matched at least once. ``MTR``, ``PTR``, ``MLR`` divide by the number of GT ids.
+    """
     ratio = frames_matched / np.maximum(frames_present, 1)
     res["MT"] = int(np.count_nonzero(ratio > 0.8))
     res["PT"] = int(np.count_nonzero(ratio >= 0.2)) - res["MT"]
-    res["ML"] = num_gt_ids - res["MT"] - res["PT"]
+    res["ML"] = len(frames_present) - res["MT"] - res["PT"]
     res["Frag"] = int(np.maximum(track_starts - 1, 0).sum())
-    return _final_fields(res)
+    return res
+
+
+def _empty_sequence(res: dict[str, Any], seq: SequenceMatches, num_gt_ids: int) -> dict[str, Any]:
+    """A sequence with no tracker detection or no GT, as TrackEval scores it.
+
+    No tracker detection: ``FN = n_gt_dets``, ``ML = n_gt_ids`` and ``MLR = 1``; no GT: ``FP =
+    n_tracker_dets``, ``MLR = 1`` and MOTA = MODA = 0 (not −FP). :func:`combine_clear` recomputes ratios
+    from the counts, so those FPs still count in a combined MOTA.
+    """
+    res["FN"] = seq.num_gt_dets
+    res["FP"] = seq.num_tracker_dets
+    res["ML"] = num_gt_ids if seq.num_tracker_dets == 0 else 0
+    res.update(dict.fromkeys(("MOTA", "MODA", "MOTP", "Recall", "Precision", "MTR", "PTR"), 0.0))
+    res["MLR"] = 1.0
+    return res
 
 
 def _final_fields(res: dict[str, Any]) -> dict[str, Any]:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from framework.evaluation.metrics.data import SequenceMatches, dense_ids
+from framework.evaluation.metrics.data import DenseIds, SequenceMatches, dense_ids
 
 #: Tolerance of the threshold tests, as in TrackEval (machine epsilon of float64).
 EPS = float(np.finfo(float).eps)
@@ -33,10 +33,7 @@ SCORE_FIELDS = ("HOTA", "DetA", "AssA", "LocA", "DetRe", "DetPr", "AssRe", "AssP
 def hota_metrics(seq: SequenceMatches) -> dict[str, Any]:
     """HOTA and its sub-metrics of one sequence, at each α in :data:`ALPHAS` and averaged over α.
 
-    1. Global alignment (paper §7, "Matching"): per frame, the soft IoU of pair (i, j) is
-       ``s_ij / (Σ_k s_ik + Σ_k s_kj − s_ij)`` (0 when the denominator is ≤ eps). Summed over frames
-       it gives ``P_ij``, and with ``n_i``, ``n_j`` the numbers of frames containing GT id ``i``,
-       tracker id ``j``, the alignment score is ``A_ij = P_ij / (n_i + n_j − P_ij)``.
+    1. Global alignment of GT and tracker ids (paper §7, "Matching"): :func:`_alignment`.
     2. Per frame, the Hungarian algorithm maximises ``Σ A_ij · s_ij`` over one-to-one pairs (one
        matching shared by all α). At each α, a matched pair is a TP if ``s_ij >= α − eps``;
        the other GT are FN, the other tracker detections FP.
@@ -77,6 +74,23 @@ def hota_metrics(seq: SequenceMatches) -> dict[str, Any]:
         return _final_fields(res)
 
     ids = dense_ids(seq)
+    alignment, gt_count, trk_count = _alignment(ids, seq)
+    match_count = _match_frames(res, ids, seq, alignment)
+    c2 = match_count * match_count
+    res["AssA_sum"] = (c2 / np.maximum(1, gt_count + trk_count - match_count)).sum((1, 2))
+    res["AssRe_sum"] = (c2 / np.maximum(1, gt_count)).sum((1, 2))
+    res["AssPr_sum"] = (c2 / np.maximum(1, trk_count)).sum((1, 2))
+    return _final_fields(res)
+
+
+def _alignment(ids: DenseIds, seq: SequenceMatches) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The global alignment score ``A`` of every (GT id, tracker id) pair, with each id's frame count.
+
+    Per frame, the soft IoU of pair (i, j) is ``s_ij / (Σ_k s_ik + Σ_k s_kj − s_ij)`` (0 when the
+    denominator is ≤ eps). Summed over frames it gives ``P_ij``, and with ``n_i``, ``n_j`` the numbers of
+    frames containing GT id ``i``, tracker id ``j``, the alignment score is ``A_ij = P_ij / (n_i + n_j − P_ij)``.
+    Returns ``A`` (n_gt_ids, n_trk_ids), ``n_i`` as a column and ``n_j`` as a row.
+    """
     num_gt_ids, num_trk_ids = len(ids.gt_values), len(ids.tracker_values)
     gt_count = np.zeros((num_gt_ids, 1))
     trk_count = np.zeros((1, num_trk_ids))
@@ -87,9 +101,15 @@ def hota_metrics(seq: SequenceMatches) -> dict[str, Any]:
         soft_matches[gt[:, np.newaxis], trk[np.newaxis, :]] += soft_iou
         gt_count[gt] += 1
         trk_count[0, trk] += 1
-    alignment = soft_matches / (gt_count + trk_count - soft_matches)
+    return soft_matches / (gt_count + trk_count - soft_matches), gt_count, trk_count
 
-    match_count = np.zeros((n_alpha, num_gt_ids, num_trk_ids))
+
+def _match_frames(res: dict[str, Any], ids: DenseIds, seq: SequenceMatches, alignment: np.ndarray) -> np.ndarray:
+    """Step 2 of :func:`hota_metrics`: add each α's TP, FN, FP and ``LocA_sum`` to ``res``; return ``c_ij(α)``.
+
+    ``c_ij(α)`` (n_alpha, n_gt_ids, n_trk_ids) counts the TPs between GT id i and tracker id j at α.
+    """
+    match_count = np.zeros((len(ALPHAS), len(ids.gt_values), len(ids.tracker_values)))
     for gt, trk, sim in zip(ids.gt, ids.tracker, seq.similarity, strict=True):
         if len(gt) == 0 or len(trk) == 0:
             res["FN"] += len(gt)
@@ -106,12 +126,7 @@ def hota_metrics(seq: SequenceMatches) -> dict[str, Any]:
         res["LocA_sum"] += (is_tp * matched_sim).sum(1)
         a_idx, m_idx = np.nonzero(is_tp)
         match_count[a_idx, gt[rows[m_idx]], trk[cols[m_idx]]] += 1  # (α, i, j) triples are distinct
-
-    c2 = match_count * match_count
-    res["AssA_sum"] = (c2 / np.maximum(1, gt_count + trk_count - match_count)).sum((1, 2))
-    res["AssRe_sum"] = (c2 / np.maximum(1, gt_count)).sum((1, 2))
-    res["AssPr_sum"] = (c2 / np.maximum(1, trk_count)).sum((1, 2))
-    return _final_fields(res)
+    return match_count
 
 
 def _final_fields(res: dict[str, Any]) -> dict[str, Any]:
