@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from framework.api import Detector, Tracker
-from framework.errors import InputError, PersistBenchError, PluginError
+from framework.errors import InputError, PersistBenchError, PluginError, RecordError
 from framework.kitti.layout import KittiTrackingRoot, default_root
 from framework.plugins import DetectorSpec, TrackerSpec
 from framework.runner import load_scene, run_scene
@@ -158,6 +158,27 @@ def test_runner_names_a_tracker_returning_another_frame() -> None:
 
     with pytest.raises(PluginError, match=r"^tracker 'trk': step returned estimates for frame 1 at frame 0$"):
         _scene_run(ZeroProbability(NoParams()), Late(NoParams()))
+
+
+@pytest.mark.parametrize("error", [RecordError("box 2 has NaN"), InputError(None, "box 2 has NaN")],
+                         ids=["RecordError", "InputError-without-path"])
+def test_runner_names_the_plugin_whose_record_is_inconsistent(error: Exception) -> None:
+    """A record's error (RecordError; records raised InputError(None, ...) before it) is the plugin's fault."""
+    class Raising(Forgetful):
+        def step(self, inputs: FrameInputs, detections: Any) -> TrackEstimates:
+            raise error
+
+    with pytest.raises(PluginError, match=r"^tracker 'trk': frame 0: box 2 has NaN$"):
+        _scene_run(ZeroProbability(NoParams()), Raising(NoParams()))
+
+
+def test_runner_lets_an_error_naming_a_file_through() -> None:
+    class Reading(Forgetful):
+        def step(self, inputs: FrameInputs, detections: Any) -> TrackEstimates:
+            raise InputError("/data/dets.txt", "a number", line=3)
+
+    with pytest.raises(InputError, match=r"^/data/dets.txt:3: a number$"):
+        _scene_run(ZeroProbability(NoParams()), Reading(NoParams()))
 
 
 def test_a_broken_tracker_is_one_line_on_the_command_line(tmp_path: Any) -> None:

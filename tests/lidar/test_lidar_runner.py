@@ -60,3 +60,11 @@ def test_real_lidar_missing_from_the_tree_names_the_folder_before_any_work(tmp_p
     """The embedded tree has real sweeps for scene 0 only: scene 3 with dataset.lidar=real is refused."""
     with pytest.raises(InputError, match=r"velodyne.0003: dataset\.lidar=real needs a sweep for every frame"):
         run(dataclasses.replace(settings(tmp_path, default_root(), "real"), scenes=["3:0-6"]))
+
+
+def test_an_unknown_lidar_source_is_a_config_error_naming_the_key(tmp_path: Path) -> None:
+    from framework.errors import ConfigError
+    from framework.runner import plan_run
+
+    with pytest.raises(ConfigError, match=r"^dataset.lidar must be auto, real, simulated or none; got 'lidr'$"):
+        plan_run(settings(tmp_path, default_root(), "lidr"))
