@@ -1,5 +1,9 @@
 """Evaluate one run: the paper's metrics plus standard CLEAR, HOTA and IDF1, from written tables.
 
+The scenes are matched once and the run's threshold chosen once (:func:`prepare_inputs`); then every
+registered metric (:mod:`framework.evaluation.metrics.registry`: the framework's and the plugins') is computed
+from that one :class:`~framework.evaluation.metrics.base.MetricInputs`, so this module names no metric.
+
 ``python -m framework.evaluation RUN_DIR`` re-scores a finished run from its ``estimates/`` and
 ``predictions/`` files and its ``metrics.json`` scene list, without running any tracker.
 

@@ -1,12 +1,15 @@
-"""Standard multi-object tracking metrics computed from per-frame GT × tracker similarity matrices.
+"""The metrics of a run: the paper's, and the standard ones computed from per-frame GT × tracker similarities.
 
+- :mod:`~framework.evaluation.metrics.paper`: the paper's threshold sweep, four panels, MOTA and MOTP.
+- :mod:`~framework.evaluation.metrics.base`: the metric interface (:class:`MetricSpec`, :class:`MetricInputs`).
+- :mod:`~framework.evaluation.metrics.registry`: the framework's metrics and the ``persistbench_metrics`` hook.
 - :mod:`~framework.evaluation.metrics.data`: the input record :class:`SequenceMatches`.
 - :mod:`~framework.evaluation.metrics.clear`: CLEAR MOT (MOTA, MOTP, IDSW) with MT/PT/ML and Frag.
 - :mod:`~framework.evaluation.metrics.hota`: HOTA, DetA, AssA, LocA.
 - :mod:`~framework.evaluation.metrics.identity`: IDF1, IDR, IDP.
 
-Each ``*_metrics(seq)`` evaluates one sequence and each ``combine_*(results)`` sums the counts of
-several sequences and recomputes the ratios, as TrackEval's ``combine_sequences`` does.
+Of the standard ones, each ``*_metrics(seq)`` evaluates one sequence and each ``combine_*(results)`` sums
+the counts of several sequences and recomputes the ratios, as TrackEval's ``combine_sequences`` does.
 """
 
 from __future__ import annotations
