@@ -1,8 +1,11 @@
 """The framework's own ``run.py`` modes (``mode=<name>``): one function each, and their table.
 
-A plugin adds its own modes through the ``persistbench_modes`` hook (:mod:`framework.api`);
-:func:`framework.plugins.build_registry` puts both in ``Registry.modes`` and ``run.py`` dispatches
-on it. Each mode is ``run(cfg, context) -> None | exit status``; heavy imports happen inside it,
+This module is itself a plugin: the first entry point of our ``pyproject.toml`` (``framework``)
+provides these modes through the ``persistbench_modes`` hook, as a plugin adds its own
+(:mod:`framework.api`). Why not imported by :mod:`framework.plugins`: the modes call into every part
+of the framework, which itself uses plugin discovery, so an import would close a cycle.
+:func:`framework.plugins.build_registry` puts every mode in ``Registry.modes`` and ``run.py``
+dispatches on it. Each mode is ``run(cfg, context) -> None | exit status``; heavy imports happen inside it,
 so building the registry stays cheap.
 """
 
@@ -12,7 +15,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from framework.api import ModeContext, ModeSpec
+from framework.api import ModeContext, ModeSpec, hookimpl
 
 
 def run_mode(cfg: DictConfig, context: ModeContext) -> None:
@@ -124,5 +127,22 @@ FRAMEWORK_MODES = [
     ModeSpec("tune", tune_mode, "choose a block's detection cutoff on scenes 10-20"),
 ]
 
-__all__ = ["FRAMEWORK_MODES", "check_mode", "lidar_check_mode", "paper_table_mode", "persistence_mode",
-           "report_mode", "run_mode", "tune_mode"]
+
+
+@hookimpl
+def persistbench_modes() -> list[ModeSpec]:
+    """The framework's modes, provided like a plugin's (entry point ``framework``)."""
+    return FRAMEWORK_MODES
+
+
+__all__ = [
+    "FRAMEWORK_MODES",
+    "check_mode",
+    "lidar_check_mode",
+    "paper_table_mode",
+    "persistbench_modes",
+    "persistence_mode",
+    "report_mode",
+    "run_mode",
+    "tune_mode",
+]

@@ -40,7 +40,6 @@ import pluggy
 from framework import api
 from framework.api import DetectorSpec, ModeSpec, PluginSpec, TrackerSpec
 from framework.errors import ConfigError
-from framework.modes import FRAMEWORK_MODES
 
 __all__ = ["DISTRIBUTION", "DetectorSpec", "ModeSpec", "PluginSpec", "Registry", "TrackerSpec",
            "build_registry", "builtin_entry_points", "builtin_plugin_modules", "make_plugin_manager",
@@ -159,14 +158,11 @@ _DISTRIBUTIONS: dict[str, str] = {}
 def build_registry(pm: pluggy.PluginManager | None = None) -> Registry:
     """Collect every spec from every registered plugin; duplicate names fail naming both plugins.
 
-    The framework's own modes (:data:`framework.modes.FRAMEWORK_MODES`) come first; plugins add theirs
-    through ``persistbench_modes``.
+    The framework's own modes (:data:`framework.modes.FRAMEWORK_MODES`) come first: :mod:`framework.modes`
+    is the first built-in entry point (named ``framework``), so a plugin's mode of the same name fails.
     """
     pm = pm or make_plugin_manager()
     registry = Registry()
-    for spec in FRAMEWORK_MODES:
-        registry.modes[spec.name] = spec
-        registry.origin[("mode", spec.name)] = "framework"
     for kind, hook in (
         ("detector", pm.hook.persistbench_detectors),
         ("tracker", pm.hook.persistbench_trackers),

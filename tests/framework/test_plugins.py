@@ -136,10 +136,12 @@ def test_builtins_are_exactly_the_modules_of_the_pyproject_plugin_packages() -> 
 
     declared = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
     declared = declared["project"]["entry-points"]["persistbench"]
-    assert declared == {"detectors": "plugins.detectors", "trackers": "plugins.trackers"}
+    assert declared == {"framework": "framework.modes", "detectors": "plugins.detectors",
+                        "trackers": "plugins.trackers"}
     pm = make_plugin_manager(autoload=False)
     registered = {name: plugin.__name__ for name, plugin in pm.list_name_plugin()}
     assert registered == {
+        "framework": "framework.modes",
         "fusion": "plugins.detectors.fusion", "mono3d": "plugins.detectors.mono3d.plugin",
         "monogrnet": "plugins.detectors.monogrnet", "pointrcnn": "plugins.detectors.pointrcnn",
         "sparse_lidar": "plugins.detectors.sparse_lidar.plugin", "voxeljones": "plugins.detectors.voxeljones.plugin",
