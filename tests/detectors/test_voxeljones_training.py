@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import xgboost as xgb
 
-from framework.errors import InputError
+from framework.errors import ConfigError, InputError
 from framework.evaluation.bev_ap import bev_average_precision, difficulty_masks, interpolated_ap
 from framework.kitti.calib import read_calibration
 from framework.kitti.layout import KittiTrackingRoot, default_root
@@ -134,23 +134,23 @@ def test_voxelise_places_points_in_the_anchor_frame() -> None:
     assert np.argwhere(occ).tolist() == [[24 + 4, 16 - 9, 7]]
 
 
-def test_malformed_training_input_raises_input_error() -> None:
+def test_malformed_training_arguments_raise_value_error_and_bad_settings_config_error() -> None:
     root = default_root()
     calib = read_calibration(KittiTrackingRoot(root).calib_path(10))
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError):
         td.prepare_frame(np.zeros((10, 2), dtype=np.float32), calib)
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError):
         td.prepare_frame(np.full((10, 4), np.nan, dtype=np.float32), calib)
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError):
         td.box_features(np.zeros((3, 48, 32), dtype=np.int32), np.array([[0, 0, 0, 49, 1, 1]]))
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError):
         bo.score_anchor_grid(np.zeros((48, 32, 19), dtype=bool), {"splits": np.zeros((1, 8, 6)),
                                                                   "leaves": np.zeros((1, 9))})
-    with pytest.raises(InputError, match="evaluated scenes"):
+    with pytest.raises(ConfigError, match="evaluated scenes"):
         tr.train_voxeljones(root, None, sequences=(3, 10))
-    with pytest.raises(InputError):
+    with pytest.raises(ConfigError):
         tr.train_voxeljones(root, None, frames_step=0)
-    with pytest.raises(InputError, match="unknown option"):
+    with pytest.raises(ConfigError, match="unknown option"):
         tr.train_voxeljones(root, None, n_trees=5)
 
 

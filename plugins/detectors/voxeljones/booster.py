@@ -21,7 +21,6 @@ from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import rankdata
 
-from framework.api import InputError
 from plugins.detectors.voxeljones import training_data as td
 
 FloatArray = NDArray[np.float64]
@@ -42,10 +41,10 @@ def model_arrays(model: Mapping[str, ArrayLike]) -> tuple[NDArray[np.int64], Flo
         splits = np.asarray(model["splits"])
         leaves = np.asarray(model["leaves"], dtype=np.float64)
     except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(None, f"a VoxelJones model needs arrays 'splits' and 'leaves' ({exc})") from None
+        raise ValueError(f"a VoxelJones model needs arrays 'splits' and 'leaves' ({exc})") from None
     if splits.ndim != 3 or splits.shape[1:] != (8, 6) or leaves.shape != (len(splits), 9):
-        raise InputError(None, f"VoxelJones model: expected splits (T, 8, 6) and leaves (T, 9), got "
-                               f"{splits.shape} and {leaves.shape}")
+        raise ValueError(f"VoxelJones model: expected splits (T, 8, 6) and leaves (T, 9), got "
+                         f"{splits.shape} and {leaves.shape}")
     splits = splits.astype(np.int64)
     td.check_boxes(splits.reshape(-1, 6))
     return splits, leaves
@@ -62,7 +61,7 @@ def score_anchor_grid(occupancy: ArrayLike, model: Mapping[str, ArrayLike], use_
     """
     occ = np.asarray(occupancy, dtype=bool)
     if occ.shape != (td.N_U, td.N_V, td.N_Z):
-        raise InputError(None, f"occupancy must have shape ({td.N_U}, {td.N_V}, {td.N_Z}), got {occ.shape}")
+        raise ValueError(f"occupancy must have shape ({td.N_U}, {td.N_V}, {td.N_Z}), got {occ.shape}")
     splits, leaves = model_arrays(model)
     g = np.zeros((td.N_U + 1, td.N_V + 1, td.N_Z + 1), dtype=np.int64)
     g[1:, 1:, 1:] = occ.astype(np.int64).cumsum(0).cumsum(1).cumsum(2)
@@ -85,7 +84,7 @@ def tree_contributions(columns: NDArray[np.int32], model: Mapping[str, ArrayLike
     splits, leaves = model_arrays(model)
     columns = np.ascontiguousarray(columns, dtype=np.int32)
     if columns.ndim != 3 or columns.shape[1:] != (td.N_U, td.N_V):
-        raise InputError(None, f"voxel columns must have shape (A, {td.N_U}, {td.N_V}), got {columns.shape}")
+        raise ValueError(f"voxel columns must have shape (A, {td.N_U}, {td.N_V}), got {columns.shape}")
     out = np.zeros((len(columns), len(splits)))
     _contributions_kernel(columns, np.ascontiguousarray(splits), np.ascontiguousarray(leaves), out)
     return out
@@ -171,7 +170,7 @@ def heap_tree(tree: Mapping) -> HeapTree:
 
     Raises
     ------
-    InputError
+    ValueError
         A tree deeper than 3, a feature name that is not ``f<index>``, or a split that does not
         separate 0 from 1.
     """
@@ -187,13 +186,13 @@ def heap_tree(tree: Mapping) -> HeapTree:
             ids[first:first + span] = int(node["nodeid"])
             return
         if depth >= DEPTH:
-            raise InputError(None, f"xgboost tree deeper than {DEPTH} (node {node.get('nodeid')})")
+            raise ValueError(f"xgboost tree deeper than {DEPTH} (node {node.get('nodeid')})")
         name = str(node["split"])
         if not (name.startswith("f") and name[1:].isdigit()):
-            raise InputError(None, f"xgboost split on feature {name!r}: expected f<index> (train without names)")
+            raise ValueError(f"xgboost split on feature {name!r}: expected f<index> (train without names)")
         cond = float(node["split_condition"])
         if not 0.0 < cond <= 1.0:
-            raise InputError(None, f"xgboost split condition {cond} does not separate binary 0 from 1")
+            raise ValueError(f"xgboost split condition {cond} does not separate binary 0 from 1")
         features[heap] = int(name[1:])
         children = {int(c["nodeid"]): c for c in node["children"]}
         fill(children[int(node["no"])], 2 * heap + 1, depth + 1)  # x >= cond: box occupied, "present"

@@ -67,7 +67,6 @@ from framework.api import (
     Detections,
     Detector,
     FrameInputs,
-    InputError,
     SequenceInfo,
     param,
 )
@@ -216,7 +215,7 @@ class VoxelJones(Detector):
     def __init__(self, params: VoxelJonesParams, grid: GridSpec | None = None) -> None:
         self.params = params
         if len(params.noise_std) != 5 or min(params.noise_std) <= 0:
-            raise InputError(None, f"detector.noise_std must be 5 positive numbers, got {params.noise_std}")
+            raise ConfigError(f"detector.noise_std must be 5 positive numbers, got {params.noise_std}")
         if not 0.0 <= params.subselect <= 1.0:
             raise ConfigError(f"detector.subselect must lie in [0, 1] (0 = off), got {params.subselect}")
         if params.point_frame not in ("auto", *POINT_FRAMES):
@@ -322,7 +321,7 @@ class VoxelJones(Detector):
         if tile_mask is not None:
             tile_mask = np.asarray(tile_mask, dtype=bool)
             if tile_mask.shape != self.grid.shape:
-                raise InputError(None, f"tile mask must have shape {self.grid.shape}, got {tile_mask.shape}")
+                raise ValueError(f"tile mask must have shape {self.grid.shape}, got {tile_mask.shape}")
             tiles = tiles & tile_mask
         index = np.argwhere(tiles).astype(np.int64)
         self.tiles_processed = len(index)

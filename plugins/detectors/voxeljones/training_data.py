@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
-from framework.api import CAR, VAN, Calibration, GroundTruth, InputError
+from framework.api import CAR, VAN, Calibration, GroundTruth
 from framework.geometry.grid import GridSpec
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import velodyne_to_bev
@@ -108,14 +108,14 @@ def prepare_frame(points_velo: ArrayLike, calibration: Calibration, spec: GridSp
 
     Raises
     ------
-    InputError
+    ValueError
         Points of the wrong shape or with NaN/inf coordinates.
     """
     pts = np.asarray(points_velo)
     if pts.ndim != 2 or pts.shape[1] < 3:
-        raise InputError(None, f"training sweep must have shape (M, 4) or (M, 3), got {pts.shape}")
+        raise ValueError(f"training sweep must have shape (M, 4) or (M, 3), got {pts.shape}")
     if not np.isfinite(pts[:, :3]).all():
-        raise InputError(None, "training sweep contains NaN or infinite coordinates")
+        raise ValueError("training sweep contains NaN or infinite coordinates")
     bev = velodyne_to_bev(pts, calibration)
     planes = fit_ground(bev, spec)
     return points_from_bev(bev, planes, spec)
@@ -126,9 +126,9 @@ def points_from_bev(bev: ArrayLike, planes: ArrayLike, spec: GridSpec = GROUND_G
     bev = np.ascontiguousarray(bev, dtype=np.float64)
     planes = np.ascontiguousarray(planes, dtype=np.float64)
     if bev.ndim != 2 or bev.shape[1] < 3:
-        raise InputError(None, f"BEV points must have shape (M, 3), got {bev.shape}")
+        raise ValueError(f"BEV points must have shape (M, 3), got {bev.shape}")
     if planes.shape != (*spec.shape, 4):
-        raise InputError(None, f"ground planes must have shape {(*spec.shape, 4)}, got {planes.shape}")
+        raise ValueError(f"ground planes must have shape {(*spec.shape, 4)}, got {planes.shape}")
     ti = np.floor((bev[:, 0] - spec.x0) / spec.tile).astype(np.int64)
     tj = np.floor((bev[:, 1] - spec.y0) / spec.tile).astype(np.int64)
     inside = (ti >= 0) & (ti < spec.nx) & (tj >= 0) & (tj < spec.ny)
@@ -218,7 +218,7 @@ def voxelise(frame: FramePoints, anchors: ArrayLike) -> NDArray[np.int32]:
     """
     anchors = np.ascontiguousarray(anchors, dtype=np.float64).reshape(-1, 4)
     if not np.isfinite(anchors).all():
-        raise InputError(None, "anchors contain NaN or infinity")
+        raise ValueError("anchors contain NaN or infinity")
     out = np.zeros((len(anchors), N_U, N_V), dtype=np.int32)
     spec = frame.spec
     _voxelise_kernel(frame.xs, frame.ys, frame.hs, frame.start, spec.nx, spec.ny, spec.x0, spec.y0, spec.tile,
@@ -266,7 +266,7 @@ def occupancy_to_columns(occupancy: ArrayLike) -> NDArray[np.int32]:
     """``(..., 48, 32)`` int32 column masks from ``(..., 48, 32, 20)`` bool occupancy."""
     occ = np.asarray(occupancy, dtype=bool)
     if occ.shape[-3:] != (N_U, N_V, N_Z):
-        raise InputError(None, f"occupancy must end in shape ({N_U}, {N_V}, {N_Z}), got {occ.shape}")
+        raise ValueError(f"occupancy must end in shape ({N_U}, {N_V}, {N_Z}), got {occ.shape}")
     return (occ.astype(np.int32) << np.arange(N_Z, dtype=np.int32)).sum(axis=-1).astype(np.int32)
 
 
@@ -301,7 +301,7 @@ def box_features(columns: NDArray[np.int32], boxes: IntArray) -> NDArray[np.uint
     columns = np.ascontiguousarray(columns, dtype=np.int32)
     boxes = np.ascontiguousarray(boxes, dtype=np.int64)
     if columns.ndim != 3 or columns.shape[1:] != (N_U, N_V):
-        raise InputError(None, f"voxel columns must have shape (A, {N_U}, {N_V}), got {columns.shape}")
+        raise ValueError(f"voxel columns must have shape (A, {N_U}, {N_V}), got {columns.shape}")
     check_boxes(boxes)
     out = np.empty((len(columns), len(boxes)), dtype=np.uint8)
     _features_kernel(columns, boxes, out)
@@ -309,12 +309,12 @@ def box_features(columns: NDArray[np.int32], boxes: IntArray) -> NDArray[np.uint
 
 
 def check_boxes(boxes: NDArray) -> None:
-    """Raise :class:`InputError` unless ``boxes`` is ``(F, 6)`` with 0 ≤ lo ≤ hi ≤ (48, 32, 20)."""
+    """Raise :class:`ValueError` unless ``boxes`` is ``(F, 6)`` with 0 ≤ lo ≤ hi ≤ (48, 32, 20)."""
     if boxes.ndim != 2 or boxes.shape[1] != 6:
-        raise InputError(None, f"boxes must have shape (F, 6), got {boxes.shape}")
+        raise ValueError(f"boxes must have shape (F, 6), got {boxes.shape}")
     lo, hi = boxes[:, :3], boxes[:, 3:]
     if (lo < 0).any() or (hi > np.array([N_U, N_V, N_Z])).any() or (lo > hi).any():
-        raise InputError(None, f"boxes must satisfy 0 <= lo <= hi <= ({N_U}, {N_V}, {N_Z})")
+        raise ValueError(f"boxes must satisfy 0 <= lo <= hi <= ({N_U}, {N_V}, {N_Z})")
 
 
 @njit(cache=True)
