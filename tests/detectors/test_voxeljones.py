@@ -226,7 +226,7 @@ def test_tile_mask_processes_fewer_tiles_and_only_masked_detections(detector: Vo
 
 def test_bad_noise_std_is_a_config_error_and_a_misshapen_tile_mask_a_value_error(detector: VoxelJones,
                                                                                     frame4: tuple) -> None:
-    with pytest.raises(ConfigError, match="detector.noise_std"):
+    with pytest.raises(ConfigError, match=r"detector\.noise_std"):
         VoxelJones(VoxelJonesParams(noise_std=[0.3, 0.3]))
     with pytest.raises(ValueError, match="tile mask must have shape"):
         detector.detect_bev(frame4[0], 4, tile_mask=np.zeros((3, 3), dtype=bool))
