@@ -178,46 +178,62 @@ def detector_check(detector: str | Detector, object_root: str | Path, out_dir: s
         result = det.detect(inputs)
         times.append(time.perf_counter() - t0)
         batch = result if isinstance(result, Detections) else _merge(list(result), index)
-        labels = read_object_frame_labels(paths["label"])
-        bev = labels["bev"]
-        tiles = grid.tile_of(bev[:, :2])
-        inside = grid.inside(tiles)
-        in_region = np.zeros(len(bev), dtype=bool)
-        in_region[inside] = region[tiles[inside, 0], tiles[inside, 1]]
-        hard = ((labels["type"] == "Car") & (labels["truncated"] <= HARD_TRUNCATION)
-                & (labels["occluded"] <= HARD_OCCLUSION) & (labels["height_px"] >= HARD_HEIGHT) & in_region)
-        order = np.argsort(-batch.score, kind="stable")
-        dets = batch.boxes.bev[order]
-        prob = batch.probability[order]
-        gt = bev[hard]
-        iou = bev_iou_matrix(dets, gt) if len(dets) and len(gt) else np.zeros((len(dets), len(gt)))
-        m50, m70 = _greedy_match(iou, 0.5), _greedy_match(iou, 0.7)
-        vehicles = bev[np.isin(labels["type"], ["Car", "Van"])]
-        iou_v = bev_iou_matrix(dets, vehicles) if len(dets) and len(vehicles) else np.zeros((len(dets), 0))
-        explained = iou_v.max(axis=1) >= FP_IOU if iou_v.shape[1] else np.zeros(len(dets), dtype=bool)
-        fp = int(((prob > REPORT_PROBABILITY) & ~explained).sum())
-        headings = []
-        for d, g in m50:
-            diff = float(wrap_angle(dets[d, 2] - gt[g, 2]))
-            headings.append(diff)
-            totals["heading2pi"] += abs(diff) < HEADING_TOLERANCE
-            totals["headingpi"] += abs(float(wrap_angle(2 * diff)) / 2) < HEADING_TOLERANCE
-        totals["matched"] += len(m50)
-        totals["hard"] += int(hard.sum())
-        totals["m50"] += len(m50)
-        totals["m70"] += len(m70)
-        totals["fp"] += fp
-        per_frame.append({
-            "frame": index, "in_bt630_train_split": index in train, "coverage": coverage,
-            "max_abs_azimuth_deg": round(widest, 2), "hard_cars": int(hard.sum()),
-            "matched_iou50": len(m50), "matched_iou70": len(m70), "false_positives": fp,
-            "detections": len(dets), "ms": 1000 * times[-1],
-            "heading_errors_rad": headings,
+        scored = _score_frame(batch, read_object_frame_labels(paths["label"]), grid, region, totals)
+        entry = {"frame": index, "in_bt630_train_split": index in train, "coverage": coverage,
+                 "max_abs_azimuth_deg": round(widest, 2), **scored, "ms": 1000 * times[-1]}
+        per_frame.append({k: entry[k] for k in _FRAME_KEYS})
+    report = _report(name, det, root, frames, train, totals, per_frame, times)
+    atomic_write_json(Path(out_dir) / "detector_check.json", report)
+    return report
+
+
+#: The keys of a frame's entry in the report, in their order in the json.
+_FRAME_KEYS = ("frame", "in_bt630_train_split", "coverage", "max_abs_azimuth_deg", "hard_cars", "matched_iou50",
+               "matched_iou70", "false_positives", "detections", "ms", "heading_errors_rad", "matches")
+
+
+def _score_frame(batch: Detections, labels: dict[str, NDArray], grid: GridSpec, region: NDArray[np.bool_],
+                 totals: dict[str, int]) -> dict[str, Any]:
+    """One frame's matches against its hard cars and its false positives; adds its counts to ``totals``."""
+    bev = labels["bev"]
+    tiles = grid.tile_of(bev[:, :2])
+    inside = grid.inside(tiles)
+    in_region = np.zeros(len(bev), dtype=bool)
+    in_region[inside] = region[tiles[inside, 0], tiles[inside, 1]]
+    hard = ((labels["type"] == "Car") & (labels["truncated"] <= HARD_TRUNCATION)
+            & (labels["occluded"] <= HARD_OCCLUSION) & (labels["height_px"] >= HARD_HEIGHT) & in_region)
+    order = np.argsort(-batch.score, kind="stable")
+    dets = batch.boxes.bev[order]
+    prob = batch.probability[order]
+    gt = bev[hard]
+    iou = bev_iou_matrix(dets, gt) if len(dets) and len(gt) else np.zeros((len(dets), len(gt)))
+    m50, m70 = _greedy_match(iou, 0.5), _greedy_match(iou, 0.7)
+    vehicles = bev[np.isin(labels["type"], ["Car", "Van"])]
+    iou_v = bev_iou_matrix(dets, vehicles) if len(dets) and len(vehicles) else np.zeros((len(dets), 0))
+    explained = iou_v.max(axis=1) >= FP_IOU if iou_v.shape[1] else np.zeros(len(dets), dtype=bool)
+    fp = int(((prob > REPORT_PROBABILITY) & ~explained).sum())
+    headings = []
+    for d, g in m50:
+        diff = float(wrap_angle(dets[d, 2] - gt[g, 2]))
+        headings.append(diff)
+        totals["heading2pi"] += abs(diff) < HEADING_TOLERANCE
+        totals["headingpi"] += abs(float(wrap_angle(2 * diff)) / 2) < HEADING_TOLERANCE
+    totals["matched"] += len(m50)
+    totals["hard"] += int(hard.sum())
+    totals["m50"] += len(m50)
+    totals["m70"] += len(m70)
+    totals["fp"] += fp
+    return {"hard_cars": int(hard.sum()), "matched_iou50": len(m50), "matched_iou70": len(m70),
+            "false_positives": fp, "detections": len(dets), "heading_errors_rad": headings,
             "matches": [{"detection": dets[d].tolist(), "label": gt[g].tolist(), "iou": float(iou[d, g]),
-                         "probability": float(prob[d])} for d, g in m50],
-        })
+                         "probability": float(prob[d])} for d, g in m50]}
+
+
+def _report(name: str, det: Detector, root: Path, frames: list[int], train: set[int] | frozenset[int],
+            totals: dict[str, int], per_frame: list[dict[str, Any]], times: list[float]) -> dict[str, Any]:
+    """The report of the check: the totals over ``per_frame``, the rules they follow, and the frames."""
     matched = max(totals["matched"], 1)
-    report = {
+    return {
         "detector": name,
         "provenance": getattr(det, "provenance", ""),
         "object_root": str(root),
@@ -242,5 +258,3 @@ def detector_check(detector: str | Detector, object_root: str | Path, out_dir: s
                      f"bbox height >= {HARD_HEIGHT} px, centre in the detector's check tiles",
         "per_frame": per_frame,
     }
-    atomic_write_json(Path(out_dir) / "detector_check.json", report)
-    return report
