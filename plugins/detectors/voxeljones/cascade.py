@@ -109,16 +109,8 @@ def _tile(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: in
     cols = np.zeros(GRID_XY, dtype=np.int64)
     cell = np.empty(px.shape[0], dtype=np.int64)
     n_points = gather_points(xs, ys, ks, start, nx, ny, ti, tj, cx, cy, px, py, bits)
-    # coarse windows: anchor c = 6·i + j at grid (COARSE[i], COARSE[j] + 8), 4 directions each
-    n_cw = N_COARSE_ANCHORS * 4
-    c_ox = np.empty(n_cw, dtype=np.int64)
-    c_oy = np.empty(n_cw, dtype=np.int64)
-    c_dir = np.empty(n_cw, dtype=np.int64)
-    for c in range(N_COARSE_ANCHORS):
-        for d in range(4):
-            c_ox[4 * c + d] = COARSE[c // 6]
-            c_oy[4 * c + d] = COARSE[c % 6] + 8
-            c_dir[4 * c + d] = d
+    c_ox, c_oy, c_dir = _coarse_windows()
+    n_cw = len(c_ox)
     coarse = np.full(n_cw, -50.0)
     f_ox = np.empty(n_cw * 16, dtype=np.int64)
     f_oy = np.empty(n_cw * 16, dtype=np.int64)
@@ -127,9 +119,6 @@ def _tile(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: in
     fine = np.empty(n_cw * 16)
     n_cand = N_ANGLES * N_COARSE_ANCHORS
     cand = np.full((n_cand, 5), EMPTY)
-    cx_loc = np.zeros(n_cand)
-    cy_loc = np.zeros(n_cand)
-    ch = np.zeros(n_cand)
     sx = 0
     for a in range(N_ANGLES):
         theta = a * ANGLE_STEP
@@ -153,15 +142,7 @@ def _tile(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: in
             coarse[:] = 0.0
             score_windows(volume, cxr, cyr, sx, c_ox, c_oy, c_dir, n_cw, boxes, leaves, thresholds, 0, n_coarse,
                           coarse)
-        n_fine = 0
-        for w in range(n_cw):
-            if coarse[w] <= EMPTY:
-                continue
-            for fx in range(c_ox[w] - 1, c_ox[w] + 3):
-                for fy in range(c_oy[w] - 1, c_oy[w] + 3):
-                    f_ox[n_fine], f_oy[n_fine], f_dir[n_fine], f_src[n_fine] = fx, fy, c_dir[w], w
-                    fine[n_fine] = coarse[w]
-                    n_fine += 1
+        n_fine = _fine_windows(coarse, c_ox, c_oy, c_dir, f_ox, f_oy, f_dir, f_src, fine)
         score_windows(volume, cxr, cyr, sx, f_ox, f_oy, f_dir, n_fine, boxes, leaves, thresholds, n_coarse, n_trees,
                       fine)
         # best (score, offset, direction) per coarse anchor, in window order (direction, then offset)
@@ -170,6 +151,50 @@ def _tile(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: in
             k = a * N_COARSE_ANCHORS + c
             if fine[q] > cand[k, 0]:
                 cand[k, 0], cand[k, 1], cand[k, 2], cand[k, 3], cand[k, 4] = fine[q], a, f_ox[q], f_oy[q], f_dir[q]
+    _keep_tile_best(cand, direction_heading, out)
+
+
+@njit(cache=True)
+def _coarse_windows() -> tuple[NDArray, NDArray, NDArray]:
+    """The coarse windows' grid offsets and directions: anchor c = 6·i + j at (COARSE[i], COARSE[j] + 8), 4 each."""
+    n_cw = N_COARSE_ANCHORS * 4
+    c_ox = np.empty(n_cw, dtype=np.int64)
+    c_oy = np.empty(n_cw, dtype=np.int64)
+    c_dir = np.empty(n_cw, dtype=np.int64)
+    for c in range(N_COARSE_ANCHORS):
+        for d in range(4):
+            c_ox[4 * c + d] = COARSE[c // 6]
+            c_oy[4 * c + d] = COARSE[c % 6] + 8
+            c_dir[4 * c + d] = d
+    return c_ox, c_oy, c_dir
+
+
+@njit(cache=True)
+def _fine_windows(coarse: NDArray, c_ox: NDArray, c_oy: NDArray, c_dir: NDArray, f_ox: NDArray, f_oy: NDArray,
+                  f_dir: NDArray, f_src: NDArray, fine: NDArray) -> int:
+    """Fill the fine windows of every coarse window that passed: 4 × 4 offsets, starting from its coarse score.
+
+    Returns their number; ``f_src`` is the coarse window each came from.
+    """
+    n_fine = 0
+    for w in range(len(c_ox)):
+        if coarse[w] <= EMPTY:
+            continue
+        for fx in range(c_ox[w] - 1, c_ox[w] + 3):
+            for fy in range(c_oy[w] - 1, c_oy[w] + 3):
+                f_ox[n_fine], f_oy[n_fine], f_dir[n_fine], f_src[n_fine] = fx, fy, c_dir[w], w
+                fine[n_fine] = coarse[w]
+                n_fine += 1
+    return n_fine
+
+
+@njit(cache=True)
+def _keep_tile_best(cand: NDArray, direction_heading: NDArray, out: NDArray) -> None:
+    """Write the ≤ 4 candidates the tile NMS keeps into ``out`` (empty rows score −30)."""
+    n_cand = cand.shape[0]
+    cx_loc = np.zeros(n_cand)
+    cy_loc = np.zeros(n_cand)
+    ch = np.zeros(n_cand)
     for k in range(n_cand):
         if cand[k, 0] > EMPTY:
             theta = cand[k, 1] * ANGLE_STEP

@@ -35,7 +35,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -66,7 +66,7 @@ from plugins.detectors.voxeljones.training_config import (
     TrainingConfig,
     training_config,
 )
-from plugins.detectors.voxeljones.training_samples import FrameSet, draw_samples, iter_frames
+from plugins.detectors.voxeljones.training_samples import Frame, FrameSet, draw_samples, iter_frames
 
 FloatArray = NDArray[np.float64]
 Model = dict[str, NDArray]
@@ -153,6 +153,47 @@ def train_voxeljones(root: str | Path | None = None, out_path: str | Path | None
     train = draw_samples(frames, config, salt=2)
     val = draw_samples(val_frames, config, salt=3)
 
+    boosted = _boost(frames, train, boxes, config, say, timing)
+
+    t = time.perf_counter()
+    conversion = _checked_conversion(boosted.booster, boosted.model, boosted.cols2, boosted.x2, config.seed)
+    val_hard, val_scored, val_survived = mine_hard_negatives(val_frames, boosted.coarse, config,
+                                                             max(config.grids_per_frame // 3, 1),
+                                                             config.max_hard_negatives, 6)
+    stats = _statistics(boosted.model, train, val, boosted.fine_pos, boosted.hard, val_hard, config)
+    stats.update(n_train_frames=len(frames), n_val_frames=len(val_frames), n_features=len(boxes),
+                 mined_anchors=boosted.n_scored, mined_survivors=boosted.n_survived, val_mined_anchors=val_scored,
+                 val_mined_survivors=val_survived, conversion=conversion, intercept=boosted.intercept,
+                 config={k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()})
+    timing["statistics"] = time.perf_counter() - t
+    timing["total"] = time.perf_counter() - t0
+    stats["seconds"] = {k: round(v, 2) for k, v in timing.items()}
+    say(f"done in {timing['total']:.1f} s: val AUC {stats['auc_val']:.4f}, hard {stats['auc_val_hard']:.4f}")
+    if out_path is not None:
+        save_model(out_path, boosted.model, stats)
+        stats["path"] = str(out_path)
+    return stats
+
+
+@dataclass(frozen=True)
+class _Boosted:
+    """What the two boosting stages leave: the booster, the coarse and full models, the samples used later."""
+
+    booster: xgb.Booster
+    coarse: Model
+    model: Model
+    intercept: float
+    fine_pos: NDArray[np.int32]
+    hard: NDArray[np.int32]
+    n_scored: int
+    n_survived: int
+    cols2: NDArray[np.int32]
+    x2: NDArray[np.uint8]
+
+
+def _boost(frames: list[Frame], train: FrameSet, boxes: NDArray, config: TrainingConfig,
+           say: Callable[[str], None], timing: dict[str, float]) -> _Boosted:
+    """Steps 2–4 of the module docstring: stage 1, mining with its cascade, stage 2; times each in ``timing``."""
     t = time.perf_counter()
     booster, coarse, intercept = _coarse_stage(train, boxes, config)
     timing["stage1"] = time.perf_counter() - t
@@ -171,25 +212,7 @@ def train_voxeljones(root: str | Path | None = None, out_path: str | Path | None
     booster, model, cols2, x2 = _fine_stage(booster, coarse, fine_pos, hard, boxes, intercept, config)
     timing["stage2"] = time.perf_counter() - t
     say(f"stage 2: {len(fine_pos)} positives, {len(hard)} hard negatives ({timing['stage2']:.1f} s)")
-
-    t = time.perf_counter()
-    conversion = _checked_conversion(booster, model, cols2, x2, config.seed)
-    val_hard, val_scored, val_survived = mine_hard_negatives(val_frames, coarse, config,
-                                                             max(config.grids_per_frame // 3, 1),
-                                                             config.max_hard_negatives, 6)
-    stats = _statistics(model, train, val, fine_pos, hard, val_hard, config)
-    stats.update(n_train_frames=len(frames), n_val_frames=len(val_frames), n_features=len(boxes),
-                 mined_anchors=n_scored, mined_survivors=n_survived, val_mined_anchors=val_scored,
-                 val_mined_survivors=val_survived, conversion=conversion, intercept=intercept,
-                 config={k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()})
-    timing["statistics"] = time.perf_counter() - t
-    timing["total"] = time.perf_counter() - t0
-    stats["seconds"] = {k: round(v, 2) for k, v in timing.items()}
-    say(f"done in {timing['total']:.1f} s: val AUC {stats['auc_val']:.4f}, hard {stats['auc_val_hard']:.4f}")
-    if out_path is not None:
-        save_model(out_path, model, stats)
-        stats["path"] = str(out_path)
-    return stats
+    return _Boosted(booster, coarse, model, intercept, fine_pos, hard, n_scored, n_survived, cols2, x2)
 
 
 def _coarse_stage(train: FrameSet, boxes: NDArray, config: TrainingConfig) -> tuple[xgb.Booster, Model, float]:
