@@ -26,7 +26,8 @@ from plugins.detectors.sparse_lidar.detector import (
     SparseLidar,
     SparseLidarParams,
 )
-from plugins.detectors.sparse_lidar.rectangle import fit_rectangle, interval_gaussian
+from plugins.detectors.sparse_lidar.measurement import interval_gaussian
+from plugins.detectors.sparse_lidar.rectangle import fit_rectangle
 from plugins.detectors.sparse_lidar.segment import segment_ring
 from plugins.detectors.voxeljones.table import real_object_frames
 

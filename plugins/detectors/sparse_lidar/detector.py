@@ -4,8 +4,8 @@ Why this detector: the paper's fusion experiment pairs a monocular camera detect
 lidar, 6 of the 64 KITTI lasers (rings 1, 6, 11, 16, 21, 26; ring 0 is the highest laser), to model
 a cheap sensor. With so few lines no learned model is used: each laser's returns are segmented
 (:mod:`.segment`) and each segment becomes a full box (position, heading, size; Gaussian from the
-visibility bounds and a car-size prior) or a position-only *fragment* (:mod:`.rectangle`). Lidar
-segments carry no confidence, so every row gets ``probability`` (0.5): the fusion tracker takes
+visibility bounds and a car-size prior) or a position-only *fragment* (:mod:`.rectangle`,
+:mod:`.bounds`, :mod:`.measurement`). Lidar segments carry no confidence, so every row gets ``probability`` (0.5): the fusion tracker takes
 genuity from the camera alone (SPEC §5.5) and uses these as location evidence.
 
 Output contract (the fusion tracker relies on it): :meth:`SparseLidar.detect` returns one batch per
@@ -16,7 +16,7 @@ front from back); z = ground + 0.85 m, half height 0.85 m. Fragment rows: (x, y,
 a diagonal covariance whose heading, half length and half width variances are
 :data:`FRAGMENT_UNOBSERVED_VARIANCE` (unobserved).
 
-Choices and why (the geometric ones are in :mod:`.segment` and :mod:`.rectangle`):
+Choices and why (the geometric ones are in :mod:`.segment`, :mod:`.rectangle` and :mod:`.bounds`):
 
 * **Ground planes from the whole sweep** (:func:`framework.lidar.ground.fit_ground`), as the
   authors did (their ``ground`` input is the presaved 64-laser fit). Six lasers leave too few
@@ -73,12 +73,9 @@ from framework.api import (
 from framework.geometry.grid import GridSpec
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import N_RINGS, laser_rings, velodyne_to_bev
-from plugins.detectors.sparse_lidar.rectangle import (
-    MAX_UNSEEN,
-    MIN_EDGE,
-    ground_hit_table,
-    measure_segments,
-)
+from plugins.detectors.sparse_lidar.bounds import MAX_UNSEEN, ground_hit_table
+from plugins.detectors.sparse_lidar.measurement import measure_segments
+from plugins.detectors.sparse_lidar.rectangle import MIN_EDGE
 from plugins.detectors.sparse_lidar.segment import (
     CONCAVE_SPLIT,
     FOV_MARGIN,

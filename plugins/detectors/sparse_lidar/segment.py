@@ -191,6 +191,55 @@ def _d2(xy: NDArray, i: int, j: int) -> float:
 
 
 @njit(cache=True)
+def _gap_segments(xy: NDArray, gap: float) -> tuple[NDArray, int]:
+    """Step 1 of :func:`segment_ring`: the raw segment index of every return (−1 outlier) and the last index."""
+    n = xy.shape[0]
+    gap2 = gap * gap
+    raw = np.full(n, -1, dtype=np.int64)
+    seg = 0
+    raw[0] = 0
+    last_kept = 0
+    for k in range(1, n):
+        if _d2(xy, k, last_kept) <= gap2:
+            raw[k] = seg
+            last_kept = k
+        elif k + 1 < n and _d2(xy, k, k + 1) > gap2 and _d2(xy, last_kept, k + 1) <= gap2:
+            raw[k] = -1  # single-point outlier between two close returns
+        else:
+            seg += 1
+            raw[k] = seg
+            last_kept = k
+    return raw, seg
+
+
+@njit(cache=True)
+def _deepest_return(xy: NDArray, kept: NDArray, pos: int, end: int) -> tuple[float, float, int]:
+    """Step 3 of :func:`segment_ring` for returns ``kept[pos:end]``: (chord length, depth × chord, its index).
+
+    The chord runs from the mean of the first two to the mean of the last two returns; the depth is
+    the signed distance behind it (away from the sensor) times the chord length.
+    """
+    i0, i1, j1, j0 = kept[pos], kept[pos + 1], kept[end - 2], kept[end - 1]
+    bx = 0.5 * (xy[i0, 0] + xy[i1, 0])
+    by = 0.5 * (xy[i0, 1] + xy[i1, 1])
+    ex = 0.5 * (xy[j0, 0] + xy[j1, 0])
+    ey = 0.5 * (xy[j0, 1] + xy[j1, 1])
+    # line u·x + v·y = c through the chord; positive side = away from the sensor
+    u = ey - by
+    v = bx - ex
+    c = ey * bx - ex * by
+    chord = math.hypot(u, v)
+    best = -math.inf
+    split = -1
+    for q in range(pos, end):
+        depth = u * xy[kept[q], 0] + v * xy[kept[q], 1] - c
+        if depth > best:
+            best = depth
+            split = q
+    return chord, best, split
+
+
+@njit(cache=True)
 def segment_ring(xy: NDArray, gap: float, min_points: int, concave_split: float
                  ) -> tuple[NDArray, NDArray, NDArray]:
     """Cut one azimuth-ordered ring into segments (SPEC §5.2 steps 2–3).
@@ -224,21 +273,7 @@ def segment_ring(xy: NDArray, gap: float, min_points: int, concave_split: float
     member = np.full(n, -1, dtype=np.int64)
     if n == 0:
         return member, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    gap2 = gap * gap
-    raw = np.full(n, -1, dtype=np.int64)
-    seg = 0
-    raw[0] = 0
-    last_kept = 0
-    for k in range(1, n):
-        if _d2(xy, k, last_kept) <= gap2:
-            raw[k] = seg
-            last_kept = k
-        elif k + 1 < n and _d2(xy, k, k + 1) > gap2 and _d2(xy, last_kept, k + 1) <= gap2:
-            raw[k] = -1  # single-point outlier between two close returns
-        else:
-            seg += 1
-            raw[k] = seg
-            last_kept = k
+    raw, seg = _gap_segments(xy, gap)
     kept = np.empty(n, dtype=np.int64)
     m = 0
     for k in range(n):
@@ -256,23 +291,7 @@ def segment_ring(xy: NDArray, gap: float, min_points: int, concave_split: float
             end += 1
         count = end - pos
         if count >= min_points:
-            i0, i1, j1, j0 = kept[pos], kept[pos + 1], kept[end - 2], kept[end - 1]
-            bx = 0.5 * (xy[i0, 0] + xy[i1, 0])
-            by = 0.5 * (xy[i0, 1] + xy[i1, 1])
-            ex = 0.5 * (xy[j0, 0] + xy[j1, 0])
-            ey = 0.5 * (xy[j0, 1] + xy[j1, 1])
-            # line u·x + v·y = c through the chord; positive side = away from the sensor
-            u = ey - by
-            v = bx - ex
-            c = ey * bx - ex * by
-            chord = math.hypot(u, v)
-            best = -math.inf
-            split = -1
-            for q in range(pos, end):
-                depth = u * xy[kept[q], 0] + v * xy[kept[q], 1] - c
-                if depth > best:
-                    best = depth
-                    split = q
+            chord, best, split = _deepest_return(xy, kept, pos, end)
             if chord > 0 and best > concave_split * chord:
                 pieces = ((pos, split), (split, end))
             else:
