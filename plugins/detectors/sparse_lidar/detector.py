@@ -5,8 +5,8 @@ lidar, 6 of the 64 KITTI lasers (rings 1, 6, 11, 16, 21, 26; ring 0 is the highe
 a cheap sensor. With so few lines no learned model is used: each laser's returns are segmented
 (:mod:`.segment`) and each segment becomes a full box (position, heading, size; Gaussian from the
 visibility bounds and a car-size prior) or a position-only *fragment* (:mod:`.rectangle`,
-:mod:`.bounds`, :mod:`.measurement`). Lidar segments carry no confidence, so every row gets ``probability`` (0.5): the fusion tracker takes
-genuity from the camera alone (SPEC §5.5) and uses these as location evidence.
+:mod:`.bounds`, :mod:`.measurement`). Lidar segments carry no confidence, so every row gets
+``probability`` (0.5): the fusion tracker takes genuity from the camera alone (SPEC §5.5) and uses these as location evidence.
 
 Output contract (the fusion tracker relies on it): :meth:`SparseLidar.detect` returns one batch per
 configured ring, in the order of ``rings``, ``sensor = "laser<ring>"``, each with
