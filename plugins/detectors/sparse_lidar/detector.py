@@ -6,7 +6,8 @@ a cheap sensor. With so few lines no learned model is used: each laser's returns
 (:mod:`.segment`) and each segment becomes a full box (position, heading, size; Gaussian from the
 visibility bounds and a car-size prior) or a position-only *fragment* (:mod:`.rectangle`,
 :mod:`.bounds`, :mod:`.measurement`). Lidar segments carry no confidence, so every row gets
-``probability`` (0.5): the fusion tracker takes genuity from the camera alone (SPEC §5.5) and uses these as location evidence.
+``probability`` (0.5): the fusion tracker takes genuity from the camera alone (SPEC §5.5) and uses
+these as location evidence.
 
 Output contract (the fusion tracker relies on it): :meth:`SparseLidar.detect` returns one batch per
 configured ring, in the order of ``rings``, ``sensor = "laser<ring>"``, each with
