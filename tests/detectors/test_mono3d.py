@@ -40,6 +40,7 @@ from plugins.detectors.mono3d.geometry import (
     radial_covariance,
     truncation,
 )
+from plugins.detectors.mono3d.matching import match_frame
 
 ROOT = default_root()
 OBJECT_ROOT = ROOT.parent / "kitti_object"
@@ -472,6 +473,6 @@ def test_matching_is_one_to_one_by_score() -> None:
     gt = read_tracking_labels(ROOT / "training" / "label_02" / "0000.txt")[0]
     car = int(np.flatnonzero(gt.category <= 1)[0])
     box = np.vstack([gt.bbox2d[car] + 1.0, gt.bbox2d[car], [0, 0, 5, 5]])
-    match, ignored = calibrate.match_frame(box, np.array([0.5, 0.9, 0.7]), gt)
+    match, ignored = match_frame(box, np.array([0.5, 0.9, 0.7]), gt)
     assert match.tolist() == [-1, car, -1]  # the higher score takes the car; the duplicate is false
     assert not ignored.any()

@@ -6,16 +6,12 @@
 shipped probability mapping and the along-track range error on scenes 0–9 (a check only: nothing
 is fitted there).
 
-Data: the embedded real RRC 2-D car detections and the real tracking labels of sequences 10–20.
-Each frame's detections are matched one-to-one to the labelled Car and Van image boxes, greedily
-in descending score with image IoU ≥ 0.5 (the KITTI detection rule; a second detection of one car
-is a false positive). A detection left unmatched that lies mostly (≥ 50 % of its area) inside a
-DontCare region is *ignored* (often a real but unlabelled far car), not counted as false.
+Data: the matched RRC detections of :mod:`.calibration_data`.
 
 Fits (flat ground z = −1.65: the tracking tree embeds no lidar, so this is what the embedded
 default sees):
 
-* **probability**: logistic regression of "matched" on logit(score), by maximum likelihood
+* **probability** (:mod:`.probability_fit`): logistic regression of "matched" on logit(score), by maximum likelihood
   (p = sigmoid(a·logit(s) + b), monotone for a > 0). The alternative, logistic in the raw score,
   is compared by leave-one-sequence-out log loss within 10–20 and reported.
 * **height range** (boxes cut neither at the top nor the bottom): the label centre's distance
@@ -63,7 +59,6 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -71,169 +66,18 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 from scipy.stats import norm
 
-from framework.kitti.calib import read_calibration
-from framework.kitti.detections import read_2d_detections
-from framework.kitti.labels import read_tracking_labels
-from framework.kitti.layout import KittiTrackingRoot, default_root
-from plugins.detectors.mono3d.detector import logit_feature
-from plugins.detectors.mono3d.geometry import along_across, boxes_to_bev, height_bev, range_std, truncation
+from plugins.detectors.mono3d.calibration_data import FIT_SEQUENCES, MatchedDetections, collect
+from plugins.detectors.mono3d.geometry import along_across, range_std
 from plugins.detectors.mono3d.heading import LOG_ASPECT_SPAN, AspectModel, heading_prior, wrap_half
-from plugins.detectors.mono3d.matching import MATCH_IOU, match_frame
+from plugins.detectors.mono3d.matching import MATCH_IOU
+from plugins.detectors.mono3d.probability_fit import fit_probability, log_loss, reliability
 
 FloatArray = NDArray[np.float64]
 
-#: Sequences the constants are fitted on; 0–9 are the evaluated scenes and are never used.
-FIT_SEQUENCES: tuple[int, ...] = tuple(range(10, 21))
 #: Trimming of the noise fits, in standard deviations.
 TRIM = 3.0
 #: Smallest heading std: a perpendicular car (error π/2) stays inside the tracker's 4-σ gate.
 MIN_HEADING_STD = math.pi / 8
-
-
-@dataclass(frozen=True)
-class MatchedDetections:
-    """Every detection of the fitting sequences with its match (row-aligned columns)."""
-
-    sequence: NDArray[np.int64]
-    score: FloatArray
-    bbox2d: FloatArray
-    positive: NDArray[np.bool_]
-    ignored: NDArray[np.bool_]
-    xy: FloatArray  #: mono3d centre with centre_offset = 0 (the bottom-edge ground point), flat ground
-    valid: NDArray[np.bool_]  #: the bottom-edge ray meets the flat ground
-    height_xy: FloatArray  #: near-face point of the height range for H = 1 m (NaN without height)
-    origin_xy: FloatArray  #: camera-2 centre (BEV): the height point for H is origin + H·(height_xy − origin)
-    bottom_cut: NDArray[np.bool_]  #: box cut by the image's bottom edge (:func:`geometry.truncation`)
-    side_cut: NDArray[np.bool_]  #: box cut by a side edge
-    top_cut: NDArray[np.bool_]  #: box cut by the top edge
-    label_xy: FloatArray  #: NaN where unmatched
-    label_heading: FloatArray
-    label_half_size: FloatArray  #: (N, 3) half length, half width, half height
-    label_category: NDArray[np.int64]  #: framework.types category code (Car, Van); -1 where unmatched
-    label_track: NDArray[np.int64]  #: sequence·100000 + label track id (one number per labelled car); -1 unmatched
-
-    @property
-    def height_ok(self) -> NDArray[np.bool_]:
-        """Rows whose pixel height can give a range (box inside the image at top and bottom)."""
-        return ~self.bottom_cut & ~self.top_cut & np.isfinite(self.height_xy[:, 0])
-
-    def height_range(self, car_height: float) -> FloatArray:
-        """Horizontal distance [m] of the height range's near face for effective car height ``car_height``."""
-        p = self.origin_xy + car_height * (self.height_xy - self.origin_xy)
-        return np.hypot(p[:, 0], p[:, 1])
-
-
-def collect(root: str | Path | None = None, sequences: Sequence[int] = FIT_SEQUENCES,
-            folder: str | Path | None = None) -> MatchedDetections:
-    """Read, match and measure the RRC detections of ``sequences``."""
-    tree = KittiTrackingRoot(root or default_root())
-    folder = Path(folder) if folder is not None else tree.root / "detections" / "rrc_2d_car"
-    cols: dict[str, list[NDArray]] = {k: [] for k in MatchedDetections.__dataclass_fields__}
-    for sequence in sequences:
-        detections = read_2d_detections(folder / f"{sequence:04d}.txt", (0.0, 1.0))
-        labels = read_tracking_labels(tree.label_path(sequence))
-        calibration = read_calibration(tree.calib_path(sequence))
-        for frame, det in detections.items():
-            n = len(det)
-            if not n:
-                continue
-            gt = labels.get(frame)
-            match, ignored = match_frame(det.bbox2d, det.score, gt)
-            m = boxes_to_bev(det.bbox2d, calibration.P2, 0.0)
-            unit = height_bev(det.bbox2d, calibration.P2, 1.0)
-            origin = np.broadcast_to(_camera_centre_xy(calibration.P2), (n, 2))
-            cut = truncation(det.bbox2d, calibration.image_size)
-            label_xy = np.full((n, 2), np.nan)
-            heading = np.full(n, np.nan)
-            size = np.full((n, 3), np.nan)
-            category = np.full(n, -1, np.int64)
-            track = np.full(n, -1, np.int64)
-            hit = match >= 0
-            if hit.any():
-                rows = match[hit]
-                label_xy[hit] = gt.boxes.bev[rows, :2]
-                heading[hit] = gt.boxes.bev[rows, 2]
-                size[hit] = np.column_stack([gt.boxes.bev[rows, 3:5], gt.boxes.half_height[rows]])
-                category[hit] = gt.category[rows]
-                track[hit] = sequence * 100_000 + gt.track_id[rows]
-            for key, value in (("sequence", np.full(n, sequence)), ("score", det.score), ("bbox2d", det.bbox2d),
-                               ("positive", hit), ("ignored", ignored), ("xy", m.xy), ("valid", m.valid),
-                               ("height_xy", unit.bottom[:, :2]), ("origin_xy", origin),
-                               ("bottom_cut", cut.bottom), ("side_cut", cut.side), ("top_cut", cut.top),
-                               ("label_xy", label_xy), ("label_heading", heading), ("label_half_size", size),
-                               ("label_category", category), ("label_track", track)):
-                cols[key].append(value)
-    return MatchedDetections(**{k: np.concatenate(v) for k, v in cols.items()})
-
-
-def _camera_centre_xy(P2: FloatArray) -> FloatArray:
-    """BEV x-y of the camera-2 centre (where the rays of :func:`geometry.camera_rays` start)."""
-    from plugins.detectors.mono3d.geometry import camera_rays
-
-    origin, _ = camera_rays(P2, np.zeros(1), np.zeros(1))
-    return origin[:2]
-
-
-# --- score → probability ---------------------------------------------------------------------------
-
-def _logistic_fit(feature: FloatArray, target: NDArray[np.bool_]) -> tuple[float, float]:
-    """Maximum-likelihood logistic regression target ~ sigmoid(a·feature + b) (Newton's method)."""
-    x = np.column_stack([feature, np.ones_like(feature)])
-    y = target.astype(np.float64)
-    w = np.zeros(2)
-    for _ in range(100):
-        p = 1.0 / (1.0 + np.exp(-(x @ w)))
-        grad = x.T @ (y - p)
-        hess = (x * (p * (1 - p))[:, None]).T @ x + 1e-9 * np.eye(2)
-        step = np.linalg.solve(hess, grad)
-        w += step
-        if np.max(np.abs(step)) < 1e-10:
-            break
-    return float(w[0]), float(w[1])
-
-
-def log_loss(p: FloatArray, target: NDArray[np.bool_]) -> float:
-    """Mean negative log-likelihood [nats] of binary ``target`` under probabilities ``p``."""
-    p = np.clip(p, 1e-12, 1 - 1e-12)
-    return float(-np.mean(np.where(target, np.log(p), np.log1p(-p))))
-
-
-def fit_probability(data: MatchedDetections) -> dict[str, float]:
-    """Slope and intercept of p = sigmoid(a·logit(s) + b), plus fit-quality numbers.
-
-    Also the leave-one-sequence-out log loss of that form and of the alternative sigmoid(a·s + b),
-    and of the constant base rate, so the choice of form rests on scenes 10–20 alone.
-    """
-    use = ~data.ignored
-    s, y, seq = data.score[use], data.positive[use], data.sequence[use]
-    features = {"logit": logit_feature(s), "linear": s}
-    slope, intercept = _logistic_fit(features["logit"], y)
-    out = {"probability_slope": slope, "probability_intercept": intercept, "n": float(len(s)),
-           "positive_rate": float(y.mean()), "ignored": float(data.ignored.sum())}
-    for name, feat in features.items():
-        losses = []
-        for held in np.unique(seq):
-            train, test = seq != held, seq == held
-            a, b = _logistic_fit(feat[train], y[train])
-            losses.append(log_loss(1 / (1 + np.exp(-(a * feat[test] + b))), y[test]) * test.sum())
-        out[f"loso_log_loss_{name}"] = float(np.sum(losses) / len(s))
-    base = []
-    for held in np.unique(seq):
-        base.append(log_loss(np.full(int((seq == held).sum()), y[seq != held].mean()), y[seq == held])
-                    * (seq == held).sum())
-    out["loso_log_loss_constant"] = float(np.sum(base) / len(s))
-    return out
-
-
-def reliability(p: FloatArray, target: NDArray[np.bool_], edges: Sequence[float] = (0, .5, .8, .9, .95, .98, 1.0)
-                ) -> list[tuple[float, float, int, float, float]]:
-    """Rows (p_lo, p_hi, n, mean predicted p, observed matched fraction) of a reliability table."""
-    rows = []
-    for lo, hi in itertools.pairwise(edges):
-        sel = (p >= lo) & ((p < hi) if hi < 1 else (p <= hi))
-        n = int(sel.sum())
-        rows.append((lo, hi, n, float(p[sel].mean()) if n else math.nan, float(target[sel].mean()) if n else math.nan))
-    return rows
 
 
 # --- position noise -------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from framework.kitti.calib import read_calibration
 from framework.kitti.layout import KittiTrackingRoot, default_root
-from plugins.detectors.mono3d.calibrate import collect
+from plugins.detectors.mono3d.calibration_data import collect
 from plugins.detectors.mono3d.geometry import along_across
 from plugins.detectors.mono3d.heading import wrap_half
 
