@@ -335,7 +335,7 @@ def object_frame_cars(object_root: str | Path, indices: Iterable[int] = range(6)
 
     Why a reader here: :func:`plugins.detectors.voxeljones.table.real_object_frames` keeps only the
     box height of the 2-D label, and the geometry check needs the whole image box. Frames without
-    a label file are skipped; ``lidar`` is None when the frame has no velodyne sweep.
+    a label file are skipped; ``lidar`` is None when the frame has no velodyne sweep (at ``velodyne_path``).
     """
     from framework.kitti.calib import read_calibration
     from framework.kitti.lidar import read_velodyne
@@ -355,7 +355,8 @@ def object_frame_cars(object_root: str | Path, indices: Iterable[int] = range(6)
         xyz = numbers[:, 10:13]
         out.append({"index": index, "bbox2d": numbers[:, 3:7], "xy": np.column_stack([xyz[:, 2], -xyz[:, 0]]),
                     "calibration": read_calibration(paths["calib"]),
-                    "lidar": read_velodyne(paths["velodyne"]) if paths["velodyne"].is_file() else None})
+                    "lidar": read_velodyne(paths["velodyne"]) if paths["velodyne"].is_file() else None,
+                    "velodyne_path": paths["velodyne"]})
     return out
 
 
@@ -385,7 +386,7 @@ def geometry_errors(frames: list[dict], params: object | None = None, ground: st
         planes = None
         if ground == "lidar":
             if f["lidar"] is None:
-                raise InputError(None, f"geometry check with lidar ground: object frame {f['index']:06d} has no sweep")
+                raise InputError(f["velodyne_path"], "geometry check with lidar ground: no velodyne sweep")
             planes = fit_ground(velodyne_to_bev(f["lidar"], f["calibration"]), grid)
         m = measure(f["bbox2d"], f["calibration"], params, planes, grid)
         r_true = np.hypot(f["xy"][:, 0], f["xy"][:, 1])
@@ -400,7 +401,7 @@ def geometry_errors(frames: list[dict], params: object | None = None, ground: st
         parts["valid"].append(m.valid)
         parts["bottom_cut"].append(m.cut.bottom)
     if not parts["range"]:
-        raise InputError(None, "geometry check: no labelled Car in the object frames")
+        raise ValueError("geometry check: no labelled Car in the object frames")
     return {k: np.concatenate(v) for k, v in parts.items()}
 
 

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from framework.api import DetectorSpec, hookimpl
-from plugins.detectors.mono3d.detector import Mono3D, Mono3DParams
+from plugins.detectors.mono3d.detector import Mono3D
+from plugins.detectors.mono3d.params import Mono3DParams
 
 
 @hookimpl
