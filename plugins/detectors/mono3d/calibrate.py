@@ -1,7 +1,7 @@
 """Fit the constants of ``mono3d`` on KITTI tracking scenes 10–20 (never 0–9, the evaluated scenes).
 
 ``python -m plugins.detectors.mono3d.calibrate`` prints the fitted values and the fit diagnostics;
-:class:`~plugins.detectors.mono3d.detector.Mono3DParams` ships them as defaults, and
+:class:`~plugins.detectors.mono3d.params.Mono3DParams` ships them as defaults, and
 ``tests/detectors/test_mono3d.py`` refits and checks the defaults. ``--heldout`` also checks the
 shipped probability mapping and the along-track range error on scenes 0–9 (a check only: nothing
 is fitted there).
@@ -256,7 +256,7 @@ def fit_heading(data: MatchedDetections, car_height: float, height_centre_offset
 
 def fit_all(root: str | Path | None = None, sequences: Sequence[int] = FIT_SEQUENCES,
             data: MatchedDetections | None = None) -> dict[str, float]:
-    """Every fitted constant of :class:`~plugins.detectors.mono3d.detector.Mono3DParams` (and diagnostics)."""
+    """Every fitted constant of :class:`~plugins.detectors.mono3d.params.Mono3DParams` (and diagnostics)."""
     if data is None:
         data = collect(root, sequences)
     if set(np.unique(data.sequence).tolist()) & set(range(10)):

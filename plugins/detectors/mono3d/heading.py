@@ -69,7 +69,7 @@ def wrap_half(angle: ArrayLike) -> FloatArray:
 class AspectModel:
     """Box aspect ratio as a function of local yaw and range, and its log-normal noise with outliers.
 
-    Attributes are the ``aspect_*`` keys of :class:`~plugins.detectors.mono3d.detector.Mono3DParams`
+    Attributes are the ``aspect_*`` keys of :class:`~plugins.detectors.mono3d.params.Mono3DParams`
     (module docstring): ``side``, ``end`` [1], ``side_near``, ``end_near`` [m], ``log_std`` [1] and
     ``outlier`` (fraction).
     """
