@@ -25,7 +25,7 @@ from typing import Any
 
 import pandas as pd
 
-from framework.errors import PersistBenchError
+from framework.errors import InputError, PersistBenchError
 from framework.kitti.calib import read_calibration
 from framework.kitti.detections import read_2d_detections, read_detections
 from framework.kitti.labels import read_tracking_labels
@@ -391,7 +391,7 @@ def check_tree(root_path: str | Path, scenes: object = "paper", lidar: str = "au
                      + (f"; the SIMULATED stand-in (or none) for {', '.join(kinds['simulated/none'])}"
                         if kinds["simulated/none"] else ""))
     for problem in scene_problems:  # a label file already reported unreadable says it better
-        if problem.path is None or problem.path not in unreadable:
+        if not isinstance(problem, InputError) or problem.path not in unreadable:
             problems.add(str(problem))
     for line in tree_problems:
         problems.add(line)

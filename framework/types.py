@@ -19,7 +19,7 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import InputError
+from framework.errors import RecordError
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -40,9 +40,9 @@ def _frozen(array: object, dtype: type, name: str, shape_tail: tuple[int, ...] =
         elif out.size == 0:
             out = out.reshape((0, *shape_tail))
         else:
-            raise InputError(None, f"{name} must have shape (N, {', '.join(map(str, shape_tail))}); got {out.shape}")
+            raise RecordError(f"{name} must have shape (N, {', '.join(map(str, shape_tail))}); got {out.shape}")
     if out.dtype.kind == "f" and not np.isfinite(out).all():
-        raise InputError(None, f"{name} contains NaN or infinity")
+        raise RecordError(f"{name} contains NaN or infinity")
     out.flags.writeable = False
     return out
 
@@ -78,10 +78,10 @@ class Boxes:
             if value is not None:
                 col = _frozen(value, np.float64, name)
                 if len(col) != len(bev):
-                    raise InputError(None, f"{name} has {len(col)} rows but boxes have {len(bev)}")
+                    raise RecordError(f"{name} has {len(col)} rows but boxes have {len(bev)}")
                 object.__setattr__(self, name, col)
         if (bev[:, 3:5] < 0).any():
-            raise InputError(None, "box half sizes must be non-negative")
+            raise RecordError("box half sizes must be non-negative")
 
     def __len__(self) -> int:
         return len(self.bev)
@@ -121,7 +121,7 @@ def _mapping(extras: Mapping[str, NDArray], n: int, owner: str) -> Mapping[str, 
     for key, value in extras.items():
         arr = np.array(value, copy=True)
         if len(arr) != n:
-            raise InputError(None, f"{owner} extra column {key!r} has {len(arr)} rows, expected {n}")
+            raise RecordError(f"{owner} extra column {key!r} has {len(arr)} rows, expected {n}")
         arr.flags.writeable = False
         checked[key] = arr
     return MappingProxyType(checked)
@@ -166,9 +166,9 @@ class Detections:
         object.__setattr__(self, "covariance", _frozen(self.covariance, np.float64, "detection covariance", (5, 5)))
         for name in ("score", "probability", "covariance"):
             if len(getattr(self, name)) != n:
-                raise InputError(None, f"detection {name} has {len(getattr(self, name))} rows, expected {n}")
+                raise RecordError(f"detection {name} has {len(getattr(self, name))} rows, expected {n}")
         if np.any((self.probability < 0) | (self.probability > 1)):
-            raise InputError(None, "detection probability must lie in [0, 1]")
+            raise RecordError("detection probability must lie in [0, 1]")
         object.__setattr__(self, "extras", _mapping(self.extras, n, "detection"))
 
     def __len__(self) -> int:
@@ -224,14 +224,14 @@ class TrackEstimates:
         object.__setattr__(self, "track_id", _frozen(self.track_id, np.int64, "track_id"))
         object.__setattr__(self, "score", _frozen(self.score, np.float64, "estimate score"))
         if len(self.track_id) != n or len(self.score) != n:
-            raise InputError(None, f"track estimates: {len(self.track_id)} ids, {len(self.score)} scores, {n} boxes")
+            raise RecordError(f"track estimates: {len(self.track_id)} ids, {len(self.score)} scores, {n} boxes")
         if n > 1 and not (np.diff(np.sort(self.track_id)) != 0).all():
-            raise InputError(None, f"frame {self.frame}: track ids are not unique")
+            raise RecordError(f"frame {self.frame}: track ids are not unique")
         if n and ((self.score <= 0).any() or (self.score > 1).any()):
-            raise InputError(None, f"frame {self.frame}: estimate scores must lie in (0, 1]")
+            raise RecordError(f"frame {self.frame}: estimate scores must lie in (0, 1]")
         for horizon, boxes in self.predicted.items():
             if len(boxes) != n:
-                raise InputError(None, f"prediction at horizon {horizon} has {len(boxes)} rows, expected {n}")
+                raise RecordError(f"prediction at horizon {horizon} has {len(boxes)} rows, expected {n}")
         object.__setattr__(self, "predicted", MappingProxyType(dict(self.predicted)))
 
     def __len__(self) -> int:
@@ -286,7 +286,7 @@ class GroundTruth:
         n = len(self.track_id)
         for name in ("category", "truncated", "occluded", "bbox2d", "boxes"):
             if len(getattr(self, name)) != n:
-                raise InputError(None, f"ground truth {name} has {len(getattr(self, name))} rows, expected {n}")
+                raise RecordError(f"ground truth {name} has {len(getattr(self, name))} rows, expected {n}")
 
     def __len__(self) -> int:
         return len(self.track_id)

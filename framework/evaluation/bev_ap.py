@@ -34,7 +34,6 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from framework.errors import InputError
 from framework.geometry.iou import bev_iou_matrix
 from framework.types import CAR, VAN, GroundTruth
 
@@ -53,7 +52,7 @@ def difficulty_masks(truncated: ArrayLike, occluded: ArrayLike, box_height: Arra
     oc = np.asarray(occluded, dtype=np.float64).reshape(-1)
     h = np.asarray(box_height, dtype=np.float64).reshape(-1)
     if not len(tr) == len(oc) == len(h):
-        raise InputError(None, f"truncated, occluded and box_height must have equal lengths, got "
+        raise ValueError(f"truncated, occluded and box_height must have equal lengths, got "
                                f"{len(tr)}, {len(oc)}, {len(h)}")
     return np.column_stack([(tr <= t) & (oc <= o) & (h >= m) for t, o, m in LEVELS.values()]).reshape(-1, 3)
 
@@ -91,19 +90,19 @@ def _boxes(boxes: ArrayLike, name: str) -> NDArray[np.float64]:
     if arr.size == 0:
         return np.zeros((0, 5))
     if arr.ndim != 2 or arr.shape[1] != 5:
-        raise InputError(None, f"{name} must have shape (N, 5) (x, y, heading, half_length, half_width), "
+        raise ValueError(f"{name} must have shape (N, 5) (x, y, heading, half_length, half_width), "
                                f"got {arr.shape}")
     if not np.isfinite(arr).all():
-        raise InputError(None, f"{name} contains NaN or infinity")
+        raise ValueError(f"{name} contains NaN or infinity")
     return arr
 
 
 def _scores(scores: ArrayLike, n: int) -> NDArray[np.float64]:
     arr = np.asarray(scores, dtype=np.float64).reshape(-1)
     if len(arr) != n:
-        raise InputError(None, f"det_scores has {len(arr)} values for {n} detection boxes")
+        raise ValueError(f"det_scores has {len(arr)} values for {n} detection boxes")
     if not np.isfinite(arr).all():
-        raise InputError(None, "det_scores contains NaN or infinity")
+        raise ValueError("det_scores contains NaN or infinity")
     return arr
 
 
@@ -142,7 +141,7 @@ def interpolated_ap(tp: NDArray[np.bool_], scores: NDArray, n_gt: int, n_points:
     elif n_points == 11:
         positions = np.linspace(0.0, 1.0, 11)
     else:
-        raise InputError(None, f"n_points must be 40 (KITTI R40) or 11 (KITTI R11), got {n_points}")
+        raise ValueError(f"n_points must be 40 (KITTI R40) or 11 (KITTI R11), got {n_points}")
     if len(tp) == 0:
         return 0.0
     order = np.argsort(-np.asarray(scores), kind="stable")
@@ -181,18 +180,18 @@ def bev_average_precision(frames: Sequence[APFrame], iou_threshold: float = IOU_
 
     Raises
     ------
-    InputError
+    ValueError
         A frame that is not a 5-tuple, or arrays of inconsistent shapes or with NaN.
     """
     parsed = []
     for k, frame in enumerate(frames):
         if not isinstance(frame, Sequence) or len(frame) != 5:
-            raise InputError(None, f"AP frame {k}: expected (gt_boxes, gt_levels, gt_ignore, det_boxes, det_scores)")
+            raise ValueError(f"AP frame {k}: expected (gt_boxes, gt_levels, gt_ignore, det_boxes, det_scores)")
         gt = _boxes(frame[0], f"frame {k} gt_boxes")
         levels = np.asarray(frame[1], dtype=bool).reshape(-1, 3) if len(gt) else np.zeros((0, 3), dtype=bool)
         ignore = np.asarray(frame[2], dtype=bool).reshape(-1) if len(gt) else np.zeros(0, dtype=bool)
         if len(levels) != len(gt) or len(ignore) != len(gt):
-            raise InputError(None, f"AP frame {k}: {len(gt)} gt boxes but {len(levels)} level rows and "
+            raise ValueError(f"AP frame {k}: {len(gt)} gt boxes but {len(levels)} level rows and "
                                    f"{len(ignore)} ignore flags")
         det = _boxes(frame[3], f"frame {k} det_boxes")
         parsed.append((gt, levels, ignore, det, _scores(frame[4], len(det))))

@@ -30,8 +30,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from framework.errors import InputError
-
 #: Vertex capacity of the clipping buffers. Clipping a convex polygon by one half-plane adds at most
 #: one vertex in exact arithmetic; rounding could, in principle, add one per edge, so the buffers
 #: allow the worst case of doubling at each of the four clipping stages (4 · 2⁴).
@@ -260,7 +258,7 @@ def _bev_array(boxes: NDArray, name: str) -> NDArray:
     if arr.size == 0 and (arr.ndim == 1 or (arr.ndim == 2 and arr.shape[0] == 0)):
         return np.zeros((0, 5))
     if arr.ndim != 2 or arr.shape[1] != 5:
-        raise InputError(None, f"{name} must have shape (N, 5); got {arr.shape}")
+        raise ValueError(f"{name} must have shape (N, 5); got {arr.shape}")
     return arr
 
 
@@ -268,7 +266,7 @@ def _column(values: NDArray, n: int, name: str) -> NDArray:
     """``values`` as a contiguous ``(n,)`` float64 array."""
     arr = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
     if arr.shape[0] != n:
-        raise InputError(None, f"{name} has {arr.shape[0]} rows but its boxes have {n}")
+        raise ValueError(f"{name} has {arr.shape[0]} rows but its boxes have {n}")
     return arr
 
 
@@ -322,7 +320,7 @@ def bev_iou_pairs(a: NDArray, b: NDArray) -> NDArray:
     """
     a_arr, b_arr = _bev_array(a, "a"), _bev_array(b, "b")
     if len(a_arr) != len(b_arr):
-        raise InputError(None, f"paired boxes must have equal counts; got {len(a_arr)} and {len(b_arr)}")
+        raise ValueError(f"paired boxes must have equal counts; got {len(a_arr)} and {len(b_arr)}")
     return _overlap_kernel(*_unit_prisms(a_arr), *_unit_prisms(b_arr), _IOU, True)[:, 0]
 
 
@@ -333,7 +331,7 @@ def _iou3d_args(a_bev: NDArray, a_z: NDArray, a_half_height: NDArray, b_bev: NDA
     ahh = _column(a_half_height, len(a), "a_half_height")
     bhh = _column(b_half_height, len(b), "b_half_height")
     if np.any(ahh < 0) or np.any(bhh < 0):
-        raise InputError(None, "half heights must be non-negative")
+        raise ValueError("half heights must be non-negative")
     return a, _column(a_z, len(a), "a_z"), ahh, b, _column(b_z, len(b), "b_z"), bhh
 
 

@@ -21,14 +21,15 @@ every frame from 0 to the last frame it saw; frames after that are empty too (us
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import InputError
+from framework.errors import InputError, RecordError
 from framework.kitti.parsing import MAX_FRAME, read_text, split_lines
 from framework.types import Boxes
 
@@ -49,10 +50,10 @@ def _frozen(values: NDArray, shape_tail: tuple[int, ...], name: str) -> NDArray[
     if out.shape[1:] != shape_tail and out.size == 0:
         out = out.reshape((0, *shape_tail))
     if out.ndim != 1 + len(shape_tail) or out.shape[1:] != shape_tail:
-        raise InputError(None, f"raw detection {name} must have shape (N{''.join(f', {d}' for d in shape_tail)}), "
+        raise RecordError(f"raw detection {name} must have shape (N{''.join(f', {d}' for d in shape_tail)}), "
                                f"got {out.shape}")
     if not np.isfinite(out).all():
-        raise InputError(None, f"raw detection {name} contains NaN or infinity")
+        raise RecordError(f"raw detection {name} contains NaN or infinity")
     out.flags.writeable = False
     return out
 
@@ -83,7 +84,7 @@ class RawDetections:
         object.__setattr__(self, "bbox2d", _frozen(self.bbox2d, (4,), "bbox2d"))
         n = len(self.boxes)
         if len(self.score) != n or len(self.bbox2d) != n:
-            raise InputError(None, f"raw detections: {n} boxes, {len(self.score)} scores, "
+            raise RecordError(f"raw detections: {n} boxes, {len(self.score)} scores, "
                                    f"{len(self.bbox2d)} image boxes")
 
     def __len__(self) -> int:
@@ -93,6 +94,19 @@ class RawDetections:
     def empty(frame: int) -> RawDetections:
         """A frame without detections."""
         return RawDetections(frame, Boxes.empty(with_height=True), np.zeros(0), np.zeros((0, 4)))
+
+
+@contextmanager
+def _named(path: Path) -> Iterator[None]:
+    """Re-raise a :class:`RecordError` of records built from ``path`` as an :class:`InputError` naming it.
+
+    Why: the line checks above catch every bad cell with its line; a record that still refuses its
+    columns must not reach the user as an error that names no file.
+    """
+    try:
+        yield
+    except RecordError as error:
+        raise InputError(path, f"expected consistent detection columns: {error}") from error
 
 
 def _per_frame(frame: NDArray[np.int64], n_frames: int, boxes: Boxes, score: NDArray,
@@ -142,7 +156,8 @@ def read_sequence_csv(path: str | Path, keep_types: Sequence[int] = (2,)) -> dic
     rows = np.flatnonzero(keep)
     values, frame = values[keep], frame[keep]
     boxes = lines.camera_boxes(values[:, 7:10], values[:, 10:13], values[:, 13], rows)
-    return _per_frame(frame, n_frames, boxes, values[:, 6], values[:, 2:6])
+    with _named(path):
+        return _per_frame(frame, n_frames, boxes, values[:, 6], values[:, 2:6])
 
 
 def read_object_frame(path: str | Path, frame: int, keep_types: Sequence[str] = ("Car",)) -> RawDetections:
@@ -172,7 +187,8 @@ def read_object_frame(path: str | Path, frame: int, keep_types: Sequence[str] = 
     rows = np.flatnonzero(keep)
     values = values[keep]
     boxes = lines.camera_boxes(values[:, 7:10], values[:, 10:13], values[:, 13], rows)
-    return RawDetections(frame, boxes, values[:, 14], values[:, 3:7])
+    with _named(path):
+        return RawDetections(frame, boxes, values[:, 14], values[:, 3:7])
 
 
 def _frame_files(folder: Path, sequence: int) -> tuple[dict[int, Path], list[Path]]:
@@ -273,7 +289,7 @@ class RawDetections2D:
         object.__setattr__(self, "bbox2d", _frozen(self.bbox2d, (4,), "bbox2d"))
         object.__setattr__(self, "score", _frozen(self.score, (), "score"))
         if len(self.score) != len(self.bbox2d):
-            raise InputError(None, f"raw 2-D detections: {len(self.bbox2d)} image boxes, {len(self.score)} scores")
+            raise RecordError(f"raw 2-D detections: {len(self.bbox2d)} image boxes, {len(self.score)} scores")
 
     def __len__(self) -> int:
         return len(self.score)
@@ -334,7 +350,8 @@ def read_2d_detections(path: str | Path, score_range: tuple[float, float] | None
     n_frames = int(frame[-1]) + 1
     starts = np.searchsorted(frame, np.arange(n_frames + 1))
     out: dict[int, RawDetections2D] = {}
-    for f in range(n_frames):
-        a, b = int(starts[f]), int(starts[f + 1])
-        out[f] = RawDetections2D(f, box[a:b], score[a:b]) if b > a else RawDetections2D.empty(f)
+    with _named(path):
+        for f in range(n_frames):
+            a, b = int(starts[f]), int(starts[f + 1])
+            out[f] = RawDetections2D(f, box[a:b], score[a:b]) if b > a else RawDetections2D.empty(f)
     return out

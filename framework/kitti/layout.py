@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import framework
-from framework.errors import InputError
+from framework.errors import ConfigError, InputError, PersistBenchError
 from framework.kitti import lidar, poses
 from framework.kitti.labels import LABEL_COLUMNS
 from framework.kitti.parsing import MAX_FRAME, read_text, split_lines
@@ -112,7 +112,7 @@ _SPEC_HELP = ('expected "paper", "all", or a list of sequences (int), "S:A-B" st
 def _parse_item(item: object) -> tuple[int, int | None, int | None]:
     """One scene item → (sequence, first, end) with ``None`` meaning "whole sequence"."""
     if isinstance(item, bool):
-        raise InputError(None, f"scene {item!r}: {_SPEC_HELP}")
+        raise ConfigError(f"dataset.scenes: scene {item!r}: {_SPEC_HELP}")
     if isinstance(item, Integral):
         return int(item), None, None
     if isinstance(item, str):
@@ -120,12 +120,12 @@ def _parse_item(item: object) -> tuple[int, int | None, int | None]:
             return int(m.group(1)), None, None
         if m := _RANGE.match(item):
             return int(m.group(1)), int(m.group(2)), int(m.group(3))
-        raise InputError(None, f"scene {item!r}: {_SPEC_HELP}")
+        raise ConfigError(f"dataset.scenes: scene {item!r}: {_SPEC_HELP}")
     if isinstance(item, Sequence) and len(item) == 3 and all(
             isinstance(v, Integral) and not isinstance(v, bool) for v in item):
         s, a, b = (int(v) for v in item)
         return s, a, b
-    raise InputError(None, f"scene {item!r}: {_SPEC_HELP}")
+    raise ConfigError(f"dataset.scenes: scene {item!r}: {_SPEC_HELP}")
 
 
 def _scene_items(spec: object, tree: KittiTrackingRoot) -> list[object]:
@@ -133,8 +133,10 @@ def _scene_items(spec: object, tree: KittiTrackingRoot) -> list[object]:
 
     Raises
     ------
+    ConfigError
+        A specification of the wrong form or an empty list (the message names ``dataset.scenes``).
     InputError
-        A specification of the wrong form, an empty list, or ``train``/``all`` without label files.
+        ``train``/``all`` without label files.
     """
     available = set(tree.sequences())
     if isinstance(spec, str) and spec.strip() == "paper":
@@ -153,9 +155,9 @@ def _scene_items(spec: object, tree: KittiTrackingRoot) -> list[object]:
         return [spec]
     if isinstance(spec, Sequence):
         if not spec:
-            raise InputError(None, f"scenes: empty list; {_SPEC_HELP}")
+            raise ConfigError(f"dataset.scenes: empty list; {_SPEC_HELP}")
         return list(spec)
-    raise InputError(None, f"scenes {spec!r}: {_SPEC_HELP}")
+    raise ConfigError(f"dataset.scenes {spec!r}: {_SPEC_HELP}")
 
 
 def resolve_scenes(spec: object, root: KittiTrackingRoot | str | Path) -> list[tuple[int, int, int]]:
@@ -174,10 +176,12 @@ def resolve_scenes(spec: object, root: KittiTrackingRoot | str | Path) -> list[t
 
     Raises
     ------
+    ConfigError
+        An item of the wrong form, an empty list, or two overlapping ranges of one sequence (they
+        would count the same ground truth twice); the message names ``dataset.scenes``.
     InputError
-        An item of the wrong form, an empty list, a sequence without labels, a range outside
-        ``0 .. num_frames`` or empty, or two overlapping ranges of one sequence (they would count
-        the same ground truth twice).
+        A sequence without labels, or a range outside ``0 .. num_frames`` or empty (the message
+        names the label file).
     """
     scenes, problems = check_scenes(spec, root)
     if problems:
@@ -186,7 +190,7 @@ def resolve_scenes(spec: object, root: KittiTrackingRoot | str | Path) -> list[t
 
 
 def check_scenes(spec: object, root: KittiTrackingRoot | str | Path
-                 ) -> tuple[list[tuple[int, int, int | None]], list[InputError]]:
+                 ) -> tuple[list[tuple[int, int, int | None]], list[PersistBenchError]]:
     """:func:`resolve_scenes` that goes on past a bad item, for ``mode=check``.
 
     Why: a check must list every problem of the selected scenes in one pass, and it must still know
@@ -198,22 +202,23 @@ def check_scenes(spec: object, root: KittiTrackingRoot | str | Path
         ``(scenes, problems)``: one ``(sequence, first, end)`` per item whose sequence is known, in
         spec order (an item overlapping an earlier scene is left out: its frames are that scene's;
         ``end`` is None when the range is refused, or when only the label file, unreadable, could
-        tell it), and the :class:`InputError` of every item that :func:`resolve_scenes` would refuse.
+        tell it), and the error (:class:`ConfigError` for the spec, :class:`InputError` for a file)
+        of every item that :func:`resolve_scenes` would refuse.
         A specification of the wrong form as a whole is the single problem.
     """
     tree = root if isinstance(root, KittiTrackingRoot) else KittiTrackingRoot(root)
     try:
         items = _scene_items(spec, tree)
-    except InputError as error:
+    except PersistBenchError as error:
         return [], [error]
     available = set(tree.sequences())
     resolved: list[tuple[int, int, int]] = []
     scenes: list[tuple[int, int, int | None]] = []
-    problems: list[InputError] = []
+    problems: list[PersistBenchError] = []
     for item in items:
         try:
             sequence, first, end = _parse_item(item)
-        except InputError as error:
+        except ConfigError as error:
             problems.append(error)
             continue
         start = 0 if first is None else first
@@ -235,8 +240,8 @@ def check_scenes(spec: object, root: KittiTrackingRoot | str | Path
         overlap = [(s, a, b) for s, a, b in resolved if s == sequence and start < b and a < stop]
         if overlap:
             s, a, b = overlap[0]
-            problems.append(InputError(None, f"scene {item!r} overlaps scene {s}:{a}-{b}; each frame may be "
-                                             "evaluated once"))
+            problems.append(ConfigError(f"dataset.scenes: scene {item!r} overlaps scene {s}:{a}-{b}; each frame "
+                                              "may be evaluated once"))
             continue  # its frames are another scene's
         resolved.append((sequence, start, stop))
         scenes.append((sequence, start, stop))

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import InputError
+from framework.errors import InputError, RecordError
 from framework.geometry.bev import camera_to_bev
 from framework.inputs import record_input
 from framework.types import Boxes
@@ -27,6 +27,8 @@ from framework.types import Boxes
 #: Largest frame number accepted. KITTI tracking sequences have at most 1,106 frames; a frame
 #: number beyond this is a corrupt cell, and trusting it would allocate one record per frame.
 MAX_FRAME = 99_999
+
+_BOX_COLUMNS = "(h, w, l, x, y, z, rot_y)"
 
 #: Largest magnitude of any integer column (exactly representable as float64).
 MAX_INTEGER = 2**53
@@ -217,7 +219,24 @@ class Lines:
             row = k if rows is None else int(rows[k])
             raise self.error(row, f"expected a box whose centre height y - h/2 is a finite number, got "
                                   f"h = {float(hwl[k, 0])!r}, y = {float(xyz[k, 1])!r}")
-        return camera_to_bev(hwl, xyz, rot_y)
+        try:
+            return camera_to_bev(hwl, xyz, rot_y)
+        except RecordError as error:  # a check above missed a case: still name the file and the line
+            k = self._first_bad_box(hwl, xyz, rot_y)
+            row = k if rows is None or k is None else int(rows[k])
+            if row is None:
+                raise InputError(self.path, f"expected boxes {_BOX_COLUMNS}: {error}") from error
+            raise self.error(row, f"expected a box {_BOX_COLUMNS}: {error}") from error
+
+    @staticmethod
+    def _first_bad_box(hwl: NDArray[np.float64], xyz: NDArray[np.float64], rot_y: NDArray[np.float64]) -> int | None:
+        """Index of the first box that :class:`Boxes` rejects on its own (slow: only on the error path)."""
+        for k in range(len(hwl)):
+            try:
+                camera_to_bev(hwl[k:k + 1], xyz[k:k + 1], rot_y[k:k + 1])
+            except RecordError:
+                return k
+        return None
 
     def _cell(self, row: int, column: int) -> str:
         return self.rows[row].split(self.separator)[column].strip()

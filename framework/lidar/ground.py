@@ -32,7 +32,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from framework.errors import InputError
 from framework.geometry.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
@@ -83,7 +82,7 @@ def ground_height(planes: ArrayLike, spec: GridSpec, xy: ArrayLike) -> FloatArra
     """
     planes = np.asarray(planes, dtype=np.float64)
     if planes.shape != (*spec.shape, 4):
-        raise InputError(None, f"ground planes must have shape {(*spec.shape, 4)}, got {planes.shape}")
+        raise ValueError(f"ground planes must have shape {(*spec.shape, 4)}, got {planes.shape}")
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     idx = spec.tile_of(xy)
     i = np.clip(idx[:, 0], 0, spec.nx - 1)
@@ -142,7 +141,7 @@ def fit_ground(points_bev: ArrayLike, spec: GridSpec) -> FloatArray:
     """
     pts = np.asarray(points_bev, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] < 3:
-        raise InputError(None, f"fit_ground expects (M, 3) BEV points, got shape {pts.shape}")
+        raise ValueError(f"fit_ground expects (M, 3) BEV points, got shape {pts.shape}")
     pts = np.ascontiguousarray(pts[:, :3])
     settings = np.array([spec.x0, spec.y0, spec.tile, PRESELECT_SLOPE, PRESELECT_BASE + PRESELECT_OFFSET,
                          HIST_BIN, INLIER, MIN_NORMAL_Z, MAX_BELOW, EDGE_PENALTY, DIAGONAL_PENALTY])

@@ -19,7 +19,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from framework.errors import InputError
 from framework.geometry.grid import GridSpec, cached_check_tiles
 from framework.lidar.ground import fit_ground
 from framework.lidar.points import laser_rings, velodyne_to_bev
@@ -137,13 +136,13 @@ def lidar_tile_visibility(
     """
     planes = np.ascontiguousarray(planes, dtype=np.float64)
     if planes.shape != (*spec.shape, 4):
-        raise InputError(None, f"ground planes must have shape {(*spec.shape, 4)}, got {planes.shape}")
+        raise ValueError(f"ground planes must have shape {(*spec.shape, 4)}, got {planes.shape}")
     image = occlusion_image(points_bev, rings)
     if check is None:
         check = cached_check_tiles(spec)
     check = np.asarray(check, dtype=bool)
     if check.shape != spec.shape:
-        raise InputError(None, f"check mask must have shape {spec.shape}, got {check.shape}")
+        raise ValueError(f"check mask must have shape {spec.shape}, got {check.shape}")
     ti, tj = np.nonzero(check)
     slopes, intercepts = beam_model()
     out = np.zeros(spec.shape)
@@ -188,7 +187,7 @@ def lidar_visibility(
     """
     raw = np.asarray(points)
     if raw.ndim != 2 or raw.shape[1] < 3:
-        raise InputError(None, f"lidar_visibility expects (M, 4) velodyne points, got shape {raw.shape}")
+        raise ValueError(f"lidar_visibility expects (M, 4) velodyne points, got shape {raw.shape}")
     bev = velodyne_to_bev(raw, calibration)
     rings = laser_rings(raw)
     planes = fit_ground(bev, spec)
@@ -198,10 +197,10 @@ def lidar_visibility(
 def _check_points(points_bev: ArrayLike, rings: ArrayLike) -> tuple[NDArray, NDArray]:
     pts = np.asarray(points_bev, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] < 2:
-        raise InputError(None, f"expected (M, 3) BEV points, got shape {pts.shape}")
+        raise ValueError(f"expected (M, 3) BEV points, got shape {pts.shape}")
     rr = np.ascontiguousarray(rings, dtype=np.int64).reshape(-1)
     if len(rr) != len(pts):
-        raise InputError(None, f"{len(pts)} points but {len(rr)} ring indices")
+        raise ValueError(f"{len(pts)} points but {len(rr)} ring indices")
     return np.ascontiguousarray(pts), rr
 
 

@@ -14,7 +14,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from framework.errors import InputError
 from framework.types import RECT_TO_BEV, Calibration
 
 FloatArray = NDArray[np.float64]
@@ -58,7 +57,7 @@ def velodyne_to_bev(points: ArrayLike, calibration: Calibration) -> FloatArray:
     """
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] < 3:
-        raise InputError(None, f"velodyne_to_bev expects (M, 4) points, got shape {pts.shape}")
+        raise ValueError(f"velodyne_to_bev expects (M, 4) points, got shape {pts.shape}")
     m = np.ascontiguousarray(RECT_TO_BEV @ calibration.velo_to_rect)
     out = np.empty((len(pts), 3))
     _transform_kernel(pts, m, out)
@@ -111,7 +110,7 @@ def laser_rings(points: ArrayLike) -> IntArray:
     """
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] < 3:
-        raise InputError(None, f"laser_rings expects (M, ≥3) points, got shape {pts.shape}")
+        raise ValueError(f"laser_rings expects (M, ≥3) points, got shape {pts.shape}")
     n = len(pts)
     if n == 0:
         return np.zeros(0, dtype=np.int64)

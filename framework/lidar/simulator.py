@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import InputError
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot
@@ -156,7 +155,7 @@ class TrackingDrive:
     def scene(self, frame: int) -> sc.Scene:
         """The scene of ``frame`` in its velodyne frame."""
         if not 0 <= frame < len(self.world_to_velo):
-            raise InputError(None, f"sequence {self.sequence:04d}: frame {frame} outside the ego poses "
+            raise ValueError(f"sequence {self.sequence:04d}: frame {frame} outside the ego poses "
                                    f"(0..{len(self.world_to_velo) - 1})")
         p = self.params
         gt = self.labels.get(frame)

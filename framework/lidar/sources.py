@@ -19,7 +19,7 @@ from typing import ClassVar, Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.errors import InputError
+from framework.errors import ConfigError, InputError
 from framework.kitti.lidar import POINT_BYTES, read_velodyne, sweep_names, velodyne_path
 from framework.lidar.cache import LidarCache
 from framework.lidar.simulator import SimulatorParams
@@ -283,13 +283,14 @@ class AutoLidar:
 
         Raises
         ------
-        InputError
-            ``sequence`` is not one of the scenes this source was built for.
+        ValueError
+            ``sequence`` is not one of the scenes this source was built for (the caller's bug: the
+            runner asks only for the run's scenes).
         """
         try:
             return self.kinds[int(sequence)]
         except KeyError:
-            raise InputError(None, f"dataset.lidar=auto: sequence {int(sequence):04d} is not one of the run's "
+            raise ValueError(f"dataset.lidar=auto: sequence {int(sequence):04d} is not one of the run's "
                                    f"scenes ({', '.join(f'{s:04d}' for s in self.kinds)})") from None
 
     def is_stand_in_for(self, sequence: int) -> bool:
@@ -342,9 +343,11 @@ def source_for(setting: str, root: str | Path, cache_dir: str | Path, params: Si
 
     Raises
     ------
+    ConfigError
+        An unknown setting (the message names ``dataset.lidar``).
     InputError
-        An unknown setting, or ``real`` with a scene whose sweeps are not all there (one line naming
-        the folder or the first missing file).
+        ``real`` with a scene whose sweeps are not all there (one line naming the folder or the first
+        missing file).
     ValueError
         ``auto`` without ``scenes`` (a programming error).
     """
@@ -360,4 +363,4 @@ def source_for(setting: str, root: str | Path, cache_dir: str | Path, params: Si
         if scenes is None:
             raise ValueError("source_for('auto', ...) needs the run's scenes")
         return AutoLidar(root, cache_dir, params, needed, scenes)
-    raise InputError(None, f"dataset.lidar: expected auto, real, simulated or none, got {setting!r}")
+    raise ConfigError(f"dataset.lidar: expected auto, real, simulated or none, got {setting!r}")

@@ -24,7 +24,17 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.api import Detections, Detector, DetectorSpec, FrameInputs, InputError, SequenceInfo, hookimpl, param
+from framework.api import (
+    ConfigError,
+    Detections,
+    Detector,
+    DetectorSpec,
+    FrameInputs,
+    InputError,
+    SequenceInfo,
+    hookimpl,
+    param,
+)
 from framework.kitti.detections import RawDetections, read_detections
 
 
@@ -56,7 +66,7 @@ class PointRCNN(Detector):
     def __init__(self, params: PointRCNNParams) -> None:
         self.params = params
         if len(params.noise_std) != 5 or min(params.noise_std) <= 0:
-            raise InputError(None, f"detector.noise_std must be 5 positive numbers, got {params.noise_std}")
+            raise ConfigError(f"detector.noise_std must be 5 positive numbers, got {params.noise_std}")
         self._covariance = np.diag(np.square(np.asarray(params.noise_std, np.float64)))
         self._frames: dict[int, RawDetections] = {}
 

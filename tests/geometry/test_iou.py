@@ -14,7 +14,6 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from framework.errors import InputError
 from framework.geometry.bev import bev_corners
 from framework.geometry.iou import (
     bev_intersection_matrix,
@@ -229,10 +228,11 @@ def test_matrices_empty_inputs_have_shape_n_by_m(n: int, m: int) -> None:
     assert bev_iou_pairs(np.zeros((0, 5)), []).shape == (0,)
 
 
-def test_matrices_bad_shapes_raise_input_error() -> None:
-    with pytest.raises(InputError):
+def test_matrices_bad_shapes_raise_value_error() -> None:
+    """Wrong shapes are the caller's bug: a plain ValueError (with its traceback), not a user-input error."""
+    with pytest.raises(ValueError, match=r"must have shape \(N, 5\)"):
         bev_iou_matrix(np.zeros((2, 4)), np.zeros((1, 5)))
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError, match="equal counts"):
         bev_iou_pairs(np.zeros((2, 5)), np.zeros((1, 5)))
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError, match="rows but its boxes have"):
         iou3d_matrix(np.zeros((2, 5)), np.zeros(1), np.zeros(2), np.zeros((1, 5)), np.zeros(1), np.zeros(1))

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from framework.errors import InputError
+from framework.errors import InputError, RecordError
 from framework.kitti.detections import RawDetections2D, read_2d_detections
 from framework.kitti.layout import default_root
 
@@ -44,7 +44,7 @@ def test_records_are_read_only() -> None:
     frame = read_2d_detections(RRC / "0000.txt")[0]
     with pytest.raises(ValueError, match="read-only"):
         frame.score[0] = 0.0
-    with pytest.raises(InputError, match="2 image boxes, 1 scores"):
+    with pytest.raises(RecordError, match="2 image boxes, 1 scores"):
         RawDetections2D(0, np.zeros((2, 4)), np.zeros(1))
     assert len(RawDetections2D.empty(3)) == 0
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from framework.errors import InputError
+from framework.errors import ConfigError, InputError
 from framework.kitti.layout import PAPER_SCENES, KittiTrackingRoot, default_root, resolve_scenes
 
 FRAME_COUNTS = {0: 154, 1: 447, 2: 233, 3: 144, 4: 314, 5: 297, 6: 270, 7: 800, 8: 390, 9: 803, 10: 294,
@@ -79,9 +79,22 @@ def test_scenes_accept_omegaconf_lists(embedded: KittiTrackingRoot) -> None:
     [0, "0:3-5"], [99], {"scene": 1},
 ])
 def test_scenes_invalid_spec_raises(embedded: KittiTrackingRoot, spec: object) -> None:
-    with pytest.raises(InputError) as info:
+    with pytest.raises((ConfigError, InputError)) as info:
         resolve_scenes(spec, embedded)
     assert "\n" not in str(info.value)
+    if isinstance(info.value, ConfigError):  # the spec's own form: the message names the key
+        assert str(info.value).startswith("dataset.scenes"), info.value
+    else:  # a range the label file refutes: the message names the file
+        assert info.value.path is not None and str(info.value).startswith(str(info.value.path))
+
+
+@pytest.mark.parametrize(("spec", "kind"), [
+    ("papers", ConfigError), ([], ConfigError), ([True], ConfigError), (["3:0-145"], InputError),
+    ([0, "0:3-5"], ConfigError), ([99], InputError),
+])
+def test_scenes_errors_name_the_key_or_the_file(embedded: KittiTrackingRoot, spec: object, kind: type) -> None:
+    with pytest.raises(kind):
+        resolve_scenes(spec, embedded)
 
 
 def test_scenes_paper_needs_the_sequences(tmp_path: Path) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from framework.errors import InputError
+from framework.errors import ConfigError, InputError
 from framework.kitti.layout import default_root
 from framework.lidar import scene as sc
 from framework.lidar.cache import LidarCache
@@ -135,5 +135,5 @@ def test_real_source_reads_the_file(tmp_path: Path) -> None:
 
 def test_none_source_and_unknown_setting(tmp_path: Path) -> None:
     assert source_for("none", tmp_path, tmp_path).sweep(0, 0) is None
-    with pytest.raises(InputError, match=r"dataset\.lidar"):
+    with pytest.raises(ConfigError, match=r"^dataset\.lidar: expected auto"):
         source_for("fake", tmp_path, tmp_path)  # type: ignore[arg-type]

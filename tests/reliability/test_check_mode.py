@@ -297,7 +297,7 @@ def test_a_malformed_scene_list_is_one_problem(paper_tree: Path) -> None:
     report = check_tree(paper_tree, ["0:5-1", "x", 2])
     assert len(report.errors) == 2, report.errors
     assert "'0:5-1': expected frames 0 <= first < end" in report.errors[0]
-    assert report.errors[1].startswith("scene 'x': expected")
+    assert report.errors[1].startswith("dataset.scenes: scene 'x': expected")
 
 
 def test_cli_checks_the_paper_scenes_and_lists_every_problem(paper_tree: Path) -> None:

@@ -100,7 +100,7 @@ def test_auto_decides_each_sequence_on_its_own(tmp_path: Path) -> None:
     summary = source.summary()
     assert summary["0000"] == REAL_PROVENANCE
     assert summary["0001"].startswith("simulated [STAND-IN]") and "no training/velodyne/0001 folder" in summary["0001"]
-    with pytest.raises(InputError, match=r"sequence 0005 is not one of the run's scenes \(0000, 0001\)"):
+    with pytest.raises(ValueError, match=r"sequence 0005 is not one of the run's scenes \(0000, 0001\)"):
         source.sweep(5, 0)
 
 
