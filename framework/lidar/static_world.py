@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from framework.lidar import roadside
 from framework.lidar.raycast import BOX, CYLINDER, PRIM_COLUMNS
 from framework.lidar.scene import CLUTTER, SceneParams, _rng, _row, _transform_boxes
 from framework.lidar.sensor import SensorParams
@@ -23,15 +24,6 @@ from framework.types import Boxes
 
 FloatArray = NDArray[np.float64]
 
-#: Clutter segment kinds along each road side: building, wall/fence, tree row, hedge, open.
-#: Tuned against the points in the upper rings (0–23): about 85 % of the real beams above the
-#: horizon return, so open stretches are rare.
-KIND_PROBABILITIES = (0.45, 0.1, 0.3, 0.1, 0.05)
-#: Mean spacing [m] of poles/sign posts along each side.
-POLE_SPACING = 15.0
-#: Mean distance [m] of building fronts beyond 6 m (exponential); tuned against the 10–20 m and
-#: 20–40 m range bins.
-BUILDING_SETBACK = 5.0
 
 
 def _polyline(points: FloatArray, extend: float = 130.0, spacing: float = 2.0) -> FloatArray:
@@ -161,10 +153,10 @@ def build_static_world(trajectory: FloatArray, obstacles: FloatArray, seed: int,
                        params: SceneParams | None = None) -> FloatArray:
     """Seeded static clutter along a drive, in world coordinates.
 
-    Why one long function (about 180 lines): it walks each road side once, drawing every segment's
-    kind, setback and objects from one random stream in a fixed order; the helpers below hold each
-    object family, but the walk itself stays in one piece so that the draw order — and with it every
-    cached sweep, verified bit for bit by the simulator cache — cannot change by accident.
+    It walks each road side once, drawing every segment's kind, setback and objects from one random
+    stream in a fixed order (:func:`framework.lidar.roadside.road_side`, family by family), then adds
+    the kerb band, rear facades and shrubs from their own streams; that order is what keeps every
+    cached sweep bit-identical (the simulator cache checks it).
 
     Parameters
     ----------
@@ -201,233 +193,92 @@ def build_static_world(trajectory: FloatArray, obstacles: FloatArray, seed: int,
     clipped to 0.25–4), so rows keep their coverage round bends instead of leaving ~40 % gaps outside
     and piling up inside.
     """
-    line = _polyline(trajectory)
-    tangent, normal = _frames_along(line)
-    n_line = len(line)
-    obs = np.asarray(obstacles, dtype=np.float64).reshape(-1, 5)
-    if len(obs):
-        obs_idx, obs_lat = _track_coords(obs[:, :2], line)
-        obs_reach = np.abs(obs_lat) + np.hypot(obs[:, 3], obs[:, 4])
-    else:
-        obs_idx, obs_lat, obs_reach = np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
+    if density <= 0:
+        return np.zeros((0, PRIM_COLUMNS))
     params = params or SceneParams()
+    world = RoadsideWorld(trajectory, obstacles, sight, sensor.mount_height)
     rng = _rng(seed, sequence, 2)
-    rows: list[list[float]] = []
-    placed: list[FloatArray] = []
-    base = -sensor.mount_height - 1.0
-    spacing = 2.0
+    open_segments: list[roadside.Segment] = []  # the non-building stretches, for the rear facades
+    for side in (1, -1):
+        roadside.road_side(world, rng, side, density, params, open_segments)
+    roadside.rear_facades(world, _rng(seed, sequence, 5), open_segments, density, params)
+    roadside.kerb_band(world, _rng(seed, sequence, 3), density, params)
+    roadside.shrubs(world, _rng(seed, sequence, 4), density, params)
+    return np.array(world.rows, dtype=np.float64).reshape(-1, PRIM_COLUMNS)
 
-    def min_offset(i0: int, i1: int, side: int) -> float:
-        if len(obs_idx) == 0:
+
+class RoadsideWorld:
+    """The drive's road line and what is placed beside it: places one object where it may stand.
+
+    Why a class: every object family (:mod:`framework.lidar.roadside`) places through the same checks
+    (labelled objects, sight lines, the driving corridor) against the same road line, and the rows it
+    accepts accumulate here in placement order — the order of the primitives in every sweep.
+    """
+
+    spacing = 2.0  #: metres between points of the resampled road line
+
+    def __init__(self, trajectory: FloatArray, obstacles: FloatArray, sight: FloatArray | None,
+                 mount_height: float) -> None:
+        self.line = _polyline(trajectory)
+        self.tangent, self.normal = _frames_along(self.line)
+        self.n_line = len(self.line)
+        self.mount_height = mount_height
+        self.base = -mount_height - 1.0
+        self.obs = np.asarray(obstacles, dtype=np.float64).reshape(-1, 5)
+        if len(self.obs):
+            self.obs_idx, self.obs_lat = _track_coords(self.obs[:, :2], self.line)
+            self.obs_reach = np.abs(self.obs_lat) + np.hypot(self.obs[:, 3], self.obs[:, 4])
+        else:
+            self.obs_idx, self.obs_lat, self.obs_reach = np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
+        self.sight_lines = np.zeros((0, 4)) if sight is None else np.asarray(sight, dtype=np.float64).reshape(-1, 4)
+        heading = np.unwrap(np.arctan2(self.tangent[:, 1], self.tangent[:, 0]))
+        self.curvature = np.gradient(heading) / self.spacing  # 1/m, positive for left turns
+        self.rows: list[list[float]] = []
+
+    def min_offset(self, i0: int, i1: int, side: int) -> float:
+        """How far out clutter must stand on ``side`` of line points ``i0..i1`` to stay behind labelled objects."""
+        if len(self.obs_idx) == 0:
             return 0.0
-        sel = (obs_idx >= i0 - 5) & (obs_idx <= i1 + 5) & (np.sign(obs_lat) == side)
-        return float(obs_reach[sel].max()) + 1.0 if sel.any() else 0.0
+        sel = (self.obs_idx >= i0 - 5) & (self.obs_idx <= i1 + 5) & (np.sign(self.obs_lat) == side)
+        return float(self.obs_reach[sel].max()) + 1.0 if sel.any() else 0.0
 
-    sight_lines = np.zeros((0, 4)) if sight is None else np.asarray(sight, dtype=np.float64).reshape(-1, 4)
-    heading = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
-    curvature = np.gradient(heading) / spacing  # 1/m, positive for left turns
-
-    def stretch(s_idx: float, side: int, lateral: float) -> float:
+    def stretch(self, s_idx: float, side: int, lateral: float) -> float:
         """Length at ``lateral`` m to one ``side`` per metre of driven path (>1 outside a bend, <1 inside).
 
         Road-side rows keep their coverage round bends: a building row 15 m outside a 20 m-radius bend
         is 1.75 times as long as the road beside it (it used to leave 40 % gaps there and pile up inside).
         """
-        i = int(np.clip(round(s_idx), 0, n_line - 1))
-        return float(np.clip(1.0 - side * lateral * curvature[i], 0.25, 4.0))
+        i = int(np.clip(round(s_idx), 0, self.n_line - 1))
+        return float(np.clip(1.0 - side * lateral * self.curvature[i], 0.25, 4.0))
 
-    def place(kind: int, s_idx: float, side: int, lateral: float, along_half: float, across_half: float,
+    def place(self, kind: int, s_idx: float, side: int, lateral: float, along_half: float, across_half: float,
               height: float, refl: float, trans: float, z_bottom: float | None = None, radius_check: float = 0.0,
               free_path: float = 0.0, yaw_offset: float = 0.0, dropout: float = 0.0) -> bool:
-        i = int(np.clip(round(s_idx), 0, n_line - 1))
-        xy = line[i, :2] + side * lateral * normal[i]
+        """Add one primitive at line point ``s_idx``, ``lateral`` m to ``side``; False where it may not stand."""
+        line, tangent = self.line, self.tangent
+        i = int(np.clip(round(s_idx), 0, self.n_line - 1))
+        xy = line[i, :2] + side * lateral * self.normal[i]
         yaw = float(np.arctan2(tangent[i, 1], tangent[i, 0])) + yaw_offset
         footprint = np.array([xy[0], xy[1], yaw, along_half, across_half])
-        if _overlaps(footprint, obs, 0.5):
+        if _overlaps(footprint, self.obs, 0.5):
             return False
-        if _crosses(footprint, sight_lines, 0.3):
+        if _crosses(footprint, self.sight_lines, 0.3):
             return False
         if radius_check == 0.0:
             corners = _corners(footprint[None])[0]
             _, lat = _track_coords(corners, line)
             if np.abs(lat).min() < 4.0:
                 return False
-        zb = base if z_bottom is None else z_bottom
-        hz = 0.5 * (height - (zb - (-sensor.mount_height)))
+        zb = self.base if z_bottom is None else z_bottom
+        hz = 0.5 * (height - (zb - (-self.mount_height)))
         cz = line[i, 2] + zb + hz
         if kind == CYLINDER:
-            rows.append(_row(CYLINDER, np.array([xy[0], xy[1], cz]), 0.0, along_half, along_half, hz, refl, trans,
-                             -1, CLUTTER, free_path, dropout))
+            self.rows.append(_row(CYLINDER, np.array([xy[0], xy[1], cz]), 0.0, along_half, along_half, hz, refl,
+                                  trans, -1, CLUTTER, free_path, dropout))
         else:
-            rows.append(_row(BOX, np.array([xy[0], xy[1], cz]), yaw, along_half, across_half, hz, refl, trans, -1,
-                             CLUTTER, free_path, dropout))
-        placed.append(footprint)
+            self.rows.append(_row(BOX, np.array([xy[0], xy[1], cz]), yaw, along_half, across_half, hz, refl, trans,
+                                  -1, CLUTTER, free_path, dropout))
         return True
-
-    if density <= 0:
-        return np.zeros((0, PRIM_COLUMNS))
-    open_segments: list[tuple[int, int, int, float]] = []  # (side, i0, i1, push) of the non-building segments
-    for side in (1, -1):
-        i = 0
-        while i < n_line:
-            seg_len = rng.uniform(12.0, 45.0)
-            n_idx = max(2, int(seg_len / spacing))
-            i1 = min(n_line - 1, i + n_idx)
-            kind = rng.choice(5, p=KIND_PROBABILITIES)  # building, wall, trees, hedge, open
-            if rng.uniform() > density:
-                kind = 4
-            push = min_offset(i, i1, side)
-            if kind != 0:
-                open_segments.append((side, i, i1, push))
-            if kind == 0:  # building front(s): one box per 8–20 m of facade, offsets 6–20 m
-                front = max(6.0 + rng.exponential(BUILDING_SETBACK), push)
-                j = i
-                while j < i1 and front < 30.0:
-                    w = rng.uniform(8.0, 20.0) / spacing
-                    depth = rng.uniform(6.0, 12.0)
-                    lateral = front + depth / 2 + rng.normal(0, 0.3)
-                    place(BOX, j + w / 2, side, lateral, w * spacing / 2 * stretch(j + w / 2, side, lateral) - 0.2,
-                          depth / 2, rng.uniform(6.0, 18.0), rng.uniform(0.25, 0.5), 0.0)
-                    j += w
-            elif kind == 1:  # wall or fence
-                off = max(rng.uniform(5.0, 12.0), push)
-                place(BOX, (i + i1) / 2, side, off, (i1 - i) * spacing / 2 * stretch((i + i1) / 2, side, off), 0.15,
-                      rng.uniform(1.2, 2.8),
-                      rng.uniform(0.2, 0.45), 0.0 if rng.uniform() < 0.6 else 0.4)
-            elif kind == 2:  # row of trees
-                j = i + rng.uniform(0, 3)
-                while j < i1:
-                    off = max(rng.uniform(5.0, 13.0), push)
-                    trunk_h = rng.uniform(1.8, 3.0)
-                    r_crown = min(rng.uniform(2.0, 3.5), off - 4.1)  # crowns never overhang the corridor
-                    if place(CYLINDER, j, side, off, rng.uniform(0.12, 0.3), 0.3, trunk_h + 0.5, 0.4, 0.0):
-                        zc = -sensor.mount_height + trunk_h
-                        place(CYLINDER, j, side, off, r_crown, r_crown, trunk_h + rng.uniform(2.5, 6.0), 0.45,
-                              0.0, z_bottom=zc, radius_check=1.0, free_path=params.foliage_free_path)
-                    j += rng.uniform(4.0, 8.0) / spacing / stretch(j, side, off)
-            elif kind == 3:  # hedge
-                off = max(rng.uniform(4.8, 8.0), push)
-                place(BOX, (i + i1) / 2, side, off, (i1 - i) * spacing / 2 * stretch((i + i1) / 2, side, off),
-                      rng.uniform(0.4, 0.8), rng.uniform(0.9, 1.8), 0.45, 0.0, free_path=params.hedge_free_path)
-            i = i1 + 1
-        # background: tree lines and building blocks 25–70 m to the side, seen through gaps (far bins)
-        i = 0
-        while i < n_line:
-            n_idx = max(2, int(rng.uniform(20.0, 60.0) / spacing))
-            i1 = min(n_line - 1, i + n_idx)
-            if rng.uniform() < params.background_probability * min(density, 1.0):
-                off = max(25.0 + rng.exponential(15.0), push_far := min_offset(i, i1, side))
-                if push_far < 70.0:
-                    place(BOX, (i + i1) / 2, side, off + 5.0,
-                          (i1 - i) * spacing / 2 * stretch((i + i1) / 2, side, off + 5.0), 5.0,
-                          rng.uniform(8.0, 20.0), rng.uniform(0.3, 0.5), 0.1)
-            i = i1 + 1
-        # poles and sign posts near the road edge
-        j = rng.exponential(POLE_SPACING / spacing)
-        while j < n_line and density > 0:
-            off = max(rng.uniform(4.3, 6.5), min_offset(int(j), int(j), side))
-            if off < 12.0:
-                if rng.uniform() < 0.6:
-                    place(CYLINDER, j, side, off, rng.uniform(0.08, 0.15), 0.1, rng.uniform(4.0, 9.0), 0.5, 0.0)
-                else:
-                    if place(CYLINDER, j, side, off, 0.05, 0.05, 2.2, 0.5, 0.0):
-                        place(BOX, j, side, off, 0.35, 0.03, 2.9, 0.9, 0.0, z_bottom=-sensor.mount_height + 2.1,
-                              radius_check=1.0)
-            j += rng.exponential(POLE_SPACING / spacing / density)
-        # parked containers / car-sized boxes, irregular
-        j = rng.exponential(params.parked_spacing / spacing)
-        while j < n_line:
-            off = max(rng.uniform(4.8, 7.5), min_offset(int(j), int(j), side))
-            if off < 14.0:
-                place(BOX, j, side, off, rng.uniform(1.8, 3.0), rng.uniform(0.85, 1.2), rng.uniform(1.4, 2.6),
-                      rng.uniform(0.1, 0.5), 0.0)
-            j += rng.exponential(params.parked_spacing / spacing / density)
-    _rear_facades(place, stretch, _rng(seed, sequence, 5), open_segments, spacing, density, params)
-    _kerb_band(place, stretch, _rng(seed, sequence, 3), n_line, spacing, density, params)
-    _shrubs(place, stretch, _rng(seed, sequence, 4), n_line, spacing, density, params)
-    return np.array(rows, dtype=np.float64).reshape(-1, PRIM_COLUMNS)
-
-
-def _rear_facades(place, stretch, rng: np.random.Generator, segments: list[tuple[int, int, int, float]], spacing: float,
-                  density: float, params: SceneParams) -> None:
-    """Houses behind the tree rows, hedges, walls and open stretches (:attr:`SceneParams.rear_facade_probability`)."""
-    lo, scale = params.rear_facade_offset
-    for side, i0, i1, push in segments:
-        if rng.uniform() >= params.rear_facade_probability * min(density, 1.0):
-            continue
-        front = max(lo + rng.exponential(scale), push)
-        if front >= 30.0:
-            continue
-        j = float(i0)
-        while j < i1:
-            w = rng.uniform(8.0, 20.0) / spacing
-            if rng.uniform() < 0.8:  # a gap between houses now and then
-                depth = rng.uniform(6.0, 12.0)
-                lateral = front + depth / 2 + rng.normal(0, 0.5)
-                place(BOX, j + w / 2, side, lateral, w * spacing / 2 * stretch(j + w / 2, side, lateral) - 0.2,
-                      depth / 2, rng.uniform(5.0, 15.0), rng.uniform(0.25, 0.5), 0.0)
-            j += w
-
-
-def _kerb_band(place, stretch, rng: np.random.Generator, n_line: int, spacing: float, density: float,
-               params: SceneParams) -> None:
-    """Garden fences and hedges right behind the pavement on both sides (:attr:`SceneParams.edge_coverage`).
-
-    A property's frontage (one run of the band) is 4–24 m long and built of 1.5–4 m pieces, so the
-    sight-line and label checks remove single pieces and leave realistic gaps. (Low kerb walls,
-    0.5–1.2 m, were tried and dropped: VoxelJones fired on 1–3 m pieces of them, one false positive
-    per tuning frame with seed 3.)
-    """
-    coverage = min(params.edge_coverage * density, 0.98)
-    if coverage <= 0:
-        return
-    mean_run = 14.0
-    mean_gap = mean_run * (1.0 - coverage) / coverage
-    lo_off, hi_off = params.edge_offset
-    lo_h, hi_h = params.edge_height
-    for side in (1, -1):
-        j = rng.exponential(mean_gap / spacing)
-        while j < n_line:
-            run = rng.uniform(4.0, 24.0) / spacing
-            kind = 1 if rng.uniform() < params.edge_hedge_fraction else 0  # hedge or fence
-            off = rng.uniform(lo_off, hi_off)
-            height = rng.uniform(lo_h, hi_h)
-            refl = rng.uniform(0.2, 0.5)
-            depth = rng.uniform(0.3, 0.7)
-            end = j + run
-            while j < end:
-                piece = min(rng.uniform(1.5, 4.0) / spacing, end - j + 0.25)
-                mid = j + piece / 2
-                half_len = piece * spacing / 2 * stretch(mid, side, off)
-                if kind == 0:  # fence: thin, see-through between slats
-                    place(BOX, mid, side, off, half_len, 0.04, height + rng.normal(0, 0.05), refl,
-                          params.fence_transmission)
-                else:  # hedge: foliage, a slightly uneven top and face along one frontage
-                    place(BOX, mid, side, off + depth + rng.normal(0, 0.05), half_len, depth,
-                          max(0.5, height + rng.normal(0, 0.1)), rng.uniform(0.35, 0.6), 0.0,
-                          free_path=params.hedge_free_path)
-                j += piece
-            j += rng.exponential(mean_gap / spacing)
-
-
-def _shrubs(place, stretch, rng: np.random.Generator, n_line: int, spacing: float, density: float,
-            params: SceneParams) -> None:
-    """Clumps of irregular foliage boxes along both sides (see :attr:`SceneParams.shrub_spacing`)."""
-    if density <= 0 or params.shrub_spacing <= 0:
-        return
-    step = params.shrub_spacing / spacing / density
-    for side in (1, -1):
-        j = rng.exponential(step)
-        while j < n_line:
-            lateral = 5.0 + rng.exponential(params.shrub_lateral_scale)
-            n_parts = int(rng.integers(3, 8))
-            tall = rng.uniform() < 0.3
-            for _ in range(n_parts):
-                place(BOX, j + rng.normal(0, 0.5), side, max(5.0, lateral + rng.normal(0, 1.2)),
-                      rng.uniform(0.2, 0.6), rng.uniform(0.2, 0.6),
-                      rng.uniform(1.5, 4.0) if tall else rng.uniform(0.3, 1.6), rng.uniform(0.3, 0.6), 0.0,
-                      free_path=params.foliage_free_path, yaw_offset=rng.uniform(0, np.pi))
-            j += rng.exponential(step) / stretch(j, side, lateral)
 
 
 def world_to_frame(world_prims: FloatArray, world_to_velo: FloatArray) -> FloatArray:
