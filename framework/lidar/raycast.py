@@ -245,6 +245,39 @@ def _columns(prims: NDArray, n_columns: int, az_start: float, az_step: float, ma
     return counts, items, elev
 
 
+@njit(cache=True, inline="always")
+def _nearest_hit(prims: NDArray, candidates: NDArray, elev: NDArray, e: float, dx: float, dy: float, dz: float,
+                 seed: int, laser: int, j: int, cell: float, best: float, cosi: float, refl: float, best_id: int
+                 ) -> tuple[float, float, float, int]:
+    """The nearest echo along one ray among the column's ``candidates``, if nearer than ``best`` (the ground).
+
+    Returns ``(range, cos incidence, reflectance, primitive row)``, the inputs unchanged when nothing is
+    nearer. Inlined into :func:`cast_sweep` (the call is per ray), which keeps the draws and the float
+    operations of the one loop it was split from.
+    """
+    for i in candidates:
+        if e < elev[i, 0] or e > elev[i, 1]:
+            continue
+        p = prims[i]
+        kind = int(p[0])
+        if kind == CYLINDER:
+            t, c = _hit_cylinder(p, dx, dy, dz)
+            t_out = _exit_cylinder(p, dx, dy, dz, t) if t > 0.0 and p[FREE_PATH] > 0.0 else t
+        else:
+            t, c, t_out = _hit_box(p, dx, dy, dz)
+        if t <= 0.0 or t >= best:
+            continue
+        if p[9] > 0.0 and uniform(seed, laser, j, i, 3) < p[9]:
+            continue  # the beam passes through (window, gaps in a fence)
+        if p[FREE_PATH] > 0.0:  # foliage: the beam stops somewhere inside, or passes
+            t = t + p[FREE_PATH] * _foliage_depth(p, i, t * dx, t * dy, t * dz, cell)
+            if t > t_out or t >= best:
+                continue
+            c = 0.5  # leaves face every way: a mean incidence
+        best, cosi, refl, best_id = t, c, p[8], i
+    return best, cosi, refl, best_id
+
+
 @njit(cache=True)
 def cast_sweep(prims: NDArray, ground: NDArray, elevations: NDArray, az_start: float, az_step: float,
                n_columns: int, seed: int, model: NDArray) -> tuple[NDArray, NDArray]:
@@ -290,27 +323,8 @@ def cast_sweep(prims: NDArray, ground: NDArray, elevations: NDArray, az_start: f
                 refl = ground[3]
             else:
                 best, cosi, refl = 1e30, 0.0, 0.0
-            for q in range(counts[j], counts[j + 1]):
-                i = items[q]
-                if e < elev[i, 0] or e > elev[i, 1]:
-                    continue
-                p = prims[i]
-                kind = int(p[0])
-                if kind == CYLINDER:
-                    t, c = _hit_cylinder(p, dx, dy, dz)
-                    t_out = _exit_cylinder(p, dx, dy, dz, t) if t > 0.0 and p[FREE_PATH] > 0.0 else t
-                else:
-                    t, c, t_out = _hit_box(p, dx, dy, dz)
-                if t <= 0.0 or t >= best:
-                    continue
-                if p[9] > 0.0 and uniform(seed, laser, j, i, 3) < p[9]:
-                    continue  # the beam passes through (window, gaps in a fence)
-                if p[FREE_PATH] > 0.0:  # foliage: the beam stops somewhere inside, or passes
-                    t = t + p[FREE_PATH] * _foliage_depth(p, i, t * dx, t * dy, t * dz, cell)
-                    if t > t_out or t >= best:
-                        continue
-                    c = 0.5  # leaves face every way: a mean incidence
-                best, cosi, refl, best_id = t, c, p[8], i
+            best, cosi, refl, best_id = _nearest_hit(prims, items[counts[j]:counts[j + 1]], elev, e, dx, dy, dz,
+                                                     seed, laser, j, cell, best, cosi, refl, best_id)
             if best >= r_max or best < r_min:
                 continue
             if best_id >= 0 and int(prims[best_id, 0]) == ABSORBER:
