@@ -36,37 +36,17 @@ class Placer(Protocol):
     spacing: float
     mount_height: float
 
-    def place(
-        self,
-        kind: int,
-        s_idx: float,
-        side: int,
-        lateral: float,
-        along_half: float,
-        across_half: float,
-        height: float,
-        refl: float,
-        trans: float,
-        z_bottom: float | None = None,
-        radius_check: float = 0.0,
-        free_path: float = 0.0,
-        yaw_offset: float = 0.0,
-        dropout: float = 0.0,
-    ) -> bool: ...
+    def place(self, kind: int, s_idx: float, side: int, lateral: float, along_half: float, across_half: float,
+              height: float, refl: float, trans: float, z_bottom: float | None = None, radius_check: float = 0.0,
+              free_path: float = 0.0, yaw_offset: float = 0.0, dropout: float = 0.0) -> bool: ...
 
     def stretch(self, s_idx: float, side: int, lateral: float) -> float: ...
 
     def min_offset(self, i0: int, i1: int, side: int) -> float: ...
 
 
-def road_side(
-    world: Placer,
-    rng: np.random.Generator,
-    side: int,
-    density: float,
-    params: SceneParams,
-    open_segments: list[Segment],
-) -> None:
+def road_side(world: Placer, rng: np.random.Generator, side: int, density: float, params: SceneParams,
+              open_segments: list[Segment]) -> None:
     """One side's near-road segments, background, poles and parked boxes, in the walk's draw order."""
     _segments(world, rng, side, density, params, open_segments)
     _background(world, rng, side, density, params)
@@ -74,14 +54,8 @@ def road_side(
     _parked(world, rng, side, density, params)
 
 
-def _segments(
-    world: Placer,
-    rng: np.random.Generator,
-    side: int,
-    density: float,
-    params: SceneParams,
-    open_segments: list[Segment],
-) -> None:
+def _segments(world: Placer, rng: np.random.Generator, side: int, density: float, params: SceneParams,
+              open_segments: list[Segment]) -> None:
     """Buildings, walls, tree rows, hedges or nothing, segment after segment; the non-building ones are kept."""
     i = 0
     while i < world.n_line:
@@ -95,75 +69,50 @@ def _segments(
         if kind != 0:
             open_segments.append((side, i, i1, push))
         if kind == 0:  # building front(s): one box per 8–20 m of facade, offsets 6–20 m
-            front = max(6.0 + rng.exponential(BUILDING_SETBACK), push)
-            j = i
-            while j < i1 and front < 30.0:
-                w = rng.uniform(8.0, 20.0) / world.spacing
-                depth = rng.uniform(6.0, 12.0)
-                lateral = front + depth / 2 + rng.normal(0, 0.3)
-                world.place(
-                    BOX,
-                    j + w / 2,
-                    side,
-                    lateral,
-                    w * world.spacing / 2 * world.stretch(j + w / 2, side, lateral) - 0.2,
-                    depth / 2,
-                    rng.uniform(6.0, 18.0),
-                    rng.uniform(0.25, 0.5),
-                    0.0,
-                )
-                j += w
+            _buildings(world, rng, side, i, i1, push)
         elif kind == 1:  # wall or fence
             off = max(rng.uniform(5.0, 12.0), push)
-            world.place(
-                BOX,
-                (i + i1) / 2,
-                side,
-                off,
-                (i1 - i) * world.spacing / 2 * world.stretch((i + i1) / 2, side, off),
-                0.15,
-                rng.uniform(1.2, 2.8),
-                rng.uniform(0.2, 0.45),
-                0.0 if rng.uniform() < 0.6 else 0.4,
-            )
+            world.place(BOX, (i + i1) / 2, side, off,
+                        (i1 - i) * world.spacing / 2 * world.stretch((i + i1) / 2, side, off), 0.15,
+                        rng.uniform(1.2, 2.8),
+                        rng.uniform(0.2, 0.45), 0.0 if rng.uniform() < 0.6 else 0.4)
         elif kind == 2:  # row of trees
-            j = i + rng.uniform(0, 3)
-            while j < i1:
-                off = max(rng.uniform(5.0, 13.0), push)
-                trunk_h = rng.uniform(1.8, 3.0)
-                r_crown = min(rng.uniform(2.0, 3.5), off - 4.1)  # crowns never overhang the corridor
-                if world.place(CYLINDER, j, side, off, rng.uniform(0.12, 0.3), 0.3, trunk_h + 0.5, 0.4, 0.0):
-                    zc = -world.mount_height + trunk_h
-                    world.place(
-                        CYLINDER,
-                        j,
-                        side,
-                        off,
-                        r_crown,
-                        r_crown,
-                        trunk_h + rng.uniform(2.5, 6.0),
-                        0.45,
-                        0.0,
-                        z_bottom=zc,
-                        radius_check=1.0,
-                        free_path=params.foliage_free_path,
-                    )
-                j += rng.uniform(4.0, 8.0) / world.spacing / world.stretch(j, side, off)
+            _trees(world, rng, side, i, i1, push, params)
         elif kind == 3:  # hedge
             off = max(rng.uniform(4.8, 8.0), push)
-            world.place(
-                BOX,
-                (i + i1) / 2,
-                side,
-                off,
-                (i1 - i) * world.spacing / 2 * world.stretch((i + i1) / 2, side, off),
-                rng.uniform(0.4, 0.8),
-                rng.uniform(0.9, 1.8),
-                0.45,
-                0.0,
-                free_path=params.hedge_free_path,
-            )
+            world.place(BOX, (i + i1) / 2, side, off,
+                        (i1 - i) * world.spacing / 2 * world.stretch((i + i1) / 2, side, off),
+                        rng.uniform(0.4, 0.8), rng.uniform(0.9, 1.8), 0.45, 0.0, free_path=params.hedge_free_path)
         i = i1 + 1
+
+
+def _buildings(world: Placer, rng: np.random.Generator, side: int, i: int, i1: int, push: float) -> None:
+    """Building front(s) of one segment: one box per 8–20 m of facade, offsets 6–20 m."""
+    front = max(6.0 + rng.exponential(BUILDING_SETBACK), push)
+    j = i
+    while j < i1 and front < 30.0:
+        w = rng.uniform(8.0, 20.0) / world.spacing
+        depth = rng.uniform(6.0, 12.0)
+        lateral = front + depth / 2 + rng.normal(0, 0.3)
+        world.place(BOX, j + w / 2, side, lateral,
+                    w * world.spacing / 2 * world.stretch(j + w / 2, side, lateral) - 0.2,
+                    depth / 2, rng.uniform(6.0, 18.0), rng.uniform(0.25, 0.5), 0.0)
+        j += w
+
+
+def _trees(world: Placer, rng: np.random.Generator, side: int, i: int, i1: int, push: float,
+           params: SceneParams) -> None:
+    """A row of trees along one segment: a trunk, and a crown above each trunk that could stand."""
+    j = i + rng.uniform(0, 3)
+    while j < i1:
+        off = max(rng.uniform(5.0, 13.0), push)
+        trunk_h = rng.uniform(1.8, 3.0)
+        r_crown = min(rng.uniform(2.0, 3.5), off - 4.1)  # crowns never overhang the corridor
+        if world.place(CYLINDER, j, side, off, rng.uniform(0.12, 0.3), 0.3, trunk_h + 0.5, 0.4, 0.0):
+            zc = -world.mount_height + trunk_h
+            world.place(CYLINDER, j, side, off, r_crown, r_crown, trunk_h + rng.uniform(2.5, 6.0), 0.45,
+                        0.0, z_bottom=zc, radius_check=1.0, free_path=params.foliage_free_path)
+        j += rng.uniform(4.0, 8.0) / world.spacing / world.stretch(j, side, off)
 
 
 def _background(world: Placer, rng: np.random.Generator, side: int, density: float, params: SceneParams) -> None:
@@ -175,17 +124,9 @@ def _background(world: Placer, rng: np.random.Generator, side: int, density: flo
         if rng.uniform() < params.background_probability * min(density, 1.0):
             off = max(25.0 + rng.exponential(15.0), push_far := world.min_offset(i, i1, side))
             if push_far < 70.0:
-                world.place(
-                    BOX,
-                    (i + i1) / 2,
-                    side,
-                    off + 5.0,
-                    (i1 - i) * world.spacing / 2 * world.stretch((i + i1) / 2, side, off + 5.0),
-                    5.0,
-                    rng.uniform(8.0, 20.0),
-                    rng.uniform(0.3, 0.5),
-                    0.1,
-                )
+                world.place(BOX, (i + i1) / 2, side, off + 5.0,
+                            (i1 - i) * world.spacing / 2 * world.stretch((i + i1) / 2, side, off + 5.0), 5.0,
+                            rng.uniform(8.0, 20.0), rng.uniform(0.3, 0.5), 0.1)
         i = i1 + 1
 
 
@@ -199,19 +140,8 @@ def _poles(world: Placer, rng: np.random.Generator, side: int, density: float) -
                 world.place(CYLINDER, j, side, off, rng.uniform(0.08, 0.15), 0.1, rng.uniform(4.0, 9.0), 0.5, 0.0)
             else:
                 if world.place(CYLINDER, j, side, off, 0.05, 0.05, 2.2, 0.5, 0.0):
-                    world.place(
-                        BOX,
-                        j,
-                        side,
-                        off,
-                        0.35,
-                        0.03,
-                        2.9,
-                        0.9,
-                        0.0,
-                        z_bottom=-world.mount_height + 2.1,
-                        radius_check=1.0,
-                    )
+                    world.place(BOX, j, side, off, 0.35, 0.03, 2.9, 0.9, 0.0, z_bottom=-world.mount_height + 2.1,
+                                radius_check=1.0)
         j += rng.exponential(POLE_SPACING / world.spacing / density)
 
 
@@ -221,23 +151,13 @@ def _parked(world: Placer, rng: np.random.Generator, side: int, density: float, 
     while j < world.n_line:
         off = max(rng.uniform(4.8, 7.5), world.min_offset(int(j), int(j), side))
         if off < 14.0:
-            world.place(
-                BOX,
-                j,
-                side,
-                off,
-                rng.uniform(1.8, 3.0),
-                rng.uniform(0.85, 1.2),
-                rng.uniform(1.4, 2.6),
-                rng.uniform(0.1, 0.5),
-                0.0,
-            )
+            world.place(BOX, j, side, off, rng.uniform(1.8, 3.0), rng.uniform(0.85, 1.2), rng.uniform(1.4, 2.6),
+                        rng.uniform(0.1, 0.5), 0.0)
         j += rng.exponential(params.parked_spacing / world.spacing / density)
 
 
-def rear_facades(
-    world: Placer, rng: np.random.Generator, segments: list[Segment], density: float, params: SceneParams
-) -> None:
+def rear_facades(world: Placer, rng: np.random.Generator, segments: list[Segment], density: float,
+                 params: SceneParams) -> None:
     """Houses behind the tree rows, hedges, walls and open stretches (:attr:`SceneParams.rear_facade_probability`)."""
     lo, scale = params.rear_facade_offset
     for side, i0, i1, push in segments:
@@ -252,17 +172,9 @@ def rear_facades(
             if rng.uniform() < 0.8:  # a gap between houses now and then
                 depth = rng.uniform(6.0, 12.0)
                 lateral = front + depth / 2 + rng.normal(0, 0.5)
-                world.place(
-                    BOX,
-                    j + w / 2,
-                    side,
-                    lateral,
-                    w * world.spacing / 2 * world.stretch(j + w / 2, side, lateral) - 0.2,
-                    depth / 2,
-                    rng.uniform(5.0, 15.0),
-                    rng.uniform(0.25, 0.5),
-                    0.0,
-                )
+                world.place(BOX, j + w / 2, side, lateral,
+                            w * world.spacing / 2 * world.stretch(j + w / 2, side, lateral) - 0.2,
+                            depth / 2, rng.uniform(5.0, 15.0), rng.uniform(0.25, 0.5), 0.0)
             j += w
 
 
@@ -296,30 +208,12 @@ def kerb_band(world: Placer, rng: np.random.Generator, density: float, params: S
                 mid = j + piece / 2
                 half_len = piece * world.spacing / 2 * world.stretch(mid, side, off)
                 if kind == 0:  # fence: thin, see-through between slats
-                    world.place(
-                        BOX,
-                        mid,
-                        side,
-                        off,
-                        half_len,
-                        0.04,
-                        height + rng.normal(0, 0.05),
-                        refl,
-                        params.fence_transmission,
-                    )
+                    world.place(BOX, mid, side, off, half_len, 0.04, height + rng.normal(0, 0.05), refl,
+                                params.fence_transmission)
                 else:  # hedge: foliage, a slightly uneven top and face along one frontage
-                    world.place(
-                        BOX,
-                        mid,
-                        side,
-                        off + depth + rng.normal(0, 0.05),
-                        half_len,
-                        depth,
-                        max(0.5, height + rng.normal(0, 0.1)),
-                        rng.uniform(0.35, 0.6),
-                        0.0,
-                        free_path=params.hedge_free_path,
-                    )
+                    world.place(BOX, mid, side, off + depth + rng.normal(0, 0.05), half_len, depth,
+                                max(0.5, height + rng.normal(0, 0.1)), rng.uniform(0.35, 0.6), 0.0,
+                                free_path=params.hedge_free_path)
                 j += piece
             j += rng.exponential(mean_gap / world.spacing)
 
@@ -336,17 +230,8 @@ def shrubs(world: Placer, rng: np.random.Generator, density: float, params: Scen
             n_parts = int(rng.integers(3, 8))
             tall = rng.uniform() < 0.3
             for _ in range(n_parts):
-                world.place(
-                    BOX,
-                    j + rng.normal(0, 0.5),
-                    side,
-                    max(5.0, lateral + rng.normal(0, 1.2)),
-                    rng.uniform(0.2, 0.6),
-                    rng.uniform(0.2, 0.6),
-                    rng.uniform(1.5, 4.0) if tall else rng.uniform(0.3, 1.6),
-                    rng.uniform(0.3, 0.6),
-                    0.0,
-                    free_path=params.foliage_free_path,
-                    yaw_offset=rng.uniform(0, np.pi),
-                )
+                world.place(BOX, j + rng.normal(0, 0.5), side, max(5.0, lateral + rng.normal(0, 1.2)),
+                            rng.uniform(0.2, 0.6), rng.uniform(0.2, 0.6),
+                            rng.uniform(1.5, 4.0) if tall else rng.uniform(0.3, 1.6), rng.uniform(0.3, 0.6), 0.0,
+                            free_path=params.foliage_free_path, yaw_offset=rng.uniform(0, np.pi))
             j += rng.exponential(step) / world.stretch(j, side, lateral)
