@@ -213,17 +213,7 @@ def _probability_classes(mean_probability: NDArray) -> dict[str, NDArray[np.bool
 def analyse_false_detections(scenes: Sequence[FalseDetections], true_probability: NDArray, n_bootstrap: int,
                              rng: np.random.Generator, gate: float = GATE) -> tuple[dict, FalseTracks]:
     """Link every scene, fit the survival, measure speeds and score separation, bootstrap over tracks."""
-    parts = []
-    false_p = []
-    for i, det in enumerate(scenes):
-        _, _, t = scene_tracks(det, gate)
-        parts.append(FalseTracks(t.length, t.censored, t.speed, t.mean_probability, np.full(len(t.length), i)))
-        false_p.append(det.probability)
-    tracks = FalseTracks(*(np.concatenate([getattr(p, f) for p in parts]) if parts else np.zeros(0)
-                           for f in ("length", "censored", "speed", "mean_probability", "scene")))
-    tracks = FalseTracks(tracks.length.astype(np.int64), tracks.censored.astype(bool), tracks.speed,
-                         tracks.mean_probability, tracks.scene.astype(np.int64))
-    false_p = np.concatenate(false_p) if false_p else np.zeros(0)
+    tracks, false_p = _link_scenes(scenes, gate)
     true_p = np.asarray(true_probability, np.float64)
     n = len(tracks.length)
     s = survival_mle(tracks.length, tracks.censored)
@@ -244,14 +234,6 @@ def analyse_false_detections(scenes: Sequence[FalseDetections], true_probability
     by_probability = {name: {"n_tracks": int(mask.sum()),
                              "survival": survival_mle(tracks.length[mask], tracks.censored[mask])}
                       for name, mask in _probability_classes(tracks.mean_probability).items()}
-    by_length = {}
-    for min_frames in (3, 5, 10):
-        sel = speeds[tracks.length[has_speed] >= min_frames]
-        by_length[str(min_frames)] = {"n_tracks": len(sel),
-                                      "median": float(np.median(sel)) if len(sel) else float("nan"),
-                                      "static_fraction": float(np.mean(sel < STATIC_SPEED)) if len(sel)
-                                      else float("nan")}
-    bins = np.linspace(0, 1, 21)
     stats = {
         "gate_m_per_frame": gate,
         "linking": "Hungarian on world distance, consecutive frames only (a one-frame gap ends a track)",
@@ -267,36 +249,69 @@ def analyse_false_detections(scenes: Sequence[FalseDetections], true_probability
         "geometric_mean_length": float(1 / (1 - s)) if np.isfinite(s) and s < 1 else float("nan"),
         "survival_by_mean_probability": by_probability,
         "length_histogram": length_histogram(tracks.length, s),
-        "speed": {
-            "min_frames": MIN_SPEED_FRAMES,
-            "method": "least-squares world velocity over the track's frames",
-            "n_tracks": int(has_speed.sum()),
-            "median": float(np.median(speeds)) if len(speeds) else float("nan"),
-            "mean": float(np.mean(speeds)) if len(speeds) else float("nan"),
-            "p90": float(np.percentile(speeds, 90)) if len(speeds) else float("nan"),
-            "static_threshold": STATIC_SPEED,
-            "static_fraction": float(np.mean(speeds < STATIC_SPEED)) if len(speeds) else float("nan"),
-            "by_min_length": by_length,
-            "noise_note": "a 3-frame least-squares speed has a standard deviation of σ/√0.02 s ≈ 7·σ m/s per "
-                          "axis for a position jitter σ [m], so short tracks of static objects can look moving",
-            "values": speeds.tolist(),
-        },
-        "scores": {
-            "median_true": float(np.median(true_p)) if len(true_p) else float("nan"),
-            "median_false": float(np.median(false_p)) if len(false_p) else float("nan"),
-            "auc_true_vs_false": auc(true_p, false_p),
-            "bins": bins.tolist(),
-            "hist_true": np.histogram(true_p, bins)[0].tolist(),
-            "hist_false": np.histogram(false_p, bins)[0].tolist(),
-            "median_track_mean_probability_by_length": {
-                "1": float(np.median(tracks.mean_probability[tracks.length == 1])) if np.any(tracks.length == 1)
-                else float("nan"),
-                ">=3": float(np.median(tracks.mean_probability[tracks.length >= 3])) if np.any(tracks.length >= 3)
-                else float("nan"),
-            },
-        },
+        "speed": _speed_stats(speeds, tracks.length[has_speed]),
+        "scores": _score_stats(true_p, false_p, tracks),
         "ci95": ci,
         "n_bootstrap": int(n_bootstrap),
         "bootstrap_unit": "false track, resampled with replacement",
     }
     return stats, tracks
+
+
+def _link_scenes(scenes: Sequence[FalseDetections], gate: float) -> tuple[FalseTracks, NDArray]:
+    """Every scene's false tracks, concatenated (``scene`` numbers them), and every false detection's probability."""
+    parts = []
+    false_p = []
+    for i, det in enumerate(scenes):
+        _, _, t = scene_tracks(det, gate)
+        parts.append(FalseTracks(t.length, t.censored, t.speed, t.mean_probability, np.full(len(t.length), i)))
+        false_p.append(det.probability)
+    tracks = FalseTracks(*(np.concatenate([getattr(p, f) for p in parts]) if parts else np.zeros(0)
+                           for f in ("length", "censored", "speed", "mean_probability", "scene")))
+    tracks = FalseTracks(tracks.length.astype(np.int64), tracks.censored.astype(bool), tracks.speed,
+                         tracks.mean_probability, tracks.scene.astype(np.int64))
+    return tracks, np.concatenate(false_p) if false_p else np.zeros(0)
+
+
+def _speed_stats(speeds: NDArray, lengths: NDArray) -> dict:
+    """The ``speed`` block of the statistics: the tracks with a speed, ``lengths`` their lengths."""
+    by_length = {}
+    for min_frames in (3, 5, 10):
+        sel = speeds[lengths >= min_frames]
+        by_length[str(min_frames)] = {"n_tracks": len(sel),
+                                      "median": float(np.median(sel)) if len(sel) else float("nan"),
+                                      "static_fraction": float(np.mean(sel < STATIC_SPEED)) if len(sel)
+                                      else float("nan")}
+    return {
+        "min_frames": MIN_SPEED_FRAMES,
+        "method": "least-squares world velocity over the track's frames",
+        "n_tracks": len(speeds),
+        "median": float(np.median(speeds)) if len(speeds) else float("nan"),
+        "mean": float(np.mean(speeds)) if len(speeds) else float("nan"),
+        "p90": float(np.percentile(speeds, 90)) if len(speeds) else float("nan"),
+        "static_threshold": STATIC_SPEED,
+        "static_fraction": float(np.mean(speeds < STATIC_SPEED)) if len(speeds) else float("nan"),
+        "by_min_length": by_length,
+        "noise_note": "a 3-frame least-squares speed has a standard deviation of σ/√0.02 s ≈ 7·σ m/s per "
+                      "axis for a position jitter σ [m], so short tracks of static objects can look moving",
+        "values": speeds.tolist(),
+    }
+
+
+def _score_stats(true_p: NDArray, false_p: NDArray, tracks: FalseTracks) -> dict:
+    """The ``scores`` block: how well the detection probability separates true from false detections."""
+    bins = np.linspace(0, 1, 21)
+    return {
+        "median_true": float(np.median(true_p)) if len(true_p) else float("nan"),
+        "median_false": float(np.median(false_p)) if len(false_p) else float("nan"),
+        "auc_true_vs_false": auc(true_p, false_p),
+        "bins": bins.tolist(),
+        "hist_true": np.histogram(true_p, bins)[0].tolist(),
+        "hist_false": np.histogram(false_p, bins)[0].tolist(),
+        "median_track_mean_probability_by_length": {
+            "1": float(np.median(tracks.mean_probability[tracks.length == 1])) if np.any(tracks.length == 1)
+            else float("nan"),
+            ">=3": float(np.median(tracks.mean_probability[tracks.length >= 3])) if np.any(tracks.length >= 3)
+            else float("nan"),
+        },
+    }
