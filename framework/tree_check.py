@@ -306,6 +306,29 @@ def _check_detections(folder: Path, sequence: int, scenes: list[tuple[int, int |
         cell[column] = f"{sum(1 for v in found.values() if len(v.score))} frames"
 
 
+def _lidar_lines(root: KittiTrackingRoot, rows: list[dict], folders: dict[int, list[str]] | None, unswept: list[str],
+                 lidar: str, problems: _Problems, notes: list[str]) -> None:
+    """The lidar lines of the report: selected scenes without sweeps (a problem with ``real``), and which kind
+    ``auto`` would use per sequence."""
+    if unswept:
+        velodyne = root.training / "velodyne"
+        names = sorted({name.split(":")[0].zfill(4) for name in unswept})
+        line = (f"{velodyne}: no NNNN sweep folder for scene{'s' if len(unswept) > 1 else ''} "
+                f"{', '.join(unswept)}; " + _AUTO_FALLBACK.format(
+                    what=f"sequence{'s' if len(names) > 1 else ''} {', '.join(names)}"))
+        if lidar == "real":
+            problems.add(line)
+        else:
+            notes.append(f"lidar: {line}")
+
+    if folders is not None:
+        kinds = {kind: [c["sequence"] for c in rows if c["lidar (auto)"] == kind]
+                 for kind in ("real", "simulated/none")}
+        notes.append("lidar: dataset.lidar=auto uses real sweeps for " + (", ".join(kinds["real"]) or "no scene")
+                     + (f"; the SIMULATED stand-in (or none) for {', '.join(kinds['simulated/none'])}"
+                        if kinds["simulated/none"] else ""))
+
+
 def check_tree(root_path: str | Path, scenes: object = "paper", lidar: str = "auto") -> TreeReport:
     """Check every sequence's files, and that the tree holds what a run of ``scenes`` reads.
 
@@ -373,23 +396,7 @@ def check_tree(root_path: str | Path, scenes: object = "paper", lidar: str = "au
         for folder in detection_dirs:
             _check_detections(folder, sequence, own, cell, tree_problems)
         rows.append(cell)
-    if unswept:
-        velodyne = root.training / "velodyne"
-        names = sorted({name.split(":")[0].zfill(4) for name in unswept})
-        line = (f"{velodyne}: no NNNN sweep folder for scene{'s' if len(unswept) > 1 else ''} "
-                f"{', '.join(unswept)}; " + _AUTO_FALLBACK.format(
-                    what=f"sequence{'s' if len(names) > 1 else ''} {', '.join(names)}"))
-        if lidar == "real":
-            tree_problems.add(line)
-        else:
-            notes.append(f"lidar: {line}")
-
-    if folders is not None:
-        kinds = {kind: [c["sequence"] for c in rows if c["lidar (auto)"] == kind]
-                 for kind in ("real", "simulated/none")}
-        notes.append("lidar: dataset.lidar=auto uses real sweeps for " + (", ".join(kinds["real"]) or "no scene")
-                     + (f"; the SIMULATED stand-in (or none) for {', '.join(kinds['simulated/none'])}"
-                        if kinds["simulated/none"] else ""))
+    _lidar_lines(root, rows, folders, unswept, lidar, tree_problems, notes)
     for problem in scene_problems:  # a label file already reported unreadable says it better
         if not isinstance(problem, InputError) or problem.path not in unreadable:
             problems.add(str(problem))
