@@ -53,7 +53,7 @@ def difficulty_masks(truncated: ArrayLike, occluded: ArrayLike, box_height: Arra
     h = np.asarray(box_height, dtype=np.float64).reshape(-1)
     if not len(tr) == len(oc) == len(h):
         raise ValueError(f"truncated, occluded and box_height must have equal lengths, got "
-                               f"{len(tr)}, {len(oc)}, {len(h)}")
+                         f"{len(tr)}, {len(oc)}, {len(h)}")
     return np.column_stack([(tr <= t) & (oc <= o) & (h >= m) for t, o, m in LEVELS.values()]).reshape(-1, 3)
 
 
@@ -91,7 +91,7 @@ def _boxes(boxes: ArrayLike, name: str) -> NDArray[np.float64]:
         return np.zeros((0, 5))
     if arr.ndim != 2 or arr.shape[1] != 5:
         raise ValueError(f"{name} must have shape (N, 5) (x, y, heading, half_length, half_width), "
-                               f"got {arr.shape}")
+                         f"got {arr.shape}")
     if not np.isfinite(arr).all():
         raise ValueError(f"{name} contains NaN or infinity")
     return arr
@@ -192,7 +192,7 @@ def bev_average_precision(frames: Sequence[APFrame], iou_threshold: float = IOU_
         ignore = np.asarray(frame[2], dtype=bool).reshape(-1) if len(gt) else np.zeros(0, dtype=bool)
         if len(levels) != len(gt) or len(ignore) != len(gt):
             raise ValueError(f"AP frame {k}: {len(gt)} gt boxes but {len(levels)} level rows and "
-                                   f"{len(ignore)} ignore flags")
+                             f"{len(ignore)} ignore flags")
         det = _boxes(frame[3], f"frame {k} det_boxes")
         parsed.append((gt, levels, ignore, det, _scores(frame[4], len(det))))
     out: dict = {"n_gt": {}, "n_detections": sum(len(p[3]) for p in parsed), "iou_threshold": iou_threshold,

@@ -51,7 +51,7 @@ def _frozen(values: NDArray, shape_tail: tuple[int, ...], name: str) -> NDArray[
         out = out.reshape((0, *shape_tail))
     if out.ndim != 1 + len(shape_tail) or out.shape[1:] != shape_tail:
         raise RecordError(f"raw detection {name} must have shape (N{''.join(f', {d}' for d in shape_tail)}), "
-                               f"got {out.shape}")
+                          f"got {out.shape}")
     if not np.isfinite(out).all():
         raise RecordError(f"raw detection {name} contains NaN or infinity")
     out.flags.writeable = False
@@ -85,7 +85,7 @@ class RawDetections:
         n = len(self.boxes)
         if len(self.score) != n or len(self.bbox2d) != n:
             raise RecordError(f"raw detections: {n} boxes, {len(self.score)} scores, "
-                                   f"{len(self.bbox2d)} image boxes")
+                              f"{len(self.bbox2d)} image boxes")
 
     def __len__(self) -> int:
         return len(self.boxes)

@@ -241,7 +241,7 @@ def check_scenes(spec: object, root: KittiTrackingRoot | str | Path
         if overlap:
             s, a, b = overlap[0]
             problems.append(ConfigError(f"dataset.scenes: scene {item!r} overlaps scene {s}:{a}-{b}; each frame "
-                                              "may be evaluated once"))
+                                        "may be evaluated once"))
             continue  # its frames are another scene's
         resolved.append((sequence, start, stop))
         scenes.append((sequence, start, stop))

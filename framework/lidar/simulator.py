@@ -156,7 +156,7 @@ class TrackingDrive:
         """The scene of ``frame`` in its velodyne frame."""
         if not 0 <= frame < len(self.world_to_velo):
             raise ValueError(f"sequence {self.sequence:04d}: frame {frame} outside the ego poses "
-                                   f"(0..{len(self.world_to_velo) - 1})")
+                             f"(0..{len(self.world_to_velo) - 1})")
         p = self.params
         gt = self.labels.get(frame)
         parts = [sc.ego_primitives(p.sensor), sw.world_to_frame(self.world_prims, self.world_to_velo[frame])]

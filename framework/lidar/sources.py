@@ -291,7 +291,7 @@ class AutoLidar:
             return self.kinds[int(sequence)]
         except KeyError:
             raise ValueError(f"dataset.lidar=auto: sequence {int(sequence):04d} is not one of the run's "
-                                   f"scenes ({', '.join(f'{s:04d}' for s in self.kinds)})") from None
+                             f"scenes ({', '.join(f'{s:04d}' for s in self.kinds)})") from None
 
     def is_stand_in_for(self, sequence: int) -> bool:
         """Whether the sweeps of ``sequence`` are simulated."""
