@@ -217,5 +217,5 @@ def test_interpolated_ap_points() -> None:
     # one of two boxes found, first in the ranking: R40 = 20/40, R11 = 6/11 (r = 0 .. 0.5)
     assert interpolated_ap(np.array([True]), np.array([1.0]), 2, 40) == pytest.approx(0.5)
     assert interpolated_ap(np.array([True]), np.array([1.0]), 2, 11) == pytest.approx(6 / 11)
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError, match=r"gt_boxes must have shape \(N, 5\)"):  # a caller's bug, not input
         bev_average_precision([(np.zeros((1, 4)), [[1, 1, 1]], [False], np.zeros((0, 5)), [])])
