@@ -8,14 +8,23 @@ registry is built only for such tests (importing every plugin costs a second).
 
 from __future__ import annotations
 
+import os
 from functools import cache
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
+from hypothesis import settings
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
+
+# Property-based tests draw the same examples on every run (a test suite is a measurement too: the same
+# command gives the same result, and a failure seen once can be reproduced). HYPOTHESIS_PROFILE=explore draws
+# fresh examples, to hunt for new failures on purpose.
+settings.register_profile("reproducible", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "reproducible"))
 
 
 @cache

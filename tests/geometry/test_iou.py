@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 import shapely
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from framework.geometry.bev import bev_corners
@@ -46,13 +46,21 @@ def _polygons(bev: np.ndarray) -> np.ndarray:
     return shapely.polygons(bev_corners(bev))
 
 
+#: Shapely's overlay on a fixed precision grid. Why: its floating-point overlay can lose an intersection
+#: whose edges are collinear (two boxes of one centre and heading, one longer: GEOS returns the two corner
+#: points, area 0, for an overlap of 4.05 m²). Snap-rounding to 1e-12 m is robust and moves the area by
+#: ~1e-11 m², far below the tolerance TOL.
+ORACLE_GRID = 1e-12
+
+
 def _oracle_intersection(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return shapely.area(shapely.intersection(_polygons(a)[:, None], _polygons(b)[None, :]))
+    return shapely.area(shapely.intersection(_polygons(a)[:, None], _polygons(b)[None, :], grid_size=ORACLE_GRID))
 
 
 def _oracle_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     pa, pb = _polygons(a)[:, None], _polygons(b)[None, :]
-    return shapely.area(shapely.intersection(pa, pb)) / shapely.area(shapely.union(pa, pb))
+    return (shapely.area(shapely.intersection(pa, pb, grid_size=ORACLE_GRID))
+            / shapely.area(shapely.union(pa, pb, grid_size=ORACLE_GRID)))
 
 
 def _oracle_3d(a: tuple, b: tuple, generalized: bool) -> np.ndarray:
@@ -61,12 +69,12 @@ def _oracle_3d(a: tuple, b: tuple, generalized: bool) -> np.ndarray:
     top_a, bot_a = (a_z + a_hh)[:, None], (a_z - a_hh)[:, None]
     top_b, bot_b = (b_z + b_hh)[None, :], (b_z - b_hh)[None, :]
     overlap_h = np.maximum(0.0, np.minimum(top_a, top_b) - np.maximum(bot_a, bot_b))
-    inter = shapely.area(shapely.intersection(pa, pb)) * overlap_h
+    inter = shapely.area(shapely.intersection(pa, pb, grid_size=ORACLE_GRID)) * overlap_h
     union = shapely.area(pa) * 2 * a_hh[:, None] + shapely.area(pb) * 2 * b_hh[None, :] - inter
     iou = inter / union
     if not generalized:
         return iou
-    enclosing = shapely.area(shapely.convex_hull(shapely.union(pa, pb))) * (
+    enclosing = shapely.area(shapely.convex_hull(shapely.union(pa, pb, grid_size=ORACLE_GRID))) * (
         np.maximum(top_a, top_b) - np.minimum(bot_a, bot_b))
     return iou - (enclosing - union) / enclosing
 
@@ -105,6 +113,7 @@ def test_iou3d_and_giou3d_match_shapely_and_are_symmetric(a: tuple, b: tuple) ->
 
 @FAST
 @given(box_row, st.floats(-1e-9, 1e-9), st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(0.5, 1.5))
+@example(row=(0.0, 1e-06, 1.12109375, 1.25, 1.0), dh=0.0, dx=0.0, dy=0.0, scale=0.8094766532098404)  # collinear edges
 def test_intersection_nearly_parallel_edges_matches_shapely(row: tuple, dh: float, dx: float, dy: float,
                                                             scale: float) -> None:
     # Headings a hair apart make clip edges nearly parallel to subject edges: the hard case for clipping.
