@@ -19,11 +19,11 @@ lidar_check:                # mode=lidar_check: the real KITTI object frames the
 
 hydra:
   run:
-    # results/runs/<detector>/<tracker>[-<variant>]; the variant is the sorted tracker/detector overrides
-    dir: ${results_dir}/runs/${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task},${detector.name},${tracker.name},${oc.select:row.overrides,null}}
+    # results/runs/<detector>/<tracker>[-<variant>]; the variant is every value that differs from its default (framework.config.variant_name)
+    dir: ${results_dir}/runs/${detector.name}/${tracker.name}${pb_suffix:${detector.name},${tracker.name}}
   sweep:
     dir: ${results_dir}/runs
-    subdir: ${detector.name}/${tracker.name}${pb_suffix:${hydra:overrides.task},${detector.name},${tracker.name},${oc.select:row.overrides,null}}
+    subdir: ${detector.name}/${tracker.name}${pb_suffix:${detector.name},${tracker.name}}
   job:
     chdir: false
   callbacks:

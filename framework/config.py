@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import re
 import typing
 from pathlib import Path
 from typing import Any
 
 import yaml
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 import framework
 from framework.api import PluginSpec
@@ -30,9 +29,11 @@ from framework.runner import RunSettings
 
 REPO_ROOT = Path(framework.__file__).resolve().parents[1]
 CONF_DIR = REPO_ROOT / "conf"
-#: Overrides that choose *what* runs, not a variant of it (they are already in the directory name).
-_NOT_VARIANT = re.compile(r"^(\+?experiment=|\+?row=|detector=|tracker=|mode=|force=|hydra[./]|dataset\.root=|"
-                          r"detector\.path=|dataset\.lidar_cache=|results_dir=|progress=|debug=|\+?tune\.)")
+#: Keys of the composed config that choose *what* runs or *where* its inputs are, never a variant of it
+#: (the plugin names are in the directory already; paths are named by the ``inputs=<digest>`` token).
+_NOT_VARIANT = frozenset({"detector.name", "tracker.name", "detector.path", "dataset.root", "dataset.lidar_cache"})
+#: The parts of the composed config whose values make a variant: the config groups, then the top-level seed.
+VARIANT_GROUPS = ("dataset", "detector", "tracker", "eval")
 
 
 def _schema_of(params: type, name: str | None = None) -> type:
@@ -73,53 +74,90 @@ def register_configs(registry: Registry) -> None:
     register_variant_resolver(registry)
 
 
-def _parse_value(text: str) -> Any:
-    """An override's value as YAML would read it (``True``/``true`` → True, ``0.15`` → 0.15)."""
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
-
-
-def _format_value(value: Any) -> str:
+def format_value(value: Any) -> str:
+    """A value as the variant shows it: ``true``/``false``, ``0`` for an integral float (a cutoff row's
+    ``no_genuity_min_probability: 0`` reads 0.0 through its float schema), lists as Python prints them."""
     if isinstance(value, bool):
         return str(value).lower()
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
     return str(value)
 
 
-def variant_name(task_overrides: list[str], defaults: dict[str, dict[str, Any]] | None = None) -> str:
-    """The run's variant: overrides that change a tracker/detector/dataset value, sorted.
+def _leaves(node: Any, prefix: str) -> dict[str, Any]:
+    """``{"a": {"b": 1}}`` → ``{"<prefix>.a.b": 1}``: dicts are walked, lists and scalars are leaves."""
+    if not isinstance(node, dict):
+        return {prefix: node}
+    out: dict[str, Any] = {}
+    for key, value in node.items():
+        out.update(_leaves(value, f"{prefix}.{key}"))
+    return out
 
-    The ``tracker.`` prefix is dropped and values are normalised (``True`` → ``true``); an override
-    that sets a plugin key to its default is not a variant, so ``tracker.genuity=true`` and no
-    override name the same run. ``python run.py tracker=pdfmht tracker.genuity=false`` →
-    ``genuity=false``: the directory ``results/runs/pointrcnn/pdfmht-genuity=false`` and the key of
-    the paper's row. ``defaults`` maps "tracker"/"detector" to the chosen plugin's default values.
+
+def _merge(base: dict, extra: Any) -> dict:
+    """``extra`` (a YAML mapping) written over ``base``, recursively."""
+    out = dict(base)
+    for key, value in (extra or {}).items() if isinstance(extra, dict) else ():
+        out[key] = _merge(out[key], value) if isinstance(out.get(key), dict) and isinstance(value, dict) else value
+    return out
+
+
+def _yaml_of(path: Path) -> dict:
+    """A config file's values without its defaults list (``{}`` for a missing file)."""
+    if not path.is_file():
+        return {}
+    values = yaml.safe_load(path.read_text()) or {}
+    values.pop("defaults", None)
+    return values
+
+
+def baseline(registry: Registry, detector: str, tracker: str, choices: dict[str, str] | None = None) -> dict:
+    """What a run of ``detector`` and ``tracker`` is when nothing is set: each plugin's params dataclass (its
+    schema) with its ``conf/<kind>/<name>.yaml`` over it, ``conf/dataset``/``conf/eval`` likewise, the seed of
+    ``conf/config.yaml``, and the values the chosen experiment sets outright (``+experiment=real_vs_sim``
+    runs scene 0 and names no variant for it). A value that differs from this is the run's variant."""
+    choices = choices or {}
+    top = _yaml_of(CONF_DIR / "config.yaml")
+    out: dict[str, Any] = {"seed": top.get("seed", 0)}
+    for kind, name, table in (("detector", detector, registry.detectors), ("tracker", tracker, registry.trackers)):
+        schema = OmegaConf.to_container(OmegaConf.structured(_schema(table[name]))) if name in table else {}
+        out[kind] = _merge(schema, _yaml_of(CONF_DIR / kind / f"{name}.yaml"))
+    out["eval"] = _merge(OmegaConf.to_container(OmegaConf.structured(_schema_of(EvalParams))),
+                         _yaml_of(CONF_DIR / "eval" / f"{choices.get('eval', 'paper')}.yaml"))
+    out["dataset"] = _yaml_of(CONF_DIR / "dataset" / f"{choices.get('dataset', 'kitti')}.yaml")
+    experiment = choices.get("experiment")
+    if experiment:
+        values = _yaml_of(CONF_DIR / "experiment" / f"{experiment}.yaml")
+        out = _merge(out, {key: values[key] for key in (*VARIANT_GROUPS, "seed") if key in values})
+    return out
+
+
+def variant_name(actual: dict[str, Any], base: dict[str, Any], resolve: Any = None) -> str:
+    """The run's variant: every value of ``actual`` (the composed config's groups, unresolved) that differs
+    from ``base`` (:func:`baseline`), as ``key=value``, sorted, joined by commas.
+
+    The ``tracker.`` prefix is dropped; a key the baseline does not have is written as Hydra adds it,
+    ``+detector.camera_params.min_probability=0.65``; a value equal to its default is no variant, so
+    ``tracker.genuity=true`` and nothing name the same run. ``python run.py tracker=pdfmht
+    tracker.genuity=false`` → ``genuity=false``: the directory ``results/runs/pointrcnn/pdfmht-genuity=false``
+    and the key of the paper's row. ``resolve(key)`` gives the resolved value of a changed key (default: as is).
     """
+    want = {}
+    for group, node in actual.items():
+        want.update(_leaves(node, group) if isinstance(node, dict) else {group: node})
+    have = {}
+    for group, node in base.items():
+        have.update(_leaves(node, group) if isinstance(node, dict) else {group: node})
     kept = []
-    for override in task_overrides:
-        if _NOT_VARIANT.match(override) or "=" not in override:
+    for key, value in want.items():
+        if key in _NOT_VARIANT or (key in have and value == have[key]):
             continue
-        key, _, text = override.partition("=")
-        value = _parse_value(text)
-        kind, _, field_name = key.partition(".")
-        if defaults and kind in defaults and field_name in defaults[kind]:
-            default = defaults[kind][field_name]
-            if value == default or (isinstance(default, list) and list(value or []) == default):
-                continue
-        kept.append(f"{key.removeprefix('tracker.')}={_format_value(value)}")
+        shown = resolve(key) if resolve is not None else value
+        if isinstance(shown, (DictConfig, ListConfig)):
+            shown = OmegaConf.to_container(shown, resolve=True)
+        name = f"+{key}" if key not in have else key.removeprefix("tracker.")
+        kept.append(f"{name}={format_value(shown)}")
     return ",".join(sorted(kept)).replace("/", "_")
-
-
-def run_overrides(task_overrides: list[str], row_overrides: list[str] | None = None) -> list[str]:
-    """The overrides that define a run: the command line's plus those of its paper-table row.
-
-    A row (``conf/row/<name>.yaml``, selected by ``+row=<name>``) sets its values in YAML and lists
-    the same settings as command-line overrides in ``row.overrides``, so a row run and the equivalent
-    command line share one directory, one variant name and one cache entry
-    (``tests/cli/test_experiments.py`` checks that both compose to the same config).
-    """
-    return list(task_overrides) + list(row_overrides or [])
 
 
 def config_hash(cfg: DictConfig) -> str:
@@ -139,25 +177,6 @@ def config_hash(cfg: DictConfig) -> str:
     if calibration and Path(calibration).is_file():  # a refitted file is a new run, whatever its name
         keep["calibration_sha256"] = hashlib.sha256(Path(calibration).read_bytes()).hexdigest()
     return hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode()).hexdigest()
-
-
-def plugin_defaults(registry: Registry, detector: str, tracker: str) -> dict[str, dict[str, Any]]:
-    """Default config values of the chosen detector and tracker."""
-    out: dict[str, dict[str, Any]] = {"dataset": _dataset_defaults()}
-    for kind, name, table in (("detector", detector, registry.detectors), ("tracker", tracker, registry.trackers)):
-        if name in table:
-            out[kind] = dataclasses.asdict(table[name].params())
-    return out
-
-
-def _dataset_defaults() -> dict[str, Any]:
-    """``scenes`` and ``lidar`` of ``conf/dataset/kitti.yaml``: ``dataset.scenes=paper`` names the same run as no
-    override (the paper table's grid sweeps ``dataset.scenes: paper,train``)."""
-    try:
-        values = yaml.safe_load((CONF_DIR / "dataset" / "kitti.yaml").read_text()) or {}
-    except (OSError, yaml.YAMLError):
-        return {}
-    return {key: values[key] for key in ("scenes", "lidar") if key in values}
 
 
 def _register_resolvers() -> None:
@@ -181,19 +200,32 @@ def input_paths(cfg: DictConfig, registry: Registry) -> dict[str, str]:
     return paths
 
 
-def run_variant(cfg: DictConfig, task_overrides: list[str], row_overrides: list[str] | None,
-                registry: Registry) -> str:
-    """The run's variant: :func:`variant_name` of its overrides, plus ``inputs=<digest>`` when any path
+def run_variant(cfg: DictConfig, registry: Registry) -> str:
+    """The run's variant: :func:`variant_name` of its composed config, plus ``inputs=<digest>`` when any path
     setting points outside the embedded data, so runs on different inputs never share a directory."""
     from framework.identity import input_token
 
+    actual = {key: OmegaConf.to_container(cfg[key], resolve=False) if isinstance(cfg.get(key), DictConfig)
+              else cfg.get(key) for key in (*VARIANT_GROUPS, "seed") if key in cfg}
     detector = str(OmegaConf.select(cfg, "detector.name", default=""))
     tracker = str(OmegaConf.select(cfg, "tracker.name", default=""))
-    name = variant_name(run_overrides(task_overrides, row_overrides), plugin_defaults(registry, detector, tracker))
+    base = baseline(registry, detector, tracker, _choices(cfg))
+    name = variant_name(actual, base, lambda key: OmegaConf.select(cfg, key))
     token = input_token(input_paths(cfg, registry))
     if token:
         name = f"{name},inputs={token}" if name else f"inputs={token}"
     return name
+
+
+def _choices(cfg: DictConfig) -> dict[str, str]:
+    """Hydra's chosen option of every config group (``hydra.runtime.choices``): in the config while Hydra
+    names the run directory, in :class:`HydraConfig` inside the job; empty outside Hydra."""
+    choices = OmegaConf.select(cfg, "hydra.runtime.choices", default=None)
+    if choices is None:
+        from hydra.core.hydra_config import HydraConfig
+
+        choices = HydraConfig.get().runtime.choices if HydraConfig.initialized() else {}
+    return {str(k): str(v) for k, v in dict(choices).items() if v is not None}
 
 
 def check_results_dir(value: Any) -> str:
@@ -215,15 +247,14 @@ def check_results_dir(value: Any) -> str:
 
 
 def register_variant_resolver(registry: Registry) -> None:
-    """``${pb_suffix:overrides,detector,tracker,row}`` → ``-<variant>`` or "" for the run directory.
+    """``${pb_suffix:}`` → ``-<variant>`` or "" for the run directory (:func:`run_variant` of the root config).
 
     It also checks ``results_dir`` (Hydra creates the run directory from it before any of our code
     runs, so this resolver is the first place that can refuse an empty or unusable one).
     """
-    def suffix(overrides: list[str], detector: str, tracker: str, row_overrides: list[str] | None = None, *,
-               _root_: DictConfig) -> str:
+    def suffix(*_: Any, _root_: DictConfig) -> str:
         check_results_dir(OmegaConf.select(_root_, "results_dir", default=None))
-        name = run_variant(_root_, overrides, row_overrides, registry)
+        name = run_variant(_root_, registry)
         return f"-{name}" if name else ""
 
     OmegaConf.register_new_resolver("pb_suffix", suffix, replace=True)

@@ -20,8 +20,7 @@ def run_mode(cfg: DictConfig, context: ModeContext) -> None:
     from framework.config import run_variant, settings_from_config
     from framework.runner import cached_result, execute, plan_run
 
-    row = OmegaConf.select(cfg, "row.overrides", default=None)
-    variant = run_variant(cfg, list(context.overrides), row, context.registry)
+    variant = run_variant(cfg, context.registry)
     output_dir = context.output_dir
     settings = settings_from_config(cfg, output_dir, variant)
     plan = plan_run(settings, context.registry)  # validates every value before any work

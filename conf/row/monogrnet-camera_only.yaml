@@ -8,4 +8,3 @@ row:
   name: monogrnet-camera_only
   paper_row: "MonoGRNet / PDFMHT"
   data: "mono3d from RRC 2D (stand-in for MonoGRNet)"
-  overrides: []   # the same settings as command-line overrides (run directory, cache key)

@@ -21,4 +21,3 @@ row:
     tuned_on: scenes 10-20 (dataset.scenes=train)
     objective: monogrnet-fusion_wo_genuity
     source: results/tune/monogrnet.yaml
-  overrides: [tracker.detectability=false, +detector.camera_params.min_probability=0.65]   # the same settings as command-line overrides (run directory, cache key)

@@ -8,4 +8,3 @@ row:
   name: monogrnet-fusion
   paper_row: "MonoGRNet + sparse lidar / PDFMHT"
   data: "mono3d from RRC 2D + 6 lasers of lidar (real for scene 0, simulated for scenes 1-9)"
-  overrides: []   # the same settings as command-line overrides (run directory, cache key)

@@ -10,4 +10,3 @@ row:
   name: monogrnet-fusion_wo_detectability
   paper_row: "MonoGRNet + sparse lidar / w/o Detectability"
   data: "mono3d from RRC 2D + 6 lasers of lidar (real for scene 0, simulated for scenes 1-9)"
-  overrides: [tracker.detectability=false]   # the same settings as command-line overrides (run directory, cache key)

@@ -13,4 +13,3 @@ row:
   name: monogrnet-fusion_wo_genuity
   paper_row: "MonoGRNet + sparse lidar / w/o Genuity, cutoff 0.15 (authors' note)"
   data: "mono3d from RRC 2D + 6 lasers of lidar (real for scene 0, simulated for scenes 1-9)"
-  overrides: [tracker.genuity=false]   # the same settings as command-line overrides (run directory, cache key)

@@ -8,4 +8,3 @@ row:
   name: pointrcnn-ab3dmot
   paper_row: "PointRCNN / AB3DMOT"
   data: "real PointRCNN detections"
-  overrides: []   # the same settings as command-line overrides (run directory, cache key)

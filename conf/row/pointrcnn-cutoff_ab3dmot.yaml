@@ -18,4 +18,3 @@ row:
     tuned_on: scenes 10-20 (dataset.scenes=train)
     objective: pointrcnn-wo_genuity
     source: results/tune/pointrcnn.yaml
-  overrides: [detector.min_probability=0.5]   # the same settings as command-line overrides (run directory, cache key)

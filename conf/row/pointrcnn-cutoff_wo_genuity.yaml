@@ -22,4 +22,3 @@ row:
     tuned_on: scenes 10-20 (dataset.scenes=train)
     objective: pointrcnn-wo_genuity
     source: results/tune/pointrcnn.yaml
-  overrides: [tracker.genuity=false, detector.min_probability=0.5, tracker.no_genuity_min_probability=0]   # the same settings as command-line overrides (run directory, cache key)

@@ -8,4 +8,3 @@ row:
   name: pointrcnn-pdfmht
   paper_row: "PointRCNN / PDFMHT"
   data: "real PointRCNN detections"
-  overrides: []   # the same settings as command-line overrides (run directory, cache key)

@@ -10,4 +10,3 @@ row:
   name: pointrcnn-wo_detectability
   paper_row: "PointRCNN / w/o Detectability"
   data: "real PointRCNN detections"
-  overrides: [tracker.detectability=false]   # the same settings as command-line overrides (run directory, cache key)

@@ -13,4 +13,3 @@ row:
   name: pointrcnn-wo_genuity
   paper_row: "PointRCNN / w/o Genuity, cutoff 0.15 (authors' note)"
   data: "real PointRCNN detections"
-  overrides: [tracker.genuity=false]   # the same settings as command-line overrides (run directory, cache key)

@@ -11,4 +11,3 @@ row:
   name: realsim-pointrcnn_lidar_visibility
   paper_row: "PointRCNN / PDFMHT, lidar visibility (not in the paper)"
   data: "real PointRCNN detections; lidar for visibility only"
-  overrides: [tracker.visibility=lidar]   # the same settings as command-line overrides (run directory, cache key)

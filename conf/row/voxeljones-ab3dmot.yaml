@@ -8,4 +8,3 @@ row:
   name: voxeljones-ab3dmot
   paper_row: "Voxel Jones / AB3DMOT (not in the paper)"
   data: "VoxelJones (BT630); real lidar for scene 0, simulated for scenes 1-9"
-  overrides: []   # the same settings as command-line overrides (run directory, cache key)

@@ -20,4 +20,3 @@ row:
     tuned_on: scenes 10-20 (dataset.scenes=train)
     objective: voxeljones-wo_genuity
     source: results/tune/voxeljones.yaml
-  overrides: [tracker.detectability=false, detector.min_probability=0.35]   # the same settings as command-line overrides (run directory, cache key)

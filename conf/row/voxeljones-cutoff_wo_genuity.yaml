@@ -22,4 +22,3 @@ row:
     tuned_on: scenes 10-20 (dataset.scenes=train)
     objective: voxeljones-wo_genuity
     source: results/tune/voxeljones.yaml
-  overrides: [tracker.genuity=false, detector.min_probability=0.35, tracker.no_genuity_min_probability=0]   # the same settings as command-line overrides (run directory, cache key)

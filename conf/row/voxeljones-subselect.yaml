@@ -10,4 +10,3 @@ row:
   name: voxeljones-subselect
   paper_row: "Voxel Jones / subselect environment"
   data: "VoxelJones (BT630); real lidar for scene 0, simulated for scenes 1-9"
-  overrides: [detector.subselect=0.33]   # the same settings as command-line overrides (run directory, cache key)

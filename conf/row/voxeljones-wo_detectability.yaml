@@ -10,4 +10,3 @@ row:
   name: voxeljones-wo_detectability
   paper_row: "Voxel Jones / w/o Detectability"
   data: "VoxelJones (BT630); real lidar for scene 0, simulated for scenes 1-9"
-  overrides: [tracker.detectability=false]   # the same settings as command-line overrides (run directory, cache key)

@@ -13,4 +13,3 @@ row:
   name: voxeljones-wo_genuity
   paper_row: "Voxel Jones / w/o Genuity, cutoff 0.15 (authors' note)"
   data: "VoxelJones (BT630); real lidar for scene 0, simulated for scenes 1-9"
-  overrides: [tracker.genuity=false]   # the same settings as command-line overrides (run directory, cache key)
