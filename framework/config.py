@@ -94,11 +94,12 @@ def _leaves(node: Any, prefix: str) -> dict[str, Any]:
     return out
 
 
-def _merge(base: dict, extra: Any) -> dict:
-    """``extra`` (a YAML mapping) written over ``base``, recursively."""
+def merge_values(base: dict, extra: Any) -> dict:
+    """``extra`` (a YAML mapping) written over ``base``, recursively (keys new to ``base`` go last, in order)."""
     out = dict(base)
     for key, value in (extra or {}).items() if isinstance(extra, dict) else ():
-        out[key] = _merge(out[key], value) if isinstance(out.get(key), dict) and isinstance(value, dict) else value
+        nested = isinstance(out.get(key), dict) and isinstance(value, dict)
+        out[key] = merge_values(out[key], value) if nested else value
     return out
 
 
@@ -111,6 +112,19 @@ def _yaml_of(path: Path) -> dict:
     return values
 
 
+def overrides_of(settings: dict[str, Any], base: dict[str, Any]) -> list[str]:
+    """``settings`` (nested values, as a row file sets them) as command-line overrides, in file order:
+    ``tracker.genuity=false``, and ``+key=value`` for a key ``base`` (:func:`baseline`) does not have."""
+    have = {}
+    for group, node in base.items():
+        have.update(_leaves(node, group) if isinstance(node, dict) else {group: node})
+    out = []
+    for group, node in settings.items():
+        for key, value in (_leaves(node, group) if isinstance(node, dict) else {group: node}).items():
+            out.append(f"{'' if key in have else '+'}{key}={format_value(value)}")
+    return out
+
+
 def baseline(registry: Registry, detector: str, tracker: str, choices: dict[str, str] | None = None) -> dict:
     """What a run of ``detector`` and ``tracker`` is when nothing is set: each plugin's params dataclass (its
     schema) with its ``conf/<kind>/<name>.yaml`` over it, ``conf/dataset``/``conf/eval`` likewise, the seed of
@@ -121,14 +135,14 @@ def baseline(registry: Registry, detector: str, tracker: str, choices: dict[str,
     out: dict[str, Any] = {"seed": top.get("seed", 0)}
     for kind, name, table in (("detector", detector, registry.detectors), ("tracker", tracker, registry.trackers)):
         schema = OmegaConf.to_container(OmegaConf.structured(_schema(table[name]))) if name in table else {}
-        out[kind] = _merge(schema, _yaml_of(CONF_DIR / kind / f"{name}.yaml"))
-    out["eval"] = _merge(OmegaConf.to_container(OmegaConf.structured(_schema_of(EvalParams))),
+        out[kind] = merge_values(schema, _yaml_of(CONF_DIR / kind / f"{name}.yaml"))
+    out["eval"] = merge_values(OmegaConf.to_container(OmegaConf.structured(_schema_of(EvalParams))),
                          _yaml_of(CONF_DIR / "eval" / f"{choices.get('eval', 'paper')}.yaml"))
     out["dataset"] = _yaml_of(CONF_DIR / "dataset" / f"{choices.get('dataset', 'kitti')}.yaml")
     experiment = choices.get("experiment")
     if experiment:
         values = _yaml_of(CONF_DIR / "experiment" / f"{experiment}.yaml")
-        out = _merge(out, {key: values[key] for key in (*VARIANT_GROUPS, "seed") if key in values})
+        out = merge_values(out, {key: values[key] for key in (*VARIANT_GROUPS, "seed") if key in values})
     return out
 
 

@@ -83,7 +83,7 @@ def paper_table_mode(cfg: DictConfig, context: ModeContext) -> None:
 
 def tune_mode(cfg: DictConfig, context: ModeContext) -> None:
     """``mode=tune``: choose a block's detection cutoff on scenes 10-20."""
-    from framework.tuning import tune_from_config
+    from framework.tune import tune_from_config
 
     tune_from_config(cfg, list(context.overrides))
 
