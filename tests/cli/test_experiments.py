@@ -33,10 +33,13 @@ def composer():
 
 @pytest.mark.parametrize("row", ROWS)
 def test_each_row_equals_its_command_line(composer, row: str) -> None:
-    """A row's YAML values and its ``row.overrides`` must be the same run (same cache key and directory)."""
+    """A row's YAML values and its equivalent command line must be the same run (same config and cache key;
+    the same directory: tests/cli/test_variant.py)."""
+    from framework.rows import read_row
+
     via_row = composer([f"+row={row}"])
     det, trk = via_row.detector.name, via_row.tracker.name
-    via_cli = composer([f"detector={det}", f"tracker={trk}", *via_row.row.overrides])
+    via_cli = composer([f"detector={det}", f"tracker={trk}", *read_row(CONF_ROW / f"{row}.yaml").overrides])
     for key in ("detector", "tracker", "dataset", "eval"):
         assert OmegaConf.to_container(via_row[key], resolve=True) == OmegaConf.to_container(via_cli[key], resolve=True)
     assert config_hash(via_row) == config_hash(via_cli)
@@ -61,7 +64,7 @@ def test_the_paper_table_grid_runs_every_row_on_the_test_and_the_training_scenes
 
 
 def _cutoff_rows() -> dict[str, list]:
-    from framework.tuning import row_configs
+    from framework.rows import row_configs
 
     blocks: dict[str, list] = {}
     for row in row_configs():
@@ -72,7 +75,9 @@ def _cutoff_rows() -> dict[str, list]:
 
 def test_a_tuned_cutoff_applies_to_every_row_of_its_block_and_says_so() -> None:
     """The same cutoff policy for every row of a block; a row that uses a cutoff names it."""
-    from framework.tuning import TUNED, block_rows, cutoff_overrides, fmt_cutoff
+    from framework.config import merge_values
+    from framework.rows import block_rows
+    from framework.tune import TUNED, cutoff_settings, fmt_cutoff
 
     for block, cut_rows in _cutoff_rows().items():
         base = {r.name for r in block_rows(block)}
@@ -80,7 +85,7 @@ def test_a_tuned_cutoff_applies_to_every_row_of_its_block_and_says_so() -> None:
         (value,) = {r.cutoff for r in cut_rows}
         for row in cut_rows:
             base_row = next(r for r in block_rows(block) if r.name == row.base)
-            assert row.overrides == (*base_row.overrides, *cutoff_overrides(base_row, value))
+            assert row.settings == merge_values(base_row.settings, cutoff_settings(base_row, value))
             assert row.paper_row.endswith(f", cutoff {fmt_cutoff(value)} ({TUNED})")
             assert (row.detector, row.tracker) == (base_row.detector, base_row.tracker)
     for name in ("pointrcnn-wo_genuity", "voxeljones-wo_genuity", "monogrnet-fusion_wo_genuity"):
@@ -89,7 +94,7 @@ def test_a_tuned_cutoff_applies_to_every_row_of_its_block_and_says_so() -> None:
 
 
 def test_the_authors_cutoff_in_the_names_is_the_trackers_default(composer) -> None:
-    from framework.tuning import AUTHORS_CUTOFF
+    from framework.tune import AUTHORS_CUTOFF
 
     assert composer(["+row=pointrcnn-wo_genuity"]).tracker.no_genuity_min_probability == AUTHORS_CUTOFF
 

@@ -13,7 +13,8 @@ import pytest
 import yaml
 from evaluation_cases import CALIB, car, ground_truth, table
 
-from framework import tuning
+from framework import rows as row_files
+from framework import tune, tuning
 from framework.config import REPO_ROOT
 from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
@@ -139,11 +140,11 @@ def test_no_train_run_no_heldout_number_and_a_partial_grid_fails_the_check(tmp_p
     assert any(f.startswith("PointRCNN / w/o Genuity, cutoff 0.15 (authors' note): no run on scenes 10-20")
                for f in failures)
     assert not any(f.startswith("PointRCNN / PDFMHT:") and "10-20" in f for f in failures)
-    cutoff_rows = [r for r in tuning.row_configs() if r.base and r.block == "pointrcnn"]
+    cutoff_rows = [r for r in row_files.row_configs() if r.base and r.block == "pointrcnn"]
     assert not any("tuned on" in f for f in failures)  # no tuned-cutoff row has run: none is required
     if cutoff_rows:  # once one has run, every one must
         one = cutoff_rows[0]
-        cut = _run_metrics(PAPER_SCENES, 0.3, 80.0, EMBEDDED, tuning.row_variant(one))
+        cut = _run_metrics(PAPER_SCENES, 0.3, 80.0, EMBEDDED, row_files.row_variant(one))
         _write_run(tmp_path / "runs/pointrcnn/cut", {**cut, "tracker": one.tracker}, _curves(0.3))
         failures = paper_table.check_gaps(paper_table.build_paper_table(tmp_path, rescore=False), "pointrcnn")
         assert sum("tuned on 10–20): n_gt nan" in f for f in failures) == len(cutoff_rows) - 1
@@ -216,7 +217,7 @@ def test_the_heldout_mota_is_the_test_run_rescored_at_the_train_threshold(tmp_pa
 # --------------------------------------------------------------------------------------------------
 # mode=tune
 
-#: MOTA on scenes 10-20 of each row at each cutoff (tuning.DEFAULT_VALUES): w/o genuity peaks at 0.25 (tied with
+#: MOTA on scenes 10-20 of each row at each cutoff (tune.DEFAULT_VALUES): w/o genuity peaks at 0.25 (tied with
 #: 0.35), PDFMHT at 0.5, AB3DMOT at the edge (0.8); the mean of the rows peaks at 0.5.
 GRID = {"pointrcnn-pdfmht": [85.6, 85.7, 85.9, 86.0, 86.1, 86.3, 86.2, 86.0],
         "pointrcnn-wo_detectability": [85.5, 85.6, 85.8, 85.9, 86.0, 86.2, 86.1, 85.9],
@@ -235,21 +236,21 @@ def rows_dir(tmp_path: Path) -> Path:
 
 
 def _fake_runner(calls: list):
-    def run(job: tuning.TuneJob) -> tuple[Path, dict]:
+    def run(job: tune.TuneJob) -> tuple[Path, dict]:
         calls.append(job)
-        mota = GRID[job.row.name][list(tuning.DEFAULT_VALUES).index(job.value)]
+        mota = GRID[job.row.name][list(tune.DEFAULT_VALUES).index(job.value)]
         return Path(f"/runs/{job.row.name}/{job.value}"), {"mota": mota, "threshold": 0.5, "hota": 70.0,
                                                             "n_gt": 10183, "scenes": TRAIN_SCENES}
     return run
 
 
 def test_tune_picks_the_argmax_of_the_objective_on_the_train_runs(tmp_path: Path, rows_dir: Path) -> None:
-    calls: list[tuning.TuneJob] = []
-    summary = tuning.tune_block("pointrcnn", tmp_path / "results", runner=_fake_runner(calls), row_dir=rows_dir)
+    calls: list[tune.TuneJob] = []
+    summary = tune.tune_block("pointrcnn", tmp_path / "results", runner=_fake_runner(calls), row_dir=rows_dir)
     assert summary["objective"] == "pointrcnn-wo_genuity"
     assert summary["chosen"] == 0.25  # w/o genuity's best; the tie with 0.35 goes to the smaller cutoff
     assert summary["per_row"]["pointrcnn-pdfmht"]["best"] == 0.5 and not summary["at_edge_of_grid"]
-    assert len(calls) == 4 * len(tuning.DEFAULT_VALUES)
+    assert len(calls) == 4 * len(tune.DEFAULT_VALUES)
     by = {(j.row.name, j.value): j.overrides for j in calls}
     assert by[("pointrcnn-pdfmht", 0.0)] == ()  # below the detector's own 0.03: nothing changes
     assert by[("pointrcnn-pdfmht", 0.25)] == ("detector.min_probability=0.25",)
@@ -261,56 +262,56 @@ def test_tune_picks_the_argmax_of_the_objective_on_the_train_runs(tmp_path: Path
     out = tmp_path / "results" / "tune"
     assert "**Chosen cutoff: 0.25**" in (out / "pointrcnn.md").read_text()
     grid = pd.read_csv(out / "pointrcnn.csv")
-    assert len(grid) == 4 * len(tuning.DEFAULT_VALUES)
+    assert len(grid) == 4 * len(tune.DEFAULT_VALUES)
     assert grid.loc[grid["row"] == "pointrcnn-wo_genuity", "mota"].max() == 84.5
     assert yaml.safe_load((out / "pointrcnn.yaml").read_text())["chosen"] == 0.25
     written = sorted(p.name for p in rows_dir.glob("*cutoff*.yaml"))
     assert written == ["pointrcnn-cutoff_ab3dmot.yaml", "pointrcnn-cutoff_pdfmht.yaml",
                        "pointrcnn-cutoff_wo_detectability.yaml", "pointrcnn-cutoff_wo_genuity.yaml"]
     for path in rows_dir.glob("*cutoff*.yaml"):
-        row = tuning.read_row(path)
+        row = row_files.read_row(path)
         assert row.cutoff == 0.25 and "cutoff 0.25 (tuned on 10–20)" in row.paper_row
         assert "detector.min_probability=0.25" in row.overrides  # the same cut on every row of the block
         assert yaml.safe_load(path.read_text())["detector"]["min_probability"] == 0.25
-    assert tuning.read_row(rows_dir / "pointrcnn-cutoff_wo_genuity.yaml").overrides == (
-        "tracker.genuity=false", "detector.min_probability=0.25", "tracker.no_genuity_min_probability=0")
+    assert row_files.read_row(rows_dir / "pointrcnn-cutoff_wo_genuity.yaml").settings == {
+        "tracker": {"genuity": False, "no_genuity_min_probability": 0}, "detector": {"min_probability": 0.25}}
 
 
 def test_tune_objective_mean_and_a_named_row(tmp_path: Path, rows_dir: Path) -> None:
     kwargs = {"runner": _fake_runner([]), "row_dir": rows_dir, "write_rows": False}
-    mean = tuning.tune_block("pointrcnn", tmp_path / "a", objective="mean", **kwargs)
+    mean = tune.tune_block("pointrcnn", tmp_path / "a", objective="mean", **kwargs)
     assert mean["chosen"] == 0.5 and not mean["at_edge_of_grid"] and not list(rows_dir.glob("*cutoff*"))
     assert "| mean of the rows |" in (tmp_path / "a" / "tune" / "pointrcnn.md").read_text()
-    edge = tuning.tune_block("pointrcnn", tmp_path / "b", objective="pointrcnn-ab3dmot", **kwargs)
+    edge = tune.tune_block("pointrcnn", tmp_path / "b", objective="pointrcnn-ab3dmot", **kwargs)
     assert edge["chosen"] == 0.8 and edge["at_edge_of_grid"]
     assert "the largest value tried" in (tmp_path / "b" / "tune" / "pointrcnn.md").read_text()
-    with pytest.raises(tuning.ConfigError, match=r"tune\.objective"):
-        tuning.tune_block("pointrcnn", tmp_path / "c", objective="nope", **kwargs)
-    with pytest.raises(tuning.ConfigError, match="no rows"):
-        tuning.tune_block("nope", tmp_path / "d", **kwargs)
+    with pytest.raises(tune.ConfigError, match=r"tune\.objective"):
+        tune.tune_block("pointrcnn", tmp_path / "c", objective="nope", **kwargs)
+    with pytest.raises(tune.ConfigError, match="no rows"):
+        tune.tune_block("nope", tmp_path / "d", **kwargs)
 
 
 def test_tune_grid_objective_sweeps_the_objective_alone_and_chooses_the_same(tmp_path: Path, rows_dir: Path) -> None:
-    full = tuning.tune_block("pointrcnn", tmp_path / "a", runner=_fake_runner([]), row_dir=rows_dir, write_rows=False)
-    calls: list[tuning.TuneJob] = []
-    short = tuning.tune_block("pointrcnn", tmp_path / "b", runner=_fake_runner(calls), row_dir=rows_dir,
+    full = tune.tune_block("pointrcnn", tmp_path / "a", runner=_fake_runner([]), row_dir=rows_dir, write_rows=False)
+    calls: list[tune.TuneJob] = []
+    short = tune.tune_block("pointrcnn", tmp_path / "b", runner=_fake_runner(calls), row_dir=rows_dir,
                               write_rows=False, grid_kind="objective")
     assert short["chosen"] == full["chosen"] == 0.25 and short["grid"] == "objective"
     # 8 cutoffs of w/o genuity, then the three other rows once each, at the choice
-    assert len(calls) == len(tuning.DEFAULT_VALUES) + 3
+    assert len(calls) == len(tune.DEFAULT_VALUES) + 3
     assert {j.value for j in calls if j.row.name != "pointrcnn-wo_genuity"} == {0.25}
     text = (tmp_path / "b" / "tune" / "pointrcnn.md").read_text()
     assert "**Chosen cutoff: 0.25**" in text and "(run at the choice only)" in text
-    with pytest.raises(tuning.ConfigError, match=r"tune\.grid"):
-        tuning.tune_block("pointrcnn", tmp_path / "c", runner=_fake_runner([]), row_dir=rows_dir, grid_kind="half")
+    with pytest.raises(tune.ConfigError, match=r"tune\.grid"):
+        tune.tune_block("pointrcnn", tmp_path / "c", runner=_fake_runner([]), row_dir=rows_dir, grid_kind="half")
 
 
 def test_choose_cutoff_reads_only_the_objective_and_breaks_ties_low() -> None:
     grid = pd.DataFrame({"row": ["a"] * 3 + ["b"] * 3, "value": [0.0, 0.1, 0.2] * 2,
                          "mota": [70.0, 72.0, 72.0, 90.0, 80.0, 70.0]})
-    assert tuning.choose_cutoff(grid, "a")[0] == 0.1
-    assert tuning.choose_cutoff(grid, "b")[0] == 0.0
-    assert tuning.choose_cutoff(grid, "mean")[0] == 0.0  # means 80, 76, 71
+    assert tune.choose_cutoff(grid, "a")[0] == 0.1
+    assert tune.choose_cutoff(grid, "b")[0] == 0.0
+    assert tune.choose_cutoff(grid, "mean")[0] == 0.0  # means 80, 76, 71
 
 
 def test_every_cut_key_removes_what_the_no_genuity_cut_removes() -> None:
@@ -323,8 +324,8 @@ def test_every_cut_key_removes_what_the_no_genuity_cut_removes() -> None:
     assert "(prob > p.min_probability)" in inspect.getsource(pointrcnn.PointRCNN.detect)
     assert "probability > p.no_genuity_min_probability" in inspect.getsource(tracker.PDFMHT.step)
     for block in ("pointrcnn", "voxeljones", "monogrnet"):
-        for row in tuning.block_rows(block):
-            key, default = tuning.cut_key(row)
+        for row in row_files.block_rows(block):
+            key, default = tune.cut_key(row)
             assert key.lstrip("+").endswith("min_probability") and 0 <= default <= 0.03
 
 
@@ -352,7 +353,7 @@ def run_scene3(tmp_path_factory: pytest.TempPathFactory):
 def test_the_detector_cut_drops_exactly_what_the_no_genuity_cut_drops(run_scene3) -> None:
     """w/o genuity with the tracker's 0.15 cut and with the detector's 0.15 cut: byte-identical estimates."""
     tracker_cut = run_scene3("tracker.genuity=false")  # no_genuity_min_probability = 0.15, the authors' note
-    row = next(r for r in tuning.block_rows("pointrcnn") if r.name == "pointrcnn-wo_genuity")
-    detector_cut = run_scene3(*row.overrides, *tuning.cutoff_overrides(row, tuning.AUTHORS_CUTOFF))
+    row = next(r for r in row_files.block_rows("pointrcnn") if r.name == "pointrcnn-wo_genuity")
+    detector_cut = run_scene3(*row.overrides, *tune.cutoff_overrides(row, tune.AUTHORS_CUTOFF))
     assert detector_cut == tracker_cut
     assert run_scene3("tracker.genuity=false", "tracker.no_genuity_min_probability=0") != tracker_cut  # it matters
