@@ -217,8 +217,8 @@ def test_a_failing_run_does_not_stop_or_spoil_the_grid(tmp_path: Path) -> None:
     out, _ = proc.communicate(timeout=300)
     assert proc.returncode == 1, out
     assert "run 2 of 2 done" in out and "1 failed run(s)" in out
-    good, bad = tmp_path / "runs" / "pointrcnn" / "none-dataset.scenes=['0:100-153']", \
-        tmp_path / "runs" / "pointrcnn" / "none-dataset.scenes=[99]"
+    # The smoke experiment's own scenes are its default: no variant (framework.config.baseline)
+    good, bad = tmp_path / "runs" / "pointrcnn" / "none", tmp_path / "runs" / "pointrcnn" / "none-dataset.scenes=[99]"
     assert json.loads((good / "metrics.json").read_text())["n_gt"] == 210
     failure = json.loads((bad / "failed.json").read_text())["error"]
     assert "0099" in failure and "label" in failure
