@@ -85,7 +85,7 @@ def tune_mode(cfg: DictConfig, context: ModeContext) -> None:
     """``mode=tune``: choose a block's detection cutoff on scenes 10-20."""
     from framework.tune import tune_from_config
 
-    tune_from_config(cfg, list(context.overrides))
+    tune_from_config(cfg)
 
 
 def lidar_check_mode(cfg: DictConfig, context: ModeContext) -> int:

@@ -3,7 +3,7 @@
 **Detection cutoff** (``python run.py mode=tune tune.block=<block>``, :func:`tune_block`). For every row of
 the block (``conf/row/<block>-*.yaml``: PDFMHT, w/o detectability, w/o genuity, AB3DMOT, ...) and every
 cutoff c of ``tune.values``, the row runs on scenes 10–20 with detections of probability ≤ c dropped *in
-the detector* (:func:`cutoff_overrides`). One cutoff is chosen per block, the argmax of the objective
+the detector* (:func:`cutoff_settings`). One cutoff is chosen per block, the argmax of the objective
 row's MOTA on scenes 10–20 (ties: the smaller cutoff), and written to ``results/tune/<block>.{md,csv,yaml}``
 and to one extra row per base row, ``conf/row/<block>-cutoff_<name>.yaml``, named
 "<row>, cutoff c (tuned on 10–20)". The paper's rows stay as they are (w/o genuity keeps the authors'
@@ -32,7 +32,6 @@ import dataclasses
 import json
 import math
 import os
-import re
 import subprocess
 import sys
 from collections.abc import Callable, Sequence
@@ -60,8 +59,9 @@ GRID_KINDS = ("full", "objective")
 AUTHORS_CUTOFF = 0.15
 #: What a tuned row's name says.
 TUNED = "tuned on 10–20"
-#: Overrides of the tune command passed on to its runs (where the data is, how runs are cached and shown).
-PASSED_ON = re.compile(r"^(dataset\.root|dataset\.lidar|dataset\.lidar_cache|seed|force|debug)=")
+#: Settings of the tune command passed on to its runs when they differ from their defaults (where the data is,
+#: how runs are cached and shown).
+PASSED_ON = ("dataset.root", "dataset.lidar", "dataset.lidar_cache", "seed", "force", "debug")
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -356,7 +356,26 @@ def tune_block(block: str, results_dir: Path, values: Sequence[float] = DEFAULT_
     return summary
 
 
-def tune_from_config(cfg: Any, task_overrides: Sequence[str] = ()) -> dict:
+def passed_on_of(cfg: Any) -> list[str]:
+    """The :data:`PASSED_ON` settings of ``cfg`` that differ from ``conf/`` (unresolved, so the default lidar
+    cache ``${results_dir}/cache/lidar`` stays the runs' own), as overrides for the tune runs."""
+    from omegaconf import OmegaConf
+
+    from framework.config import CONF_DIR, format_value
+
+    defaults = yaml.safe_load((CONF_DIR / "config.yaml").read_text()) or {}
+    defaults["dataset"] = yaml.safe_load((CONF_DIR / "dataset" / "kitti.yaml").read_text()) or {}
+    plain = OmegaConf.to_container(cfg, resolve=False)
+    out = []
+    for key in PASSED_ON:
+        group, _, leaf = key.rpartition(".")
+        have, default = (plain.get(group, {}), defaults.get(group, {})) if group else (plain, defaults)
+        if leaf in have and have[leaf] != default.get(leaf):
+            out.append(f"{key}={format_value(OmegaConf.select(cfg, key))}")
+    return out
+
+
+def tune_from_config(cfg: Any) -> dict:
     """``python run.py mode=tune tune.block=<block> [tune.values=[...]] [tune.objective=...] [tune.n_jobs=N]``.
 
     Without a ``tune:`` section in ``conf/config.yaml`` the keys are given with ``+`` (``+tune.block=pointrcnn``).
@@ -378,7 +397,7 @@ def tune_from_config(cfg: Any, task_overrides: Sequence[str] = ()) -> dict:
                          objective=str(OmegaConf.select(cfg, "tune.objective", default="wo_genuity")),
                          n_jobs=int(OmegaConf.select(cfg, "tune.n_jobs", default=1)),
                          write_rows=bool(OmegaConf.select(cfg, "tune.write_rows", default=True)),
-                         passed_on=[o for o in task_overrides if PASSED_ON.match(o)],
+                         passed_on=passed_on_of(cfg),
                          grid_kind=str(OmegaConf.select(cfg, "tune.grid", default="full")))
     out = Path(cfg.results_dir) / "tune" / f"{block}.md"
     print(out.read_text())

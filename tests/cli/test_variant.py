@@ -105,3 +105,14 @@ def test_the_variant_is_every_value_off_its_default(named, overrides: list[str],
 def test_values_show_as_the_command_line_writes_them() -> None:
     assert [format_value(v) for v in (False, 0.0, 0.5, 10, [0, 2], "train")] == \
         ["false", "0", "0.5", "10", "[0, 2]", "train"]
+
+
+def test_tune_passes_on_only_the_data_and_cache_settings_off_their_defaults(named) -> None:
+    from framework.tune import passed_on_of
+
+    named([])  # inside the fixture's Hydra context
+    assert passed_on_of(compose("config", overrides=["mode=tune", "+tune.block=pointrcnn", "results_dir=/tmp/r"])) == []
+    cfg = compose("config", overrides=["seed=2", "dataset.root=/tmp/k", "dataset.lidar=real", "force=true",
+                                       "tracker.genuity=false", "dataset.lidar_cache=/tmp/c"])
+    assert passed_on_of(cfg) == ["dataset.root=/tmp/k", "dataset.lidar=real", "dataset.lidar_cache=/tmp/c", "seed=2",
+                                 "force=true"]
