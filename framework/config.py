@@ -6,6 +6,11 @@ the plugin's params dataclass stored here, so YAML keys are type-checked (``dete
 fails with "could not be converted", ``detector.max_xx=1`` with "not in struct"). A plugin with
 no YAML file (the usual third-party case) gets a ``detector/<name>`` option stored directly, so it
 shows in Hydra's list of options and can be swept like a built-in.
+
+The run directory ``results/runs/<detector>/<tracker>[-<variant>]`` is named from the composed config
+alone (:func:`run_variant`, through the ``pb_suffix`` resolver of ``conf/config.yaml``): the variant is
+every value that differs from its default (:func:`baseline`), so a row file (``+row=<name>``) and the
+command line that sets the same values name the same run, and no override string is parsed.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import typing
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -94,6 +100,14 @@ def _leaves(node: Any, prefix: str) -> dict[str, Any]:
     return out
 
 
+def _flat(tree: dict[str, Any]) -> dict[str, Any]:
+    """``{"tracker": {"genuity": False}, "seed": 0}`` → ``{"tracker.genuity": False, "seed": 0}``."""
+    out: dict[str, Any] = {}
+    for group, node in tree.items():
+        out.update(_leaves(node, group))
+    return out
+
+
 def merge_values(base: dict, extra: Any) -> dict:
     """``extra`` (a YAML mapping) written over ``base``, recursively (keys new to ``base`` go last, in order)."""
     out = dict(base)
@@ -115,14 +129,8 @@ def _yaml_of(path: Path) -> dict:
 def overrides_of(settings: dict[str, Any], base: dict[str, Any]) -> list[str]:
     """``settings`` (nested values, as a row file sets them) as command-line overrides, in file order:
     ``tracker.genuity=false``, and ``+key=value`` for a key ``base`` (:func:`baseline`) does not have."""
-    have = {}
-    for group, node in base.items():
-        have.update(_leaves(node, group) if isinstance(node, dict) else {group: node})
-    out = []
-    for group, node in settings.items():
-        for key, value in (_leaves(node, group) if isinstance(node, dict) else {group: node}).items():
-            out.append(f"{'' if key in have else '+'}{key}={format_value(value)}")
-    return out
+    have = _flat(base)
+    return [f"{'' if key in have else '+'}{key}={format_value(value)}" for key, value in _flat(settings).items()]
 
 
 def baseline(registry: Registry, detector: str, tracker: str, choices: dict[str, str] | None = None) -> dict:
@@ -146,7 +154,7 @@ def baseline(registry: Registry, detector: str, tracker: str, choices: dict[str,
     return out
 
 
-def variant_name(actual: dict[str, Any], base: dict[str, Any], resolve: Any = None) -> str:
+def variant_name(actual: dict[str, Any], base: dict[str, Any], resolve: Callable[[str], Any] | None = None) -> str:
     """The run's variant: every value of ``actual`` (the composed config's groups, unresolved) that differs
     from ``base`` (:func:`baseline`), as ``key=value``, sorted, joined by commas.
 
@@ -156,12 +164,7 @@ def variant_name(actual: dict[str, Any], base: dict[str, Any], resolve: Any = No
     tracker.genuity=false`` → ``genuity=false``: the directory ``results/runs/pointrcnn/pdfmht-genuity=false``
     and the key of the paper's row. ``resolve(key)`` gives the resolved value of a changed key (default: as is).
     """
-    want = {}
-    for group, node in actual.items():
-        want.update(_leaves(node, group) if isinstance(node, dict) else {group: node})
-    have = {}
-    for group, node in base.items():
-        have.update(_leaves(node, group) if isinstance(node, dict) else {group: node})
+    want, have = _flat(actual), _flat(base)
     kept = []
     for key, value in want.items():
         if key in _NOT_VARIANT or (key in have and value == have[key]):
