@@ -13,7 +13,7 @@ Modes (``mode=``):
 * ``paper_table``: the paper's Table II beside ours, one row per paper row, from the finished
   runs (``results/paper_table.md``, ``.csv``, ``.tex``); ``+experiment=paper_table`` runs them.
 * ``tune``: choose a block's detection cutoff on scenes 10–20 (``tune.block=<block>``, ``tune.values=[...]``;
-  framework/tuning.py) → ``results/tune/<block>.{md,csv,yaml}`` and rows ``conf/row/<block>-cutoff_*.yaml``.
+  framework/tune.py) → ``results/tune/<block>.{md,csv,yaml}`` and rows ``conf/row/<block>-cutoff_*.yaml``.
 * ``report``: gather every ``metrics.json`` under ``results/`` into ``results/table.md`` / ``.csv``
   and one four-panel figure per detector.
 * ``lidar_check``: simulate the eight embedded real KITTI object frames (and, when the tree has them, the real
