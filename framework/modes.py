@@ -23,8 +23,7 @@ def run_mode(cfg: DictConfig, context: ModeContext) -> None:
     from framework.config import run_variant, settings_from_config
     from framework.runner import cached_result, execute, plan_run
 
-    row = OmegaConf.select(cfg, "row.overrides", default=None)
-    variant = run_variant(cfg, list(context.overrides), row, context.registry)
+    variant = run_variant(cfg, context.registry)
     output_dir = context.output_dir
     settings = settings_from_config(cfg, output_dir, variant)
     plan = plan_run(settings, context.registry)  # validates every value before any work
@@ -87,9 +86,9 @@ def paper_table_mode(cfg: DictConfig, context: ModeContext) -> None:
 
 def tune_mode(cfg: DictConfig, context: ModeContext) -> None:
     """``mode=tune``: choose a block's detection cutoff on scenes 10-20."""
-    from framework.tuning import tune_from_config
+    from framework.tune import tune_from_config
 
-    tune_from_config(cfg, list(context.overrides))
+    tune_from_config(cfg)
 
 
 def lidar_check_mode(cfg: DictConfig, context: ModeContext) -> int:
