@@ -24,8 +24,9 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from framework.rows import CONF_ROW
+
 log = logging.getLogger("persistbench")
-CONF_ROW = Path(__file__).resolve().parents[1] / "conf" / "row"
 TOTAL_ENV = "PERSISTBENCH_MULTIRUN_TOTAL"
 #: Names this grid (set when it starts, inherited by workers): a failed run records it in its
 #: ``failed.json``, and only this grid's failures decide its exit status.

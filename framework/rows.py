@@ -17,7 +17,9 @@ from typing import Any
 import yaml
 
 from framework.errors import ConfigError
-from framework.experiments import CONF_ROW
+
+#: The paper rows, one YAML each (``+row=<name>``).
+CONF_ROW = Path(__file__).resolve().parents[1] / "conf" / "row"
 
 #: Top-level keys of a row file that are not settings of the run.
 _NOT_SETTINGS = ("defaults", "row")

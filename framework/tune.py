@@ -43,9 +43,8 @@ import pandas as pd
 import yaml
 
 from framework.errors import ConfigError, PersistBenchError
-from framework.experiments import CONF_ROW
 from framework.io import atomic_write_text
-from framework.rows import RowConfig, block_rows, default_registry
+from framework.rows import CONF_ROW, RowConfig, block_rows, default_registry
 from framework.tuning import is_train_run
 
 REPO_ROOT = CONF_ROW.parents[1]

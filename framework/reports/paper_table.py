@@ -40,7 +40,6 @@ import pandas as pd
 
 from framework import tuning
 from framework.errors import PersistBenchError
-from framework.experiments import CONF_ROW
 from framework.io import atomic_write_text
 from framework.reports.claims import CLAIM_TEXT, CLAIMS, DIFFERENCE_COLUMNS, Claim, build_differences
 from framework.reports.paper_table_text import to_latex, to_markdown, verdict_lines
@@ -54,6 +53,7 @@ from framework.reports.tables import (
     paper_values,
 )
 from framework.reports.uncertainty import CONTRADICTED, interval
+from framework.rows import CONF_ROW
 from framework.tuning import RowConfig, row_configs, row_variant
 
 #: Short data labels per detector; stand-ins are appended from each run's own provenance.

@@ -17,9 +17,10 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from framework.config import CONF_DIR, REPO_ROOT, config_hash, register_configs
-from framework.experiments import CONF_ROW, count_jobs
+from framework.experiments import count_jobs
 from framework.plugins import build_registry
 from framework.reports.paper_table import PAPER_N_GT, check_gaps
+from framework.rows import CONF_ROW
 
 ROWS = sorted(p.stem for p in CONF_ROW.glob("*.yaml"))
 

@@ -31,15 +31,12 @@ from plugins.detectors.mono3d.geometry import (
     SOURCE_HEIGHT,
     SOURCE_NONE,
     boxes_to_bev,
-    format_report,
     fuse_ranges,
-    geometry_errors,
-    geometry_report,
     height_bev,
-    object_frame_cars,
     radial_covariance,
     truncation,
 )
+from plugins.detectors.mono3d.geometry_check import format_report, geometry_errors, geometry_report, object_frame_cars
 from plugins.detectors.mono3d.matching import match_frame
 
 ROOT = default_root()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import xgboost as xgb
 
-from framework.errors import ConfigError, InputError
+from framework.errors import ConfigError
 from framework.evaluation.bev_ap import bev_average_precision, difficulty_masks, interpolated_ap
 from framework.kitti.calib import read_calibration
 from framework.kitti.layout import KittiTrackingRoot, default_root

@@ -1,8 +1,11 @@
-"""No import cycles among the project's modules (issue 16): module-level imports form a DAG.
+"""No import cycles among the project's modules (issue 16), deferred imports included.
 
-An import cycle makes the import order matter and hides which module owns what. Imports inside
-functions (deferred, for numba start-up time or optional dependencies) are not counted: they cannot
-fail at import time.
+An import cycle makes the import order matter and hides which module owns what. Two graphs are
+checked: the module-level imports (a cycle there can fail at import time), and every import that can
+run, including those deferred inside functions (for numba start-up time or optional dependencies):
+a deferred cycle cannot fail, but it still means two modules each need the other, so neither can be
+understood or replaced alone. Not counted: ``if TYPE_CHECKING:`` imports (annotations only) and the
+body of ``if __name__ == "__main__":`` (it runs in the ``__main__`` module, never on import).
 """
 
 from __future__ import annotations
@@ -21,10 +24,35 @@ def _modules() -> dict[str, Path]:
     return out
 
 
-def _module_level_imports(name: str, path: Path, known: dict[str, Path]) -> set[str]:
+def _is_static_only(node: ast.AST) -> bool:
+    """``if TYPE_CHECKING:`` or ``if __name__ == "__main__":``: imports that never run on import."""
+    if not isinstance(node, ast.If):
+        return False
+    test = node.test
+    if isinstance(test, ast.Name | ast.Attribute):
+        return (test.id if isinstance(test, ast.Name) else test.attr) == "TYPE_CHECKING"
+    return (isinstance(test, ast.Compare) and isinstance(test.left, ast.Name) and test.left.id == "__name__"
+            and any(isinstance(c, ast.Constant) and c.value == "__main__" for c in test.comparators))
+
+
+def _runtime_nodes(tree: ast.Module) -> list[ast.AST]:
+    """Every node that can run, at any depth, skipping the branches of :func:`_is_static_only`."""
+    out, todo = [], list(tree.body)
+    while todo:
+        node = todo.pop()
+        if _is_static_only(node):
+            todo.extend(node.orelse)
+            continue
+        out.append(node)
+        todo.extend(ast.iter_child_nodes(node))
+    return out
+
+
+def _module_level_imports(name: str, path: Path, known: dict[str, Path], deferred: bool = False) -> set[str]:
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found = set()
-    for node in ast.parse(path.read_text()).body:
+    tree = ast.parse(path.read_text())
+    for node in _runtime_nodes(tree) if deferred else tree.body:
         if isinstance(node, ast.Import):
             found |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom):
@@ -88,3 +116,20 @@ def test_the_project_has_no_import_cycle() -> None:
     assert len(known) > 100
     graph = {name: _module_level_imports(name, path, known) for name, path in known.items()}
     assert not _cycles(graph)
+
+
+def test_the_project_has_no_import_cycle_counting_deferred_imports() -> None:
+    known = _modules()
+    graph = {name: _module_level_imports(name, path, known, deferred=True) for name, path in known.items()}
+    assert not _cycles(graph)
+
+
+def test_deferred_imports_are_seen_and_type_checking_ones_are_not(tmp_path: Path) -> None:
+    source = ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import framework.runner\n"
+              "def f():\n    import framework.config\n"
+              "if __name__ == '__main__':\n    import framework.modes\n")
+    path = tmp_path / "m.py"
+    path.write_text(source)
+    known = {"framework.runner": path, "framework.config": path, "framework.modes": path, "m": path}
+    assert _module_level_imports("m", path, known, deferred=True) == {"framework.config"}
+    assert _module_level_imports("m", path, known) == set()
