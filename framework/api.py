@@ -2,8 +2,10 @@
 
 A plugin is any module (or object) with functions named like the hook specifications below and
 decorated with :data:`hookimpl`. It is found through the ``persistbench`` entry-point group of
-its distribution's ``pyproject.toml``; the built-ins are declared there in our own
-``pyproject.toml`` exactly as a third-party package would (:mod:`framework.plugins` loads them).
+its distribution's ``pyproject.toml``; the built-ins are found the same way, through our own
+``pyproject.toml``, whose entry points name the plugin packages ``plugins.detectors`` and
+``plugins.trackers`` (every module of them with hooks is a plugin, so a new built-in is one file;
+:mod:`framework.plugins` loads them).
 
 Example, a whole third-party detector plugin::
 

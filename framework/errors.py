@@ -79,7 +79,7 @@ class PluginError(PersistBenchError):
     Parameters
     ----------
     kind
-        ``"detector"`` or ``"tracker"``.
+        ``"detector"``, ``"tracker"`` or ``"metric"``.
     name
         The plugin's registered name (``detector=<name>``).
     problem
