@@ -32,6 +32,7 @@ import importlib.metadata
 import importlib.util
 import os
 import pkgutil
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import ModuleType
 
@@ -179,7 +180,8 @@ def build_registry(pm: pluggy.PluginManager | None = None) -> Registry:
     return registry
 
 
-def _main() -> None:
+def _main(metric_table: Callable[[pluggy.PluginManager], dict] | None = None) -> None:
+    """List every detector, tracker, mode and (given ``metric_table``) metric with the plugin providing it."""
     pm = make_plugin_manager()
     registry = build_registry(pm)
     dists = _DISTRIBUTIONS
@@ -187,7 +189,13 @@ def _main() -> None:
         for name, spec in sorted(registry.table(kind).items()):
             plugin = registry.origin[(kind, name)]
             print(f"{kind:9s} {name:14s} {spec.summary}  [{plugin}; {dists.get(plugin, 'built-in')}]")
+    for name, spec in (metric_table(pm) if metric_table else {}).items():
+        print(f"{'metric':9s} {name:14s} {spec.summary}  [keys: {', '.join(spec.keys)}]")
 
 
 if __name__ == "__main__":
-    _main()
+    # Imported here, not at the top: the metrics' module discovers plugins itself, so a module-level import
+    # would close a cycle (this block runs in ``__main__`` only).
+    from framework.evaluation.metrics.registry import metric_registry
+
+    _main(metric_registry)
