@@ -40,25 +40,22 @@ from framework.runner import (
     needs_lidar,
     scene_motions,
 )
+from framework.tracking.common import stack_detections
 from framework.types import Boxes, Detections
 
 MATCH_IOU = 0.3  #: the paper's "ok" match (evaluation panels 1 and 3, MOTA)
 
 
 def stack_batches(batches: Sequence[Detections]) -> tuple[Boxes, NDArray[np.float64], NDArray[np.int64]]:
-    """All batches of one frame stacked: (boxes, probabilities, batch index of each row).
+    """All batches of one frame stacked (:func:`framework.tracking.common.stack_detections`): (boxes, probabilities,
+    batch index of each row).
 
-    Like :func:`framework.tracking.common.concatenate_batches` but with the calibrated probability
-    (what the trackers weigh detections by) instead of the raw score, and the batch each row came
-    from, so the analysis can say which sensor produced a false detection.
+    The calibrated probability (what the trackers weigh detections by) rather than the raw score, and
+    the batch each row came from, so the analysis can say which sensor produced a false detection.
     """
-    parts = [(i, d) for i, d in enumerate(batches) if len(d)]
-    if not parts:
-        return Boxes.empty(), np.zeros(0), np.zeros(0, np.int64)
-    boxes = Boxes.concatenate([d.boxes for _, d in parts])
-    prob = np.concatenate([d.probability for _, d in parts])
-    index = np.concatenate([np.full(len(d), i, np.int64) for i, d in parts])
-    return boxes, prob, index
+    stacked = stack_detections(batches)
+    index = np.repeat(np.arange(len(batches), dtype=np.int64), [len(d) for d in batches])
+    return stacked.boxes, stacked.probability, index
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Small pieces shared by tracker plugins: score transform, ego-motion helpers, batch merging.
+"""Small pieces shared by tracker plugins: score transform, ego-motion helpers, batch stacking.
 
 They live here rather than in one tracker so that every tracker reports scores and places its
 1-second predictions the same way (the evaluation compares trackers on exactly these).
@@ -7,6 +7,7 @@ They live here rather than in one tracker so that every tracker reports scores a
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,11 +60,33 @@ def move_boxes(boxes: Boxes, motion: NDArray) -> Boxes:
     return Boxes(bev)
 
 
-def concatenate_batches(detections: Sequence[Detections]) -> tuple[Boxes, NDArray]:
-    """All batches of one frame stacked: (boxes, raw scores). Empty batches are skipped."""
+class StackedDetections(NamedTuple):
+    """The detections of all batches of one frame, one row each: boxes, raw scores, probabilities, noise."""
+
+    boxes: Boxes
+    score: NDArray
+    probability: NDArray
+    covariance: NDArray
+
+
+def stack_detections(detections: Sequence[Detections]) -> StackedDetections:
+    """All batches of one frame stacked, in batch order; empty batches are skipped.
+
+    The one stacker of the project (trackers and the persistence analysis use it), so a multi-sensor
+    frame is merged the same way everywhere. A frame with a single non-empty batch copies nothing.
+    """
     parts = [d for d in detections if len(d)]
-    if not parts:
-        return Boxes.empty(with_height=True), np.zeros(0)
     if len(parts) == 1:
-        return parts[0].boxes, parts[0].score
-    return Boxes.concatenate([d.boxes for d in parts]), np.concatenate([d.score for d in parts])
+        d = parts[0]
+        return StackedDetections(d.boxes, d.score, d.probability, d.covariance)
+    if not parts:
+        return StackedDetections(Boxes.empty(with_height=True), np.zeros(0), np.zeros(0), np.zeros((0, 5, 5)))
+    return StackedDetections(Boxes.concatenate([d.boxes for d in parts]), np.concatenate([d.score for d in parts]),
+                             np.concatenate([d.probability for d in parts]),
+                             np.concatenate([d.covariance for d in parts]))
+
+
+def concatenate_batches(detections: Sequence[Detections]) -> tuple[Boxes, NDArray]:
+    """All batches of one frame stacked: (boxes, raw scores) of :func:`stack_detections`."""
+    stacked = stack_detections(detections)
+    return stacked.boxes, stacked.score

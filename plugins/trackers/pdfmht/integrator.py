@@ -21,13 +21,13 @@ a bug — the code's own comment and the paper say the score was intended.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
 from plugins.trackers.pdfmht.params import PDFMHTParams
+from plugins.trackers.pdfmht.slots import Slots
 
 
 @njit(cache=True)
@@ -112,79 +112,58 @@ def _missed_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, visib
         detectability[k] = d * (1.0 - v) / max(1.0 - dv, 1e-12)  # paper §IV-A detectability posterior
 
 
-@dataclass
 class Integrator:
-    """The per-slot arrays and the update rules; slots with existence 0 are free."""
+    """The update rules of existence, genuity and detectability, applied to a :class:`.slots.Slots` record.
 
-    params: PDFMHTParams
-    capacity: int
+    The rules hold only the parameters: the state is the record passed in, so the MHT can apply the
+    same rules to its child objects (a record of another capacity).
+    """
 
-    def __post_init__(self) -> None:
-        self.reset()
+    def __init__(self, params: PDFMHTParams) -> None:
+        self.params = params
 
-    def reset(self) -> None:
-        """Empty every slot."""
-        k = self.capacity
-        self.exist = np.zeros(k)
-        self.genuity = np.ones(k)
-        self.detectability = np.ones(k)
-        self.count = np.zeros(k)
-        self.score_rms = np.ones(k)
-        self.stationary = np.ones(k)
+    def predict(self, s: Slots) -> None:
+        """Survival, region-of-interest decay, motion-based genuity and the detectability chain of every slot.
 
-    @property
-    def alive(self) -> NDArray[np.bool_]:
-        """Slots holding an object."""
-        return self.exist > 0
-
-    @property
-    def reported_score(self) -> NDArray[np.float64]:
-        """P(exists and genuine) of every slot."""
-        return self.exist * self.genuity
-
-    def _genuity_from(self, rms: NDArray, stationary: NDArray) -> NDArray:
-        return rms / np.maximum(rms + (1.0 - rms) * stationary, 1e-12)
-
-    def predict(self, x: NDArray, y: NDArray, speed: NDArray) -> None:
-        """Survival, region-of-interest decay, motion-based genuity and the detectability chain.
-
-        ``x``, ``y`` and ``speed`` are the predicted means of every slot (current ego frame).
+        Uses the predicted means (current ego frame) of ``s``.
         """
         p = self.params
         a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
-        _predict_kernel(self.exist, self.genuity, self.detectability, self.score_rms, self.stationary,
-                        np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(speed),
+        _predict_kernel(s.exist, s.genuity, s.detectability, s.score_rms, s.stationary,
+                        np.ascontiguousarray(s.mean[:, 0]), np.ascontiguousarray(s.mean[:, 1]),
+                        np.ascontiguousarray(s.mean[:, 5]),
                         p.survival, min(p.false_survival, p.survival), p.roi_slope, np.asarray(p.roi_inner, np.float64),
                         np.asarray(p.roi_outer, np.float64), p.stationary_speed, p.min_stationaryness, a,
                         p.detectability_steady_state)
 
-    def miss_odds(self, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None) -> NDArray:
+    def miss_odds(self, s: Slots, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None
+                  ) -> NDArray:
         """A_i of the association cost for ``slots``: −log[r·d / (1 − r·d·v)], clipped to ±25 (SPEC §1.7).
 
         ``detectability`` replaces the (camera or single-sensor) chain, e.g. a laser's in fusion.
         """
-        d = self.detectability if detectability is None else detectability
-        return _miss_odds_kernel(self.exist, d, slots, visibility)
+        d = s.detectability if detectability is None else detectability
+        return _miss_odds_kernel(s.exist, d, slots, visibility)
 
-    def matched(self, slots: NDArray, probability: NDArray) -> NDArray:
+    def matched(self, s: Slots, slots: NDArray, probability: NDArray) -> NDArray:
         """Objects ``slots`` were associated with detections of ``probability`` (SPEC §1.5).
 
         Returns their pruning weights (:meth:`prune_weight_match`), computed from the genuity *before*
         this update: the weight is the posterior genuity odds given this detection, so computing it
         from the already-updated genuity counted the detection's score twice (issue 15).
         """
-        weights = self.prune_weight_match(slots, probability)
-        _matched_kernel(self.exist, self.genuity, self.detectability, self.count, self.score_rms, self.stationary,
+        weights = self.prune_weight_match(s, slots, probability)
+        _matched_kernel(s.exist, s.genuity, s.detectability, s.count, s.score_rms, s.stationary,
                         slots, probability, self.params.genuity, self.params.rms_window)
         return weights
 
-    def missed(self, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None) -> None:
+    def missed(self, s: Slots, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None) -> None:
         """Objects ``slots`` were not detected; ``visibility`` is their probability of being in view.
 
         ``detectability`` (updated in place) replaces the default chain, e.g. a laser's in fusion.
         """
-        d = self.detectability if detectability is None else detectability
-        _missed_kernel(self.exist, d, slots, visibility)
+        d = s.detectability if detectability is None else detectability
+        _missed_kernel(s.exist, d, slots, visibility)
 
     def new_existence(self, occupancy: NDArray, probability: NDArray) -> NDArray:
         """Existence of objects born from detections in tiles of expected occupancy ``occupancy``."""
@@ -192,22 +171,18 @@ class Integrator:
         r = q * occupancy / (q * occupancy + (1.0 - q))
         return r if self.params.genuity else r * probability
 
-    def born(self, slots: NDArray, existence: NDArray, probability: NDArray) -> None:
+    def born(self, s: Slots, slots: NDArray, existence: NDArray, probability: NDArray) -> None:
         """Start objects in ``slots`` (existence from :meth:`new_existence`)."""
         genuine = self.params.genuity
-        self.exist[slots] = existence
-        self.genuity[slots] = probability if genuine else 1.0
-        self.score_rms[slots] = probability if genuine else 1.0
-        self.detectability[slots] = 1.0
-        self.count[slots] = 1.0
-        self.stationary[slots] = 1.0
+        s.exist[slots] = existence
+        s.genuity[slots] = probability if genuine else 1.0
+        s.score_rms[slots] = probability if genuine else 1.0
+        s.detectability[slots] = 1.0
+        s.count[slots] = 1.0
+        s.stationary[slots] = 1.0
 
-    def kill(self, slots: NDArray) -> None:
-        """Free ``slots``."""
-        self.exist[slots] = 0.0
-
-    def prune_weight_match(self, slots: NDArray, probability: NDArray) -> NDArray:
+    def prune_weight_match(self, s: Slots, slots: NDArray, probability: NDArray) -> NDArray:
         """Pruning weight of a matched object (SPEC §1.7): posterior genuity of the match, from the prior genuity
         (call before the update; :meth:`matched` does and returns it)."""
-        g = self.genuity[slots]
+        g = s.genuity[slots]
         return g * probability / np.maximum(g * probability + (1 - g) * (1 - probability), 1e-12)

@@ -24,9 +24,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from plugins.trackers.pdfmht import motion
+from plugins.trackers.pdfmht.association import Measurements, association_cost
+from plugins.trackers.pdfmht.integrator import Integrator
 from plugins.trackers.pdfmht.murty import mht_k_best
-
-INTEGRATOR_FIELDS = ("exist", "genuity", "detectability", "count", "score_rms", "stationary")
+from plugins.trackers.pdfmht.params import PDFMHTParams
+from plugins.trackers.pdfmht.slots import Slots
 
 
 class HypothesisSet:
@@ -52,33 +54,112 @@ class HypothesisSet:
         return w / w.sum()
 
 
-def associate_and_update(tracker, bev: NDArray, probability: NDArray, noise: NDArray,
-                         occupancy: NDArray, obj_vis: NDArray) -> None:
-    """The MHT version of :meth:`PDFMHT._associate_and_update` (updates ``tracker`` in place)."""
-    p = tracker.params
-    hyps: HypothesisSet = tracker.mhts
-    state = tracker.state
-    alive = state.alive
-    hyps.members &= alive[None, :]
-    rows = np.flatnonzero(alive)
-    cost, gated = tracker._costs(rows, bev, probability, noise, occupancy, obj_vis)
-    cost = np.where(gated, np.inf, cost)
-    rd = state.exist[rows] * state.detectability[rows]
-    all_missed = -np.log(np.maximum(1.0 - rd * obj_vis[rows], 1e-300))
-    row_of_slot = np.full(p.n_objects, -1)
-    row_of_slot[rows] = np.arange(len(rows))
-    priors = []
-    for h in range(len(hyps.cost)):
-        member_rows = row_of_slot[hyps.members[h]]
-        priors.append((float(hyps.cost[h] + all_missed[member_rows].sum()), member_rows))
-    results = mht_k_best(cost, priors, hyps.n_hypotheses)
+class MurtyMHT:
+    """The MHT implementation of :class:`.association.Association` (module docstring, steps 1–4)."""
 
-    # Distinct children: key (slot, detection), slot -1 = new, detection -1 = missed.
+    def __init__(self, params: PDFMHTParams, rules: Integrator, slots: Slots) -> None:
+        self.params, self.rules, self.slots = params, rules, slots
+        self.hypotheses = HypothesisSet(params.hypotheses)
+
+    def reset(self, capacity: int) -> None:
+        """One empty hypothesis."""
+        self.hypotheses.reset(capacity)
+
+    def occluders(self, mask: NDArray) -> NDArray:
+        """Only the best hypothesis's objects cast shadows."""
+        return mask & self.hypotheses.members[self.hypotheses.best]
+
+    def reported(self, cutoff: float) -> NDArray:
+        """Slots of the best hypothesis whose existence·genuity passes the report cutoff."""
+        s = self.slots
+        best = self.hypotheses.members[self.hypotheses.best]
+        return np.flatnonzero(best & s.alive & (s.reported_score > cutoff))
+
+    def update(self, z: Measurements, obj_vis: NDArray, range_bias: NDArray | None = None
+               ) -> tuple[NDArray, NDArray]:
+        """Steps 1–4 of the module docstring on ``self.slots`` in place; returns no single-association pairs.
+
+        ``range_bias`` must be ``None``: fusion refuses ``hypotheses > 1`` (:class:`.multisensor.Fusion`).
+        """
+        s, hyps = self.slots, self.hypotheses
+        alive = s.alive
+        hyps.members &= alive[None, :]
+        rows = np.flatnonzero(alive)
+        cost, gated = association_cost(s, self.rules, rows, z, obj_vis)
+        cost = np.where(gated, np.inf, cost)
+        priors = self._priors(rows, obj_vis)
+        results = mht_k_best(cost, priors, hyps.n_hypotheses)
+        parent, det, membership = _children(results, priors, rows, len(z.bev))
+        costs = np.array([c for c, _, _ in results]) if results else np.zeros(1)
+        children, weight = self._update_children(parent, det, z, obj_vis)
+        self._prune_and_merge(children, weight, costs, membership)
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+
+    def _priors(self, rows: NDArray, obj_vis: NDArray) -> list[tuple[float, NDArray]]:
+        """Each prior hypothesis's cost plus the cost that all its objects are missed (step 1), and its rows."""
+        s, hyps = self.slots, self.hypotheses
+        rd = s.exist[rows] * s.detectability[rows]
+        all_missed = -np.log(np.maximum(1.0 - rd * obj_vis[rows], 1e-300))
+        row_of_slot = np.full(self.params.n_objects, -1)
+        row_of_slot[rows] = np.arange(len(rows))
+        priors = []
+        for h in range(len(hyps.cost)):
+            member_rows = row_of_slot[hyps.members[h]]
+            priors.append((float(hyps.cost[h] + all_missed[member_rows].sum()), member_rows))
+        return priors
+
+    def _update_children(self, parent: NDArray, det: NDArray, z: Measurements, obj_vis: NDArray
+                         ) -> tuple[Slots, NDArray]:
+        """Every child computed from its parent (step 3), and its pruning weight before hypothesis support."""
+        p, rules = self.params, self.rules
+        children = self.slots.take(np.maximum(parent, 0))
+        vis = obj_vis[np.maximum(parent, 0)]
+        matched = np.flatnonzero((parent >= 0) & (det >= 0))
+        missed = np.flatnonzero((parent >= 0) & (det < 0))
+        new = np.flatnonzero(parent < 0)
+        weight = np.zeros(len(parent))
+        if len(matched):
+            motion.update(children.mean, children.cov, matched, z.bev[det[matched]], z.noise[det[matched]],
+                          p.flip_tolerance)
+            weight[matched] = rules.matched(children, matched, z.probability[det[matched]])
+        if len(missed):
+            rules.missed(children, missed, vis[missed])
+        new_exist = rules.new_existence(z.occupancy[det[new]], z.probability[det[new]])
+        if len(new):
+            motion.birth(children.mean, children.cov, new, z.bev[det[new]], z.noise[det[new]],
+                         p.new_speed_variance, p.new_turn_variance)
+            rules.born(children, new, new_exist, z.probability[det[new]])
+            children.label[new] = np.arange(children.next_label, children.next_label + len(new))
+            children.next_label += len(new)
+        weight[missed] = children.reported_score[missed]
+        weight[new] = new_exist * z.probability[det[new]]
+        return children, weight
+
+    def _prune_and_merge(self, children: Slots, weight: NDArray, costs: NDArray, membership: NDArray) -> None:
+        """Prune children to the slot capacity by weight × hypothesis support (SPEC §1.9), write them back, merge."""
+        hyps, k = self.hypotheses, self.params.n_objects
+        support = np.exp(-(costs - costs.min())) @ membership
+        weight = weight * support * (children.exist > 0)
+        keep = np.sort(np.argsort(-weight, kind="stable")[:k])
+        keep = keep[weight[keep] > 0]
+        self.slots.assign(children.take(keep))
+        members = np.zeros((len(costs), k), bool)
+        members[:, : len(keep)] = membership[:, keep]
+        # Merge hypotheses with identical membership (keep the cheapest).
+        order = np.argsort(costs, kind="stable")
+        _, first = np.unique(members[order], axis=0, return_index=True)
+        chosen = np.sort(order[first])
+        hyps.cost = costs[chosen] - costs[chosen].min()
+        hyps.members = members[chosen]
+
+
+def _children(results: list, priors: list, rows: NDArray, n_detections: int) -> tuple[NDArray, NDArray, NDArray]:
+    """Distinct children (step 3): parent slot (−1 = new) and detection (−1 = missed) of each, and membership."""
     keys: dict[tuple[int, int], int] = {}
     child_members = []
     for _, h, row_to_col in results:
         members = []
-        assigned = np.zeros(len(bev), bool)
+        assigned = np.zeros(n_detections, bool)
         for r in priors[h][1]:
             j = int(row_to_col[r])
             if j >= 0:
@@ -88,71 +169,7 @@ def associate_and_update(tracker, bev: NDArray, probability: NDArray, noise: NDA
             members.append(keys.setdefault((-1, int(j)), len(keys)))
         child_members.append(members)
     key_array = np.array(list(keys), dtype=np.int64).reshape(-1, 2)
-    parent, det = key_array[:, 0], key_array[:, 1]
     membership = np.zeros((len(results), len(keys)), bool)
     for h, members in enumerate(child_members):
         membership[h, members] = True
-    costs = np.array([c for c, _, _ in results]) if results else np.zeros(1)
-
-    # Compute every child from its parent.
-    mean = tracker.mean[np.maximum(parent, 0)].copy()
-    cov = tracker.cov[np.maximum(parent, 0)].copy()
-    label = tracker.label[np.maximum(parent, 0)].copy()
-    fields = {name: getattr(state, name)[np.maximum(parent, 0)].copy() for name in INTEGRATOR_FIELDS}
-    vis = obj_vis[np.maximum(parent, 0)]
-    for name, values in fields.items():
-        setattr(state, name, values)
-    state.capacity = len(keys)
-    matched = np.flatnonzero((parent >= 0) & (det >= 0))
-    missed = np.flatnonzero((parent >= 0) & (det < 0))
-    new = np.flatnonzero(parent < 0)
-    if len(matched):
-        motion.update(mean, cov, matched, bev[det[matched]], noise[det[matched]], p.flip_tolerance)
-        match_weights = state.matched(matched, probability[det[matched]])
-    if len(missed):
-        state.missed(missed, vis[missed])
-    new_exist = state.new_existence(occupancy[det[new]], probability[det[new]])
-    if len(new):
-        motion.birth(mean, cov, new, bev[det[new]], noise[det[new]], p.new_speed_variance, p.new_turn_variance)
-        state.born(new, new_exist, probability[det[new]])
-        label[new] = np.arange(tracker.next_label, tracker.next_label + len(new))
-        tracker.next_label += len(new)
-
-    # Prune children to the slot capacity by weight × hypothesis support (SPEC §1.9).
-    support = np.exp(-(costs - costs.min())) @ membership
-    weight = np.zeros(len(keys))
-    if len(matched):
-        weight[matched] = match_weights
-    weight[missed] = state.reported_score[missed]
-    weight[new] = new_exist * probability[det[new]]
-    weight = weight * support * (state.exist > 0)
-    keep = np.sort(np.argsort(-weight, kind="stable")[: p.n_objects])
-    keep = keep[weight[keep] > 0]
-
-    # Write the children back into fixed-capacity slots.
-    k = p.n_objects
-    tracker.mean = np.zeros((k, 7))
-    tracker.cov = np.tile(np.eye(7), (k, 1, 1))
-    tracker.mean[: len(keep)] = mean[keep]
-    tracker.cov[: len(keep)] = cov[keep]
-    tracker.label = np.zeros(k, np.int64)
-    tracker.label[: len(keep)] = label[keep]
-    for name in INTEGRATOR_FIELDS:
-        values = np.zeros(k) if name == "exist" else np.ones(k)
-        values[: len(keep)] = getattr(state, name)[keep]
-        setattr(state, name, values)
-    state.capacity = k
-    members = np.zeros((len(costs), k), bool)
-    members[:, : len(keep)] = membership[:, keep]
-    # Merge hypotheses with identical membership (keep the cheapest).
-    order = np.argsort(costs, kind="stable")
-    _, first = np.unique(members[order], axis=0, return_index=True)
-    chosen = np.sort(order[first])
-    hyps.cost = costs[chosen] - costs[chosen].min()
-    hyps.members = members[chosen]
-
-
-def reported_slots(tracker) -> NDArray:
-    """Slots of the best hypothesis whose existence·genuity passes the report cutoff."""
-    best = tracker.mhts.members[tracker.mhts.best]
-    return np.flatnonzero(best & tracker.state.alive & (tracker.state.reported_score > tracker.params.report_cutoff))
+    return key_array[:, 0], key_array[:, 1], membership

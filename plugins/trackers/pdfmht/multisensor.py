@@ -47,25 +47,27 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.api import ConfigError, Detections, FrameInputs, InputError, TrackEstimates
+from framework.api import ConfigError, Detections, FrameInputs
+from framework.errors import RecordError
+from framework.geometry.grid import GridSpec
 from framework.lidar.points import ring_elevations
 from plugins.trackers.pdfmht import motion
+from plugins.trackers.pdfmht.association import best_pairs
+from plugins.trackers.pdfmht.camera import FrameView, check_tiles_of, in_check_tiles
+from plugins.trackers.pdfmht.integrator import Integrator
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
-
-if TYPE_CHECKING:
-    from plugins.trackers.pdfmht.tracker import PDFMHT, FrameView
+from plugins.trackers.pdfmht.params import PDFMHTParams
+from plugins.trackers.pdfmht.slots import Slots
 
 #: Mixing kernel of the laser occupancy grid (SPEC §5.3): stickier than the camera grid's.
 LASER_KERNEL = ((0.005, 0.02, 0.005), (0.02, 0.9, 0.02), (0.005, 0.02, 0.005))
 #: KITTI's elevation correction of the nominal ring angles (SPEC §5.1): tan(e) − 0.02.
 ELEVATION_TAN_CORRECTION = 0.02
-#: Batches whose sensor name starts with this are lidar lasers: PDFMHT hands such frames to
-#: :meth:`FusionState.step`.
+#: Batches whose sensor name starts with this are lidar lasers: PDFMHT gives them to :class:`LaserUpdate`.
 LASER_PREFIX = "laser"
 
 
@@ -74,10 +76,22 @@ def ring_of(sensor: str) -> int:
     try:
         ring = int(sensor[len(LASER_PREFIX):])
     except ValueError:
-        raise InputError(None, f"laser batch sensor names must be 'laser<ring>', got {sensor!r}") from None
+        raise RecordError(f"laser batch sensor names must be 'laser<ring>', got {sensor!r}") from None
     if not 0 <= ring < 64:
-        raise InputError(None, f"laser ring must lie in 0..63, got {sensor!r}")
+        raise RecordError(f"laser ring must lie in 0..63, got {sensor!r}")
     return ring
+
+
+def split_batches(batches: Sequence[Detections]) -> tuple[list[Detections], list[Detections]]:
+    """(camera batches, laser batches) of a frame; every laser batch is checked before any is used."""
+    lasers = [b for b in batches if b.sensor.startswith(LASER_PREFIX)]
+    if not lasers:
+        return list(batches), lasers
+    for b in lasers:
+        ring_of(b.sensor)
+        if "fragment" not in b.extras:
+            raise RecordError(f"laser batch {b.sensor!r} needs extras['fragment'] (box or fragment per row)")
+    return [b for b in batches if not b.sensor.startswith(LASER_PREFIX)], lasers
 
 
 def beam_factor(ranges: NDArray, ring: int, lidar_height: float, heights: Sequence[float],
@@ -96,145 +110,57 @@ def beam_factor(ranges: NDArray, ring: int, lidar_height: float, heights: Sequen
     return out
 
 
-class FusionState:
-    """The fused tracker's extra per-object and per-grid state, attached to a :class:`PDFMHT`."""
+class Fusion:
+    """The fused tracker's laser occupancy grid, laser updates and range-bias step (module docstring, steps 1, 3–5).
 
-    def __init__(self, tracker: PDFMHT) -> None:
-        p = tracker.params
-        if p.hypotheses > 1:
+    The per-object parts (range bias, each laser's detectability) live in the tracker's
+    :class:`.slots.Slots` record; this holds what is per grid and per frame.
+    """
+
+    def __init__(self, params: PDFMHTParams, spec: GridSpec, check: NDArray, slots: Slots, rules: Integrator) -> None:
+        if params.hypotheses > 1:
             raise ConfigError("camera + lidar fusion runs single-hypothesis PDFMHT: set tracker.hypotheses=1")
-        lo, hi = p.fusion_laser_occupancy_range
+        lo, hi = params.fusion_laser_occupancy_range
         if not 0 < lo <= hi:
             raise ConfigError(f"tracker.fusion_laser_occupancy_range must be 0 < lo ≤ hi, got {[lo, hi]}")
-        if len(p.fusion_beam_heights) != len(p.fusion_beam_factors):
+        if len(params.fusion_beam_heights) != len(params.fusion_beam_factors):
             raise ConfigError("tracker.fusion_beam_heights and fusion_beam_factors must have the same length")
-        self.tracker = tracker
-        self.laser_grid = OccupancyGrid(tracker.spec, OccupancyParams(kernel=LASER_KERNEL, outer=1.0, entry=0.0,
-                                                                      host_tiles=(), initial=1.0))
-        self.reset()
+        self.params, self.spec, self.slots = params, spec, slots
+        self.laser_grid = OccupancyGrid(spec, OccupancyParams(kernel=LASER_KERNEL, outer=1.0, entry=0.0,
+                                                              host_tiles=(), initial=1.0))
+        self.laser = LaserUpdate(params, spec, check, slots, rules, self.laser_grid)
 
     def reset(self) -> None:
-        """New sequence: no objects, laser grid never observed."""
-        k = self.tracker.params.n_objects
-        self.bias = np.ones(k)
-        self.laser_detectability: dict[str, NDArray] = {}
+        """New sequence: laser grid never observed (the slots are reset by the tracker)."""
         self.laser_grid.reset()
 
-    def born(self, slots: NDArray) -> None:
-        """New camera objects start unbiased and fully detectable by every laser."""
-        self.bias[slots] = 1.0
-        for d in self.laser_detectability.values():
-            d[slots] = 1.0
-
-    # ------------------------------------------------------------------ per frame
-    def step(self, inputs: FrameInputs, batches: Sequence[Detections]) -> TrackEstimates:
-        """One fused frame (module docstring, steps 1–5)."""
-        t = self.tracker
-        p = t.params
-        lasers = [b for b in batches if b.sensor.startswith(LASER_PREFIX)]
-        cameras = [b for b in batches if not b.sensor.startswith(LASER_PREFIX)]
-        for b in lasers:
-            if "fragment" not in b.extras:
-                raise InputError(None, f"laser batch {b.sensor!r} needs extras['fragment'] (box or fragment per row)")
-
-        # 1. prediction, visibility, laser chains and grid
-        view = t.predict_and_view(inputs)
+    def start_frame(self, inputs: FrameInputs) -> None:
+        """Step 1: each laser's detectability chain and the laser grid predicted."""
+        p = self.params
         a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
-        for d in self.laser_detectability.values():
+        for d in self.slots.lasers.values():
             d *= 1.0 - a
             d += a * p.fusion_laser_detectability
         self.laser_grid.reorient(inputs.ego_from_previous)
         self.laser_grid.predict()
+        self.laser.start_frame()
 
-        # 2. camera update with the range bias
-        from plugins.trackers.pdfmht.tracker import _stack  # the single-sensor batch stacking
-
-        bev, probability, noise = _stack(cameras)
-        if not p.genuity and p.no_genuity_min_probability > 0:
-            confident = probability > p.no_genuity_min_probability
-            bev, probability, noise = bev[confident], probability[confident], noise[confident]
-        bev, probability, noise, occupancy = t.tag_detections(inputs, bev, probability, noise)
-        t.observe_and_recycle(view, view.tile_visibility)
-        camera_slots, camera_cols = t._associate_and_update(bev, probability, noise, occupancy,
-                                                            view.object_visibility, self.bias)
-        camera_range = np.hypot(bev[camera_cols, 0], bev[camera_cols, 1])
-
-        # 3. one update per laser
-        lidar_matched = np.zeros(p.n_objects, bool)
-        evidence = []
-        for batch in lasers:
-            matched, centres = self._laser_update(inputs, batch, view)
-            lidar_matched[matched] = True
-            evidence.append(centres)
-
-        # 4. laser occupancy: where lidar returns keep appearing
+    def end_frame(self, camera_slots: NDArray, camera_range: NDArray) -> None:
+        """Steps 4–5: laser occupancy evidence, then the range bias of objects matched by camera and a laser."""
+        p, s = self.params, self.slots
+        evidence = self.laser.evidence
         self._laser_evidence(np.concatenate(evidence) if evidence else np.zeros((0, 2)))
-
-        # 5. range bias from objects seen by both
-        both = lidar_matched[camera_slots] & t.state.alive[camera_slots]
+        both = self.laser.matched[camera_slots] & s.alive[camera_slots]
         if both.any():
             slots = camera_slots[both]
-            r_now = np.maximum(np.hypot(t.mean[slots, 0], t.mean[slots, 1]), 1.0)
+            r_now = np.maximum(np.hypot(s.mean[slots, 0], s.mean[slots, 1]), 1.0)
             lo, hi = p.fusion_bias_range
-            b = self.bias[slots]
-            self.bias[slots] = np.clip(b + p.fusion_bias_gain * (camera_range[both] / r_now - b), lo, hi)
-        return t._report(inputs)
-
-    def _laser_update(self, inputs: FrameInputs, batch: Detections, view: FrameView) -> tuple[NDArray, NDArray]:
-        """Associate one laser's boxes and fragments; returns (matched slots, centres of its measurements)."""
-        t = self.tracker
-        p = t.params
-        ring = ring_of(batch.sensor)
-        d = self.laser_detectability.setdefault(batch.sensor, np.ones(p.n_objects))
-        from plugins.trackers.pdfmht.tracker import _in_check_tiles
-
-        tiles = t.check if inputs.tile_mask is None else t.check & inputs.tile_mask
-        keep = _in_check_tiles(batch.boxes.bev, tiles, t.spec.x0, t.spec.y0, t.spec.tile)
-        bev = np.ascontiguousarray(batch.boxes.bev[keep])
-        noise = np.ascontiguousarray(batch.covariance[keep])
-        fragment = np.asarray(batch.extras["fragment"], bool)[keep]
-        rows = np.flatnonzero(t.state.alive)
-        if len(bev) == 0 or len(rows) == 0:
-            if len(rows):
-                self._missed(rows, d, ring, view)
-            return np.zeros(0, np.int64), bev[:, :2]
-        # a laser box is an axis (one ring cannot tell front from back): no penalty for the flip
-        nll = motion.nll_matrix(t.mean, t.cov, rows, bev, noise, p.gate_sigma ** 2, p.flip_tolerance, 0.0)
-        vis = self._visibility(rows, ring, view)
-        miss = t.state.miss_odds(rows, vis, d)
-        occ = np.maximum(self.laser_grid.occupancy_at(bev[:, :2]), p.fusion_laser_occupancy_range[0])
-        rate = np.where(fragment, p.fusion_fragment_log_rate, p.fusion_box_log_rate)
-        new = np.log(occ) + rate - motion.peak_nll_of_doubled_noise(noise)
-        cost = nll + miss[:, None] + new[None, :]
-        cost[nll >= motion.GATED] = motion.GATED
-        pair_rows, pair_cols = t._single_hypothesis(cost)
-        slots = rows[pair_rows]
-        if len(slots):
-            motion.update(t.mean, t.cov, slots, bev[pair_cols], noise[pair_cols], p.flip_tolerance)
-            d[slots] = 1.0
-            boxes = slots[~fragment[pair_cols]]
-            t.state.exist[boxes] = 1.0  # a fragment match keeps the previous existence (SPEC §5.4)
-        missed = np.ones(len(rows), bool)
-        missed[pair_rows] = False
-        if missed.any():
-            t.state.missed(rows[missed], vis[missed], d)
-        return slots, bev[:, :2]
-
-    def _missed(self, rows: NDArray, d: NDArray, ring: int, view: FrameView) -> None:
-        self.tracker.state.missed(rows, self._visibility(rows, ring, view), d)
-
-    def _visibility(self, rows: NDArray, ring: int, view: FrameView) -> NDArray:
-        """Camera-view visibility × the laser's beam-height factor at each object's near edge."""
-        t = self.tracker
-        p = t.params
-        near = np.hypot(t.mean[rows, 0], t.mean[rows, 1]) - np.abs(t.mean[rows, 3])
-        factor = beam_factor(near, ring, p.fusion_lidar_height, p.fusion_beam_heights, p.fusion_beam_factors)
-        return view.object_visibility[rows] * factor
+            b = s.bias[slots]
+            s.bias[slots] = np.clip(b + p.fusion_bias_gain * (camera_range[both] / r_now - b), lo, hi)
 
     def _laser_evidence(self, centres: NDArray) -> None:
         """+evidence per lidar measurement in its tile, then × decay, clipped (SPEC §5.3 step 4)."""
-        p = self.tracker.params
-        g = self.tracker.spec
+        p, g = self.params, self.spec
         values = np.array(self.laser_grid.values)
         if p.genuity and len(centres):
             i = np.floor((centres[:, 0] - g.x0) / g.tile).astype(np.int64)
@@ -243,3 +169,67 @@ class FusionState:
             np.add.at(values, (i[inside], j[inside]), p.fusion_laser_evidence)
         lo, hi = p.fusion_laser_occupancy_range
         self.laser_grid.assign(np.clip(values * p.fusion_laser_decay, lo, hi))
+
+
+class LaserUpdate:
+    """Step 3 for one laser batch: its own single-hypothesis association of boxes and fragments.
+
+    Over a frame it gathers ``matched`` (slots matched by any laser) and ``evidence`` (the centres
+    of every laser measurement) for :meth:`Fusion.end_frame`.
+    """
+
+    def __init__(self, params: PDFMHTParams, spec: GridSpec, check: NDArray, slots: Slots, rules: Integrator,
+                 laser_grid: OccupancyGrid) -> None:
+        self.params, self.spec, self.check, self.slots, self.rules = params, spec, check, slots, rules
+        self.laser_grid = laser_grid
+        self.start_frame()
+
+    def start_frame(self) -> None:
+        """No laser has matched anything yet this frame."""
+        self.matched = np.zeros(self.params.n_objects, bool)
+        self.evidence: list[NDArray] = []
+
+    def update(self, inputs: FrameInputs, view: FrameView, batch: Detections) -> None:
+        """Associate one laser's boxes and fragments (module docstring, step 3)."""
+        p, s = self.params, self.slots
+        ring = ring_of(batch.sensor)
+        d = s.lasers.setdefault(batch.sensor, np.ones(p.n_objects))
+        keep = in_check_tiles(batch.boxes.bev, check_tiles_of(self.check, inputs), self.spec.x0, self.spec.y0,
+                              self.spec.tile)
+        bev = np.ascontiguousarray(batch.boxes.bev[keep])
+        noise = np.ascontiguousarray(batch.covariance[keep])
+        fragment = np.asarray(batch.extras["fragment"], bool)[keep]
+        rows = np.flatnonzero(s.alive)
+        self.evidence.append(bev[:, :2])
+        if len(bev) == 0 or len(rows) == 0:
+            if len(rows):
+                self.rules.missed(s, rows, self._visibility(rows, ring, view), d)
+            return
+        # a laser box is an axis (one ring cannot tell front from back): no penalty for the flip
+        nll = motion.nll_matrix(s.mean, s.cov, rows, bev, noise, p.gate_sigma ** 2, p.flip_tolerance, 0.0)
+        vis = self._visibility(rows, ring, view)
+        miss = self.rules.miss_odds(s, rows, vis, d)
+        occ = np.maximum(self.laser_grid.occupancy_at(bev[:, :2]), p.fusion_laser_occupancy_range[0])
+        rate = np.where(fragment, p.fusion_fragment_log_rate, p.fusion_box_log_rate)
+        new = np.log(occ) + rate - motion.peak_nll_of_doubled_noise(noise)
+        cost = nll + miss[:, None] + new[None, :]
+        cost[nll >= motion.GATED] = motion.GATED
+        pair_rows, pair_cols = best_pairs(cost)
+        slots = rows[pair_rows]
+        if len(slots):
+            motion.update(s.mean, s.cov, slots, bev[pair_cols], noise[pair_cols], p.flip_tolerance)
+            d[slots] = 1.0
+            boxes = slots[~fragment[pair_cols]]
+            s.exist[boxes] = 1.0  # a fragment match keeps the previous existence (SPEC §5.4)
+        missed = np.ones(len(rows), bool)
+        missed[pair_rows] = False
+        if missed.any():
+            self.rules.missed(s, rows[missed], vis[missed], d)
+        self.matched[slots] = True
+
+    def _visibility(self, rows: NDArray, ring: int, view: FrameView) -> NDArray:
+        """Camera-view visibility × the laser's beam-height factor at each object's near edge."""
+        p, s = self.params, self.slots
+        near = np.hypot(s.mean[rows, 0], s.mean[rows, 1]) - np.abs(s.mean[rows, 3])
+        factor = beam_factor(near, ring, p.fusion_lidar_height, p.fusion_beam_heights, p.fusion_beam_factors)
+        return view.object_visibility[rows] * factor

@@ -1,0 +1,168 @@
+"""Association of a camera batch with the objects, and the updates it implies (SPEC §1.7–1.9).
+
+Two implementations of one interface, :class:`Association`: :class:`SingleHypothesis` here (Hungarian on
+the cost of SPEC §1.7, the paper's tracker) and :class:`.mht.MurtyMHT` (Murty's k-best over hypotheses,
+``tracker.hypotheses > 1``). Both read the same cost (:func:`association_cost`) and apply the same
+integrator rules to the one state record (:class:`.slots.Slots`), so the tracker loop does not know
+which one runs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+from plugins.trackers.pdfmht import motion
+from plugins.trackers.pdfmht.integrator import Integrator
+from plugins.trackers.pdfmht.params import PDFMHTParams
+from plugins.trackers.pdfmht.slots import Slots
+
+
+class Measurements(NamedTuple):
+    """One camera batch after filtering: boxes ``(N, 5)``, probabilities, noise ``(N, 5, 5)``, tile occupancy."""
+
+    bev: NDArray
+    probability: NDArray
+    noise: NDArray
+    occupancy: NDArray
+
+
+class Association(Protocol):
+    """How a camera batch updates the objects; :meth:`reported` says which objects the tracker reports."""
+
+    def reset(self, capacity: int) -> None:
+        """A new sequence."""
+
+    def update(self, z: Measurements, obj_vis: NDArray, range_bias: NDArray | None = None
+               ) -> tuple[NDArray, NDArray]:
+        """Associate and update; returns (matched slots, their detection columns) of the best association."""
+
+    def occluders(self, mask: NDArray) -> NDArray:
+        """``mask`` restricted to the objects that cast shadows (track-based visibility)."""
+
+    def reported(self, cutoff: float) -> NDArray:
+        """Slots to report: alive, existence·genuity above ``cutoff``."""
+
+
+def association_cost(s: Slots, rules: Integrator, rows: NDArray, z: Measurements, obj_vis: NDArray,
+                     range_bias: NDArray | None = None) -> tuple[NDArray, NDArray]:
+    """Association cost of SPEC §1.7 (relative to "missed" and "new or false") of objects ``rows``, and gated pairs.
+
+    ``range_bias (n_objects,)``: the camera's multiplicative range bias per object (fusion,
+    SPEC §5.1): the object is compared with a detection as if it stood at b·(x, y).
+    """
+    p = rules.params
+    mean, cov = s.mean, s.cov
+    if range_bias is not None:
+        mean, cov = motion.scale_position(mean, cov, range_bias)
+    nll = motion.nll_matrix(mean, cov, rows, z.bev, z.noise, p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost)
+    miss = rules.miss_odds(s, rows, obj_vis[rows])
+    q = p.exist_object_ratio
+    new_mass = q * z.occupancy * (1.0 if p.genuity else z.probability) + (1.0 - q)
+    nll_new = motion.peak_nll_of_doubled_noise(z.noise)
+    new = np.log(new_mass) - nll_new + p.match_nll_offset
+    gated = nll >= motion.GATED
+    cost = nll + miss[:, None] + new[None, :]
+    cost[gated] = motion.GATED
+    return cost, gated
+
+
+def best_pairs(cost: NDArray) -> tuple[NDArray, NDArray]:
+    """Hungarian on the cost clipped at 0; keep pairs with negative cost (SPEC §1.7)."""
+    if cost.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    rows, cols = linear_sum_assignment(np.minimum(cost, 0.0))
+    good = cost[rows, cols] < 0
+    return rows[good], cols[good]
+
+
+class SingleHypothesis:
+    """The paper's single-hypothesis association (SPEC §1.7): one best assignment per frame."""
+
+    def __init__(self, params: PDFMHTParams, rules: Integrator, slots: Slots) -> None:
+        self.params, self.rules, self.slots = params, rules, slots
+
+    def reset(self, capacity: int) -> None:
+        """Nothing is remembered between frames."""
+
+    def occluders(self, mask: NDArray) -> NDArray:
+        """Every object casts its shadow."""
+        return mask
+
+    def reported(self, cutoff: float) -> NDArray:
+        """Alive slots with existence·genuity above ``cutoff``."""
+        s = self.slots
+        return np.flatnonzero(s.alive & (s.reported_score > cutoff))
+
+    def update(self, z: Measurements, obj_vis: NDArray, range_bias: NDArray | None = None
+               ) -> tuple[NDArray, NDArray]:
+        """Association and every update of one batch; returns (matched slots, their columns).
+
+        With ``range_bias`` (fusion), a matched detection updates its object as the debiased
+        measurement z/b with noise R/b² (the same likelihood as comparing b·x with z).
+        """
+        p, s, rules = self.params, self.slots, self.rules
+        rows = np.flatnonzero(s.alive)
+        cost, _ = association_cost(s, rules, rows, z, obj_vis, range_bias)
+        pair_rows, pair_cols = best_pairs(cost)
+        matched_slots = rows[pair_rows]
+        is_missed = np.ones(len(rows), bool)
+        is_missed[pair_rows] = False
+        missed_slots = rows[is_missed]
+        is_new = np.ones(len(z.bev), bool)
+        is_new[pair_cols] = False
+        new_cols = np.flatnonzero(is_new)
+
+        # Matched and missed updates (existing slots, in place).
+        match_weights = None
+        if len(matched_slots):
+            bev, r = z.bev[pair_cols], z.noise[pair_cols]
+            if range_bias is not None:
+                bev, r = motion.unscale_measurement(bev, r, range_bias[matched_slots])
+            motion.update(s.mean, s.cov, matched_slots, bev, r, p.flip_tolerance)
+            match_weights = rules.matched(s, matched_slots, z.probability[pair_cols])
+        if len(missed_slots):
+            rules.missed(s, missed_slots, obj_vis[missed_slots])
+        new_exist = rules.new_existence(z.occupancy[new_cols], z.probability[new_cols])
+        new_cols, new_exist = self._prune(new_cols, new_exist, z.probability, matched_slots, missed_slots,
+                                          match_weights)
+        free = np.flatnonzero(~s.alive)
+        slots = free[: len(new_cols)]
+        if len(slots):
+            self._birth(slots, z, new_cols, new_exist)
+        return matched_slots, pair_cols
+
+    def _prune(self, new_cols: NDArray, new_exist: NDArray, probability: NDArray, matched_slots: NDArray,
+               missed_slots: NDArray, match_weights: NDArray | None) -> tuple[NDArray, NDArray]:
+        """When the new objects do not fit in the free slots, keep the ``n_objects`` of highest weight (SPEC §1.7)."""
+        p, s = self.params, self.slots
+        free = np.flatnonzero(~s.alive)
+        if len(new_cols) <= len(free):
+            return new_cols, new_exist
+        weights_new = new_exist * probability[new_cols]
+        weights_old = np.zeros(p.n_objects)
+        if len(matched_slots):
+            weights_old[matched_slots] = match_weights
+        weights_old[missed_slots] = s.reported_score[missed_slots]
+        alive = np.flatnonzero(s.alive)
+        everything = np.concatenate([weights_old[alive], weights_new])
+        keep = np.argsort(-everything, kind="stable")[: p.n_objects]
+        keep_old = np.zeros(len(alive), bool)
+        keep_old[keep[keep < len(alive)]] = True
+        s.kill(alive[~keep_old])
+        kept_new = np.sort(keep[keep >= len(alive)] - len(alive))
+        return new_cols[kept_new], new_exist[kept_new]
+
+    def _birth(self, slots: NDArray, z: Measurements, cols: NDArray, existence: NDArray) -> None:
+        """New objects, unlabelled until first reported, unbiased and fully detectable by every laser."""
+        p, s = self.params, self.slots
+        motion.birth(s.mean, s.cov, slots, z.bev[cols], z.noise[cols], p.new_speed_variance, p.new_turn_variance)
+        s.label[slots] = 0
+        self.rules.born(s, slots, existence, z.probability[cols])
+        s.kill(slots[existence <= 0])
+        s.bias[slots] = 1.0
+        for d in s.lasers.values():
+            d[slots] = 1.0
