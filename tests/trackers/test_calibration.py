@@ -53,7 +53,7 @@ def _genuity_after(frames: int, **params) -> float:
         det = Detections(f, Boxes(np.array([[15.0, 1.0, 0.0, 2.0, 0.9]])), np.array([0.5]), np.array([0.5]),
                          np.diag([0.16, 0.16, 0.04, 0.25, 0.06])[None], "pointrcnn")
         tracker.step(FrameInputs(f, np.eye(4), np.zeros((0, 4, 4))), [det])
-    return float(tracker.state.genuity[tracker.state.alive].max())
+    return float(tracker.slots.genuity[tracker.slots.alive].max())
 
 
 def test_short_lived_false_objects_make_survivors_genuine() -> None:
@@ -69,8 +69,8 @@ def test_false_survival_keeps_the_probability_of_a_genuine_object() -> None:
         det = Detections(0, Boxes(np.array([[15.0, 1.0, 0.0, 2.0, 0.9]])), np.array([0.5]), np.array([0.5]),
                          np.diag([0.16, 0.16, 0.04, 0.25, 0.06])[None], "pointrcnn")
         tracker.step(FrameInputs(0, np.eye(4), np.zeros((0, 4, 4))), [det])
-        slot = np.flatnonzero(tracker.state.alive)[0]
-        before = tracker.state.exist[slot] * tracker.state.genuity[slot]
-        tracker.state.predict(tracker.mean[:, 0], tracker.mean[:, 1], tracker.mean[:, 5])
-        after = tracker.state.exist[slot] * tracker.state.genuity[slot]
+        slot = np.flatnonzero(tracker.slots.alive)[0]
+        before = tracker.slots.exist[slot] * tracker.slots.genuity[slot]
+        tracker.rules.predict(tracker.slots)
+        after = tracker.slots.exist[slot] * tracker.slots.genuity[slot]
         assert after == pytest.approx(before * tracker.params.survival, rel=1e-9)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.errors import ConfigError, InputError
+from framework.errors import ConfigError, RecordError
 from framework.types import Boxes, Detections, FrameInputs
 from plugins.trackers.pdfmht.multisensor import beam_factor, ring_of
 from plugins.trackers.pdfmht.params import PDFMHTParams
@@ -57,8 +57,8 @@ def test_lasers_correct_the_camera_range_bias_and_learn_it() -> None:
     est, truth = out[-1]
     assert len(est.track_id) == 1, "one car, and the repeated clutter segment is never tracked"
     assert np.linalg.norm(est.boxes.bev[0, :2] - truth) < 0.5
-    slot = np.flatnonzero(tracker.state.alive & (tracker.state.reported_score > 0.1))[0]
-    assert tracker.fusion.bias[slot] == pytest.approx(1.1, abs=0.03)
+    slot = np.flatnonzero(tracker.slots.alive & (tracker.slots.reported_score > 0.1))[0]
+    assert tracker.slots.bias[slot] == pytest.approx(1.1, abs=0.03)
     grid = tracker.fusion.laser_grid
     clutter, empty = grid.occupancy_at(np.array([CLUTTER, [30.0, -6.0]]))
     # fixed point of o ← (0.9·o + 0.5)·0.5 ≈ 0.45 with a return every frame, against the 0.05 floor
@@ -77,7 +77,7 @@ def test_lidar_only_objects_are_never_tracked() -> None:
     for inputs, batches, _ in _frames(20, 1.0, True):
         est = tracker.step(inputs, [b for b in batches if b.sensor != "camera"])
         assert len(est.track_id) == 0
-    assert not tracker.state.alive.any()
+    assert not tracker.slots.alive.any()
 
 
 def test_without_genuity_the_laser_grid_remembers_nothing() -> None:
@@ -87,7 +87,7 @@ def test_without_genuity_the_laser_grid_remembers_nothing() -> None:
 
 def test_beam_factor_and_ring_names() -> None:
     assert ring_of("laser26") == 26
-    with pytest.raises(InputError, match="laser<ring>"):
+    with pytest.raises(RecordError, match="laser<ring>"):
         ring_of("laserX")
     ranges = np.array([8.0, 18.0, 60.0])
     f = beam_factor(ranges, 26, 1.73, [0.2, 1.1, 1.5, 2.0], [1.0, 0.7, 0.3, 0.1])
@@ -102,5 +102,5 @@ def test_fusion_refuses_mht_and_needs_fragment_flags() -> None:
         PDFMHT(PDFMHTParams(hypotheses=3)).step(inputs, batches)
     bad = Detections(0, batches[RING // 5 + 1].boxes, np.full(2, 0.5), np.full(2, 0.5),
                      batches[RING // 5 + 1].covariance, "laser16")
-    with pytest.raises(InputError, match="fragment"):
+    with pytest.raises(RecordError, match="fragment"):
         PDFMHT(PDFMHTParams()).step(inputs, [batches[0], bad])

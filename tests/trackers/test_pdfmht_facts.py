@@ -8,18 +8,26 @@ import pytest
 from framework.types import Boxes, Detections, FrameInputs
 from plugins.trackers.pdfmht.integrator import Integrator
 from plugins.trackers.pdfmht.params import PDFMHTParams
+from plugins.trackers.pdfmht.slots import Slots
 from plugins.trackers.pdfmht.tracker import PDFMHT
 
 
+def one_slot_at_20m() -> Slots:
+    """One object slot whose predicted position is 20 m ahead, standing still (inside the region of interest)."""
+    state = Slots(1)
+    state.mean[0, 0] = 20.0
+    return state
+
+
 def integrator_after_misses(params: PDFMHTParams, misses: int) -> float:
-    state = Integrator(params, 1)
+    rules, state = Integrator(params), one_slot_at_20m()
     slot = np.array([0])
-    state.born(slot, np.array([0.999]), np.array([1.0]))
-    state.matched(slot, np.array([1.0]))
+    rules.born(state, slot, np.array([0.999]), np.array([1.0]))
+    rules.matched(state, slot, np.array([1.0]))
     state.exist[:] = 0.999
     for _ in range(misses):
-        state.predict(np.array([20.0]), np.array([0.0]), np.array([0.0]))
-        state.missed(slot, np.array([1.0]))
+        rules.predict(state)
+        rules.missed(state, slot, np.array([1.0]))
     return float(state.exist[0])
 
 
@@ -70,23 +78,23 @@ def test_genuity_keeps_a_static_low_score_object_at_its_score() -> None:
 
 def test_detectability_chain_half_life_is_half_a_step_with_authors_values() -> None:
     # SPEC §1.5: d ← 0.25·d + 0.7425 with the authors' a = 0.75 and d* = 0.99.
-    state = Integrator(PDFMHTParams(), 1)
-    state.born(np.array([0]), np.array([1.0]), np.array([0.9]))
+    rules, state = Integrator(PDFMHTParams()), one_slot_at_20m()
+    rules.born(state, np.array([0]), np.array([1.0]), np.array([0.9]))
     state.detectability[:] = 0.0
-    state.predict(np.array([20.0]), np.array([0.0]), np.array([0.0]))
+    rules.predict(state)
     assert state.detectability[0] == pytest.approx(0.7425)
 
 
 def test_the_pruning_weight_of_a_match_counts_the_detection_score_once() -> None:
     """Issue 15: the weight g·p / (g·p + (1 − g)(1 − p)) must use the genuity *before* this detection's update;
     the updated genuity already holds p, and reusing it counted the score twice."""
-    state = Integrator(PDFMHTParams(), 1)
+    rules, state = Integrator(PDFMHTParams()), Slots(1)
     slot = np.array([0])
-    state.born(slot, np.array([0.9]), np.array([0.6]))
+    rules.born(state, slot, np.array([0.9]), np.array([0.6]))
     prior = float(state.genuity[0])
     p = np.array([0.8])
-    weight = float(state.matched(slot, p)[0])
+    weight = float(rules.matched(state, slot, p)[0])
     assert weight == pytest.approx(prior * 0.8 / (prior * 0.8 + (1 - prior) * 0.2))
     assert float(state.genuity[0]) != pytest.approx(prior)  # the update did move genuity
-    twice = float(state.prune_weight_match(slot, p)[0])  # what the old order computed
+    twice = float(rules.prune_weight_match(state, slot, p)[0])  # what the old order computed
     assert twice != pytest.approx(weight)

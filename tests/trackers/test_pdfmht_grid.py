@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.ndimage import correlate, map_coordinates
 
-from framework.errors import ConfigError, InputError
+from framework.errors import ConfigError
 from framework.geometry.grid import GridSpec, check_tiles
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, object_visibility
@@ -143,7 +143,7 @@ def test_add_mass_clipped_at_edges() -> None:
     assert grid.values.sum() == pytest.approx(1.0 + 0.5 * 9 / 25)
     assert grid.values[0, 0] == pytest.approx(0.5 / 25)
     assert grid.values[10, 10] == pytest.approx(1 / 25)
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError):
         grid.add_mass([[0, 0]], probs, [1.0])
 
 
@@ -167,7 +167,7 @@ def test_reset_values_read_only_and_determinism() -> None:
     np.testing.assert_array_equal(grid.pending_motion, np.eye(3))
     with pytest.raises(ValueError, match="read-only"):
         grid.values[0, 0] = 3.0
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError):
         grid.observe(np.zeros((3, 3)))
     with pytest.raises(ConfigError):
         OccupancyParams(kernel=((1.0, 0.0),))
@@ -317,7 +317,7 @@ def test_shadows_combine_and_sensor_box_ignored() -> None:
     np.testing.assert_array_equal(track_visibility(SPEC, host, [1.0]), constant_visibility(SPEC))
     behind = np.array([[-10.0, 0.0, np.pi, 2.0, 0.9]])  # bearing interval across ±π
     np.testing.assert_array_equal(track_visibility(SPEC, behind, [1.0]), constant_visibility(SPEC))
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError):
         track_visibility(SPEC, cars, [1.0])
 
 

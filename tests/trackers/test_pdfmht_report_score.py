@@ -100,23 +100,17 @@ def test_report_score_is_declared_with_its_choices() -> None:
 class _BeforeReport(PDFMHT):
     """The tracker with the report as it was before ``report_score`` (existence·genuity, issue 15)."""
 
-    def _report(self, inputs: FrameInputs) -> TrackEstimates:
-        from plugins.trackers.pdfmht import mht
-
-        p = self.params
-        score = self.state.reported_score
-        if self.mhts is None:
-            reported = np.flatnonzero(self.state.alive & (score > p.report_cutoff))
-        else:
-            reported = mht.reported_slots(self)
-        unlabelled = reported[self.label[reported] == 0]
-        self.label[unlabelled] = np.arange(self.next_label, self.next_label + len(unlabelled))
-        self.next_label += len(unlabelled)
+    def report(self, inputs: FrameInputs) -> TrackEstimates:
+        p, s = self.params, self.slots
+        reported = self.association.reported(p.report_cutoff)
+        unlabelled = reported[s.label[reported] == 0]
+        s.label[unlabelled] = np.arange(s.next_label, s.next_label + len(unlabelled))
+        s.next_label += len(unlabelled)
         predicted = {}
         if inputs.horizon > 0 and len(inputs.future_ego) >= inputs.horizon:
-            predicted[inputs.horizon] = self._predict_ahead(reported, inputs.future_ego[: inputs.horizon])
-        return TrackEstimates(inputs.frame, self.label[reported], Boxes(self.mean[reported, :5]), score[reported],
-                              predicted)
+            predicted[inputs.horizon] = self.predict_ahead(reported, inputs.future_ego[: inputs.horizon])
+        return TrackEstimates(inputs.frame, s.label[reported], Boxes(s.mean[reported, :5]),
+                              s.reported_score[reported], predicted)
 
 
 def _same(a: list[TrackEstimates], b: list[TrackEstimates], scores: bool = True) -> None:

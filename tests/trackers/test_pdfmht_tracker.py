@@ -52,7 +52,7 @@ def test_speed_is_estimated_and_predicted_one_second_ahead() -> None:
     tracker = make()
     for k in range(30):  # 10 m/s straight ahead
         est = tracker.step(inputs(k), detections(k, [[10.0 + 1.0 * k, 0.0, 0.0, 2.0, 0.9]]))
-    assert tracker.mean[0, 5] == pytest.approx(10.0, abs=0.5)
+    assert tracker.slots.mean[0, 5] == pytest.approx(10.0, abs=0.5)
     assert est.predicted[10].bev[0, 0] == pytest.approx(39.0 + 10.0, abs=1.0)
 
 
@@ -61,7 +61,7 @@ def test_a_static_car_stays_put_in_the_world_while_the_ego_car_drives() -> None:
     for k in range(30):  # ego drives 1 m per frame towards a parked car 40 m ahead
         x = 40.0 - k
         est = tracker.step(inputs(k, ego(1.0) if k else None), detections(k, [[x, 3.0, 0.0, 2.0, 0.9]]))
-    assert abs(tracker.mean[0, 5]) < 0.5  # no speed over the ground
+    assert abs(tracker.slots.mean[0, 5]) < 0.5  # no speed over the ground
     assert est.boxes.bev[0, 0] == pytest.approx(11.0, abs=0.3)
 
 
@@ -104,7 +104,7 @@ def test_start_sequence_resets_labels_and_occupancy() -> None:
     for k in range(5):
         tracker.step(inputs(k), detections(k, [[20.0, 2.0, 0.0, 2.0, 0.9]]))
     tracker.start_sequence(None)
-    assert not tracker.state.alive.any()
+    assert not tracker.slots.alive.any()
     assert np.allclose(tracker.occupancy.values, 1.0)
     est = tracker.step(inputs(0), detections(0, [[20.0, 2.0, 0.0, 2.0, 0.9]]))
     est = tracker.step(inputs(1), detections(1, [[20.0, 2.0, 0.0, 2.0, 0.9]]))
@@ -117,7 +117,7 @@ def test_many_crowded_detections_never_exceed_the_slot_capacity() -> None:
     for k in range(10):
         rows = [[x, y, 0.0, 2.0, 0.9] for x, y in zip(rng.uniform(5, 45, 60), rng.uniform(-3, 3, 60), strict=True)]
         est = tracker.step(inputs(k), detections(k, rows))
-        assert tracker.state.alive.sum() <= 20
+        assert tracker.slots.alive.sum() <= 20
         assert np.all(np.isfinite(est.boxes.bev))
 
 
@@ -125,7 +125,7 @@ def test_mht_with_one_hypothesis_matches_the_single_hypothesis_tracker() -> None
     from plugins.trackers.pdfmht import mht
 
     single, multi = make(), make()
-    multi.mhts = mht.HypothesisSet(1)
+    multi.association = multi.camera.association = mht.MurtyMHT(multi.params, multi.rules, multi.slots, 1)
     multi.start_sequence(None)
     rng = np.random.default_rng(1)
     for k in range(25):
@@ -143,7 +143,7 @@ def test_mht_keeps_several_hypotheses_and_reports_valid_estimates() -> None:
     for k in range(15):  # two cars close together: ambiguous associations
         rows = [[20.0 + 0.5 * k, 0.0, 0.0, 2.0, 0.9], [20.5 + 0.5 * k, 2.2, 0.0, 2.0, 0.9]]
         est = tracker.step(inputs(k), detections(k, rows if k % 4 else rows[:1], 0.7))
-    assert 1 < len(tracker.mhts.cost) <= 10
+    assert 1 < len(tracker.association.hypotheses.cost) <= 10
     assert len(est) == 2 and len(set(est.track_id.tolist())) == 2
 
 

@@ -57,9 +57,9 @@ class HypothesisSet:
 class MurtyMHT:
     """The MHT implementation of :class:`.association.Association` (module docstring, steps 1–4)."""
 
-    def __init__(self, params: PDFMHTParams, rules: Integrator, slots: Slots) -> None:
+    def __init__(self, params: PDFMHTParams, rules: Integrator, slots: Slots, n_hypotheses: int | None = None) -> None:
         self.params, self.rules, self.slots = params, rules, slots
-        self.hypotheses = HypothesisSet(params.hypotheses)
+        self.hypotheses = HypothesisSet(params.hypotheses if n_hypotheses is None else n_hypotheses)
 
     def reset(self, capacity: int) -> None:
         """One empty hypothesis."""

@@ -35,9 +35,10 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
+
+from plugins.trackers.pdfmht.murty_subproblem import build_subproblem, finish_assignment
 
 __all__ = ["best_assignment", "mht_k_best", "murty_k_best"]
 
@@ -71,155 +72,6 @@ def _check_k(k: int) -> int:
     if k < 0:
         raise ValueError(f"k must be non-negative, got {k}")
     return k
-
-
-@njit(cache=True)
-def _build(
-    cost: NDArray[np.float64],
-    fixed: NDArray[np.bool_],
-    base: NDArray[np.int64],
-    bans: NDArray[np.int64],
-    new_row: int,
-    new_value: int,
-) -> tuple[bool, NDArray[np.int64], NDArray[np.float64], NDArray[np.int64], NDArray[np.int64],
-           NDArray[np.int64], NDArray[np.int64]]:
-    """Constrained subproblem → the small augmented matrix handed to ``linear_sum_assignment``.
-
-    Rows ``fixed`` keep their value in ``base``; the ``(row, value)`` pairs of ``bans`` (value −1 =
-    the row's miss column), plus ``(new_row, new_value)`` when ``new_row >= 0``, are removed. Bans on
-    fixed rows are dropped, being moot. Rows left with no finite real entry can only miss, and
-    columns with none can only stay unpaired, so both are kept out of the augmented matrix.
-
-    One compiled pass replaces a dozen small NumPy calls: their overhead, not the assignment, is what
-    dominates on tracker-sized matrices.
-
-    Returns
-    -------
-    feasible : bool
-        False when some row has no option left (then the other outputs are empty).
-    values : (n,) int64
-        Fixed rows' values, −1 elsewhere (to be completed by :func:`_finish`).
-    aug : (nr, nc + nr) float64
-        Live rows × (live columns, then one private miss column per live row).
-    live_rows : (nr,) int64
-        Row of ``cost`` for each row of ``aug``.
-    col_of : (nc + nr,) int64
-        Column of ``cost`` for each column of ``aug``, −1 for the miss columns.
-    split_rows : int64
-        Free rows with more than one option: the only ones whose Murty child can be non-empty.
-    kept_bans : (b, 2) int64
-        The bans on free rows, the new one included: what this subproblem's children inherit.
-    """
-    n, m = cost.shape
-    values = np.empty(n, dtype=np.int64)
-    col_used = np.zeros(m, dtype=np.bool_)
-    for i in range(n):
-        values[i] = base[i] if fixed[i] else -1
-        if fixed[i] and base[i] >= 0:
-            col_used[base[i]] = True
-    n_bans = bans.shape[0]
-    kept_bans = np.empty((n_bans + 1, 2), dtype=np.int64)
-    n_kept = 0
-    for b in range(n_bans + 1):
-        if b < n_bans:
-            row, value = bans[b, 0], bans[b, 1]
-        elif new_row >= 0:
-            row, value = new_row, new_value
-        else:
-            break
-        if not fixed[row]:
-            kept_bans[n_kept, 0] = row
-            kept_bans[n_kept, 1] = value
-            n_kept += 1
-    kept_bans = kept_bans[:n_kept]
-
-    # allowed[i, j]: free row i may take free column j; miss_ok[i]: free row i may miss
-    allowed = np.zeros((n, m), dtype=np.bool_)
-    miss_ok = np.zeros(n, dtype=np.bool_)
-    for i in range(n):
-        if not fixed[i]:
-            miss_ok[i] = True
-            for j in range(m):
-                allowed[i, j] = cost[i, j] < np.inf and not col_used[j]
-    for b in range(n_kept):
-        row, value = kept_bans[b, 0], kept_bans[b, 1]
-        if value < 0:
-            miss_ok[row] = False
-        else:
-            allowed[row, value] = False
-
-    row_count = np.zeros(n, dtype=np.int64)
-    col_live = np.zeros(m, dtype=np.bool_)
-    n_split = nr = 0
-    for i in range(n):
-        if fixed[i]:
-            continue
-        for j in range(m):
-            if allowed[i, j]:
-                row_count[i] += 1
-                col_live[j] = True
-        options = row_count[i] + miss_ok[i]
-        if options == 0:
-            empty = np.empty(0, dtype=np.int64)
-            return False, empty, np.empty((0, 0)), empty, empty, empty, kept_bans
-        n_split += options > 1
-        nr += row_count[i] > 0
-    nc = 0
-    for j in range(m):
-        nc += col_live[j]
-
-    split_rows = np.empty(n_split, dtype=np.int64)
-    live_rows = np.empty(nr, dtype=np.int64)
-    n_split = nr = 0
-    for i in range(n):
-        if fixed[i]:
-            continue
-        if row_count[i] + miss_ok[i] > 1:
-            split_rows[n_split] = i
-            n_split += 1
-        if row_count[i] > 0:
-            live_rows[nr] = i
-            nr += 1
-    col_of = np.empty(nc + nr, dtype=np.int64)
-    c = 0
-    for j in range(m):
-        if col_live[j]:
-            col_of[c] = j
-            c += 1
-    for a in range(nr):
-        col_of[nc + a] = -1
-
-    aug = np.empty((nr, nc + nr))
-    for a in range(nr):
-        i = live_rows[a]
-        for c in range(nc + nr):
-            aug[a, c] = np.inf
-        for c in range(nc):
-            j = col_of[c]
-            if allowed[i, j]:
-                aug[a, c] = cost[i, j]
-        if miss_ok[i]:
-            aug[a, nc + a] = 0.0
-    return True, values, aug, live_rows, col_of, split_rows, kept_bans
-
-
-@njit(cache=True)
-def _finish(
-    cost: NDArray[np.float64], values: NDArray[np.int64], live_rows: NDArray[np.int64],
-    col_of: NDArray[np.int64], assigned: NDArray[np.int64],
-) -> float:
-    """Write the solver's columns into ``values`` and return the matching's cost.
-
-    The cost is summed over the matching in row order, not taken from the solver's objective, so the
-    same matching gets the same float whichever subproblem found it and ties stay exact ties.
-    """
-    for a in range(live_rows.size):
-        values[live_rows[a]] = col_of[assigned[a]]
-    total = 0.0
-    for i in range(values.size):
-        if values[i] >= 0:
-            total += cost[i, values[i]]
-    return total
 
 
 _NO_BANS = np.empty((0, 2), dtype=np.int64)
@@ -260,7 +112,7 @@ class _Subproblem:
         if fixed is None or base is None:
             fixed = np.zeros(cost.shape[0], dtype=bool)
             base = np.full(cost.shape[0], -1, dtype=np.int64)
-        feasible, values, aug, live_rows, col_of, split_rows, kept = _build(cost, fixed, base, bans, *new_ban)
+        feasible, values, aug, live_rows, col_of, split_rows, kept = build_subproblem(cost, fixed, base, bans, *new_ban)
         if not feasible:
             return None
         if live_rows.size:
@@ -270,7 +122,7 @@ class _Subproblem:
                 return None
         else:
             assigned = np.empty(0, dtype=np.int64)
-        total = _finish(cost, values, live_rows, col_of, assigned.astype(np.int64, copy=False))
+        total = finish_assignment(cost, values, live_rows, col_of, assigned.astype(np.int64, copy=False))
         return _Node(total, fixed, kept, values, split_rows)
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from framework.api import ConfigError, InputError
+from framework.api import ConfigError
 from framework.geometry.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
@@ -275,11 +275,11 @@ class OccupancyGrid:
         """
         ego = np.ascontiguousarray(ego, dtype=np.float64)
         if ego.shape != (4, 4):
-            raise InputError(None, f"ego transform must be a (4, 4) array; got shape {ego.shape}")
+            raise ValueError(f"ego transform must be a (4, 4) array; got shape {ego.shape}")
         status = _reorient_kernel(self._accumulated, ego, self._occ, self._buf, self._geometry,
                                   float(self.params.warp_distance), float(self.params.outer))
         if status < 0:
-            raise InputError(None, "ego transform contains NaN or infinity")
+            raise ValueError("ego transform contains NaN or infinity")
         return bool(status)
 
     def predict(self) -> None:
@@ -306,14 +306,14 @@ class OccupancyGrid:
         """
         v = np.asarray(tile_visibility, dtype=np.float64)
         if v.shape != self._occ.shape:
-            raise InputError(None, f"tile visibility must have shape {self._occ.shape}; got {v.shape}")
+            raise ValueError(f"tile visibility must have shape {self._occ.shape}; got {v.shape}")
         self._occ *= 1.0 - v
 
     def assign(self, values: ArrayLike) -> None:
         """Overwrite every tile (the fused tracker's laser grid applies its own evidence rule, SPEC §5.3)."""
         v = np.asarray(values, dtype=np.float64)
         if v.shape != self._occ.shape or not np.isfinite(v).all() or (v < 0).any():
-            raise InputError(None, f"occupancy values must be finite, non-negative, shape {self._occ.shape}")
+            raise ValueError(f"occupancy values must be finite, non-negative, shape {self._occ.shape}")
         self._occ[:, :] = v
 
     def add_mass(self, tile_idx: ArrayLike, probs: ArrayLike, mass: ArrayLike) -> None:
@@ -335,6 +335,6 @@ class OccupancyGrid:
         probs = np.ascontiguousarray(probs, dtype=np.float64)
         mass = np.ascontiguousarray(mass, dtype=np.float64).reshape(-1)
         if probs.ndim != 3 or probs.shape[0] != len(idx) or len(mass) != len(idx):
-            raise InputError(None, f"add_mass: {len(idx)} tiles, probs {probs.shape}, mass {mass.shape}")
+            raise ValueError(f"add_mass: {len(idx)} tiles, probs {probs.shape}, mass {mass.shape}")
         if len(idx):
             _add_mass_kernel(self._occ, idx, probs, mass)

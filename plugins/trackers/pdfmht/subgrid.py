@@ -47,7 +47,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from framework.api import InputError
 from framework.geometry.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
@@ -93,6 +92,56 @@ def _axis_masses(lo: float, tile: float, mean: float, std: float, out: NDArray) 
 
 
 @njit(cache=True, error_model="numpy")
+def _principal_axes(vx: float, vy: float, cxy: float) -> tuple[float, float, float, float]:
+    """Principal axes of [[vx, cxy], [cxy, vy]]: unit eigenvector (c, s) of λ₁ ≥ λ₂, and the two standard deviations."""
+    half_trace = 0.5 * (vx + vy)
+    det = vx * vy - cxy * cxy
+    root = math.sqrt(max(half_trace * half_trace - det, 0.0))
+    lam1 = half_trace + root
+    lam2 = 2.0 * half_trace - lam1
+    # both rows of (Σ − λ₁I) give an eigenvector; take the better conditioned one
+    ex, ey = lam1 - vy, cxy
+    fx, fy = cxy, lam1 - vx
+    norm = math.hypot(ex, ey)
+    norm_f = math.hypot(fx, fy)
+    if norm_f > norm:
+        ex, ey, norm = fx, fy, norm_f
+    if norm <= 1e-12 * (abs(vx) + abs(vy)) or norm == 0.0:
+        c, s = 1.0, 0.0  # isotropic: any axis will do
+    else:
+        c = ex / norm
+        s = ey / norm
+    return c, s, math.sqrt(max(lam1, _MIN_VARIANCE)), math.sqrt(max(lam2, _MIN_VARIANCE))
+
+
+@njit(cache=True, error_model="numpy")
+def _rotate_back(table: NDArray, c: float, s: float, out: NDArray) -> None:
+    """``out(u, w) = table(R(−φ)·(u, w))`` about the window centre, bilinear, 0 outside; mass capped at 1."""
+    mid = (SUBGRID - 1) / 2.0
+    total = 0.0
+    for a in range(SUBGRID):
+        u = a - mid
+        for b in range(SUBGRID):
+            w = b - mid
+            fu = c * u + s * w + mid + 1.0  # + 1: padded index, always > 0
+            fw = -s * u + c * w + mid + 1.0
+            u0 = int(fu)
+            w0 = int(fw)
+            tu = fu - u0
+            tw = fw - w0
+            acc = (1.0 - tu) * ((1.0 - tw) * table[u0, w0] + tw * table[u0, w0 + 1]) + tu * (
+                (1.0 - tw) * table[u0 + 1, w0] + tw * table[u0 + 1, w0 + 1]
+            )
+            out[a, b] = acc
+            total += acc
+    if total > 1.0:
+        scale = 1.0 / total
+        for a in range(SUBGRID):
+            for b in range(SUBGRID):
+                out[a, b] *= scale
+
+
+@njit(cache=True, error_model="numpy")
 def _subgrid_kernel(
     mean: NDArray, cov: NDArray, x0: float, y0: float, tile: float, centre: NDArray, probs: NDArray
 ) -> None:
@@ -102,7 +151,6 @@ def _subgrid_kernel(
     mx_ = np.zeros(SUBGRID + 2)
     my_ = np.zeros(SUBGRID + 2)
     table = np.zeros((SUBGRID + 2, SUBGRID + 2))
-    mid = (SUBGRID - 1) / 2.0
     for k in range(mean.shape[0]):
         mx = mean[k, 0]
         my = mean[k, 1]
@@ -113,26 +161,7 @@ def _subgrid_kernel(
         cj = math.floor((my - y0) / tile)
         centre[k, 0] = ci
         centre[k, 1] = cj
-        # principal axes: λ₁ ≥ λ₂, unit eigenvector (c, s) of λ₁
-        half_trace = 0.5 * (vx + vy)
-        det = vx * vy - cxy * cxy
-        root = math.sqrt(max(half_trace * half_trace - det, 0.0))
-        lam1 = half_trace + root
-        lam2 = 2.0 * half_trace - lam1
-        # both rows of (Σ − λ₁I) give an eigenvector; take the better conditioned one
-        ex, ey = lam1 - vy, cxy
-        fx, fy = cxy, lam1 - vx
-        norm = math.hypot(ex, ey)
-        norm_f = math.hypot(fx, fy)
-        if norm_f > norm:
-            ex, ey, norm = fx, fy, norm_f
-        if norm <= 1e-12 * (abs(vx) + abs(vy)) or norm == 0.0:
-            c, s = 1.0, 0.0  # isotropic: any axis will do
-        else:
-            c = ex / norm
-            s = ey / norm
-        std1 = math.sqrt(max(lam1, _MIN_VARIANCE))
-        std2 = math.sqrt(max(lam2, _MIN_VARIANCE))
+        c, s, std1, std2 = _principal_axes(vx, vy, cxy)
         # window geometry (metres): lower corner and centre
         lo_x = x0 + tile * (ci - _HALF)
         lo_y = y0 + tile * (cj - _HALF)
@@ -154,28 +183,7 @@ def _subgrid_kernel(
             for a in range(1, SUBGRID + 1):
                 for b in range(1, SUBGRID + 1):
                     table[a, b] = 1.0 / (SUBGRID * SUBGRID)
-        # rotate back: out(u, w) = table(R(−φ)·(u, w)) about the window centre, bilinear, 0 outside
-        total = 0.0
-        for a in range(SUBGRID):
-            u = a - mid
-            for b in range(SUBGRID):
-                w = b - mid
-                fu = c * u + s * w + mid + 1.0  # + 1: padded index, always > 0
-                fw = -s * u + c * w + mid + 1.0
-                u0 = int(fu)
-                w0 = int(fw)
-                tu = fu - u0
-                tw = fw - w0
-                acc = (1.0 - tu) * ((1.0 - tw) * table[u0, w0] + tw * table[u0, w0 + 1]) + tu * (
-                    (1.0 - tw) * table[u0 + 1, w0] + tw * table[u0 + 1, w0 + 1]
-                )
-                probs[k, a, b] = acc
-                total += acc
-        if total > 1.0:
-            scale = 1.0 / total
-            for a in range(SUBGRID):
-                for b in range(SUBGRID):
-                    probs[k, a, b] *= scale
+        _rotate_back(table, c, s, probs[k])
 
 
 def gaussian_to_subgrid(mean: ArrayLike, cov: ArrayLike, spec: GridSpec) -> tuple[IntArray, FloatArray]:
@@ -202,7 +210,7 @@ def gaussian_to_subgrid(mean: ArrayLike, cov: ArrayLike, spec: GridSpec) -> tupl
     mean = np.ascontiguousarray(mean, dtype=np.float64).reshape(-1, 2)
     cov = np.ascontiguousarray(cov, dtype=np.float64).reshape(-1, 2, 2)
     if len(cov) != len(mean):
-        raise InputError(None, f"gaussian_to_subgrid: {len(mean)} means but {len(cov)} covariances")
+        raise ValueError(f"gaussian_to_subgrid: {len(mean)} means but {len(cov)} covariances")
     centre = np.empty((len(mean), 2), dtype=np.int64)
     probs = np.empty((len(mean), SUBGRID, SUBGRID))
     if len(mean):
@@ -236,7 +244,7 @@ def object_visibility(centre_idx: ArrayLike, probs: ArrayLike, tile_visibility: 
     probs = np.ascontiguousarray(probs, dtype=np.float64)
     vis = np.ascontiguousarray(tile_visibility, dtype=np.float64)
     if probs.shape != (len(centre), SUBGRID, SUBGRID) or vis.ndim != 2:
-        raise InputError(None, f"object_visibility: centres {centre.shape}, probs {probs.shape}, tiles {vis.shape}")
+        raise ValueError(f"object_visibility: centres {centre.shape}, probs {probs.shape}, tiles {vis.shape}")
     out = np.empty(len(centre))
     if len(centre):
         _visibility_kernel(centre, probs, vis, out)

@@ -35,7 +35,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from framework.api import InputError
 from framework.geometry.grid import GridSpec, cached_check_tiles
 
 FloatArray = NDArray[np.float64]
@@ -66,7 +65,7 @@ def _tile_geometry(spec: GridSpec) -> _TileGeometry:
     corners_y = np.stack([y_lo, y_lo + spec.tile, y_lo, y_lo + spec.tile], axis=1)
     # check tiles lie in front of the sensor (x ≥ 3 m), so corner bearings never wrap at ±π
     if (corners_x <= 0).any():
-        raise InputError(None, "track_visibility needs every check tile in front of the sensor (x > 0)")
+        raise ValueError("track_visibility needs every check tile in front of the sensor (x > 0)")
     bearings = np.arctan2(corners_y, corners_x)
     lo = bearings.min(axis=1)
     hi = bearings.max(axis=1)
@@ -124,7 +123,7 @@ def track_visibility(
     boxes = np.ascontiguousarray(boxes, dtype=np.float64).reshape(-1, 5)
     weights = np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
     if len(weights) != len(boxes):
-        raise InputError(None, f"track_visibility: {len(boxes)} boxes but {len(weights)} weights")
+        raise ValueError(f"track_visibility: {len(boxes)} boxes but {len(weights)} weights")
     out = np.zeros(spec.nx * spec.ny)
     settings = np.array([spec.x0, spec.y0, spec.tile, visible, min(float(min_visibility), float(visible))])
     _shadow_kernel(boxes, weights, geo.table, geo.flat, settings, out)
