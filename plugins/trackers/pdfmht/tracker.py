@@ -18,6 +18,11 @@ Per frame, in the authors' order:
    existence·genuity, or with ``report_score=localised`` that times the probability that the
    estimate is within the evaluation's match distance (:mod:`.localisation`, issue 15).
 
+Composition (issue 16): every object lives in one state record (:class:`.slots.Slots`, numpy arrays over
+slots); the integrator rules (:mod:`.integrator`), the association (:mod:`.association`: single hypothesis,
+or :mod:`.mht`: Murty MHT) and the per-batch updates (:mod:`.camera`, and the lasers of :mod:`.multisensor`)
+are roles that act on it, and :meth:`PDFMHT.step` predicts once and then loops over (update, batch) pairs.
+
 Differences from the authors' code, each deliberate (SPEC §7.10):
 
 * the occupancy grid is reset at every new sequence (the authors' grid carried over between
