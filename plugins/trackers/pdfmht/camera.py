@@ -38,7 +38,10 @@ class FrameView(NamedTuple):
 
 
 class CameraBatch(NamedTuple):
-    """All camera batches of a frame stacked: boxes ``(N, 5)``, probabilities, noise ``(N, 5, 5)``."""
+    """All camera batches of a frame stacked: boxes ``(N, 5)``, probabilities, noise ``(N, 5, 5)``.
+
+    Without genuity, detections at or below ``no_genuity_min_probability`` are already dropped (:meth:`PDFMHT.step`).
+    """
 
     bev: NDArray
     probability: NDArray
@@ -86,12 +89,7 @@ class CameraUpdate:
 
     def update(self, inputs: FrameInputs, view: FrameView, batch: CameraBatch) -> None:
         """Steps 4–6 of SPEC §1.8 for the stacked camera batch."""
-        p = self.params
-        bev, probability, noise = batch
-        if not p.genuity and p.no_genuity_min_probability > 0:
-            confident = probability > p.no_genuity_min_probability
-            bev, probability, noise = bev[confident], probability[confident], noise[confident]
-        z = self.tag(inputs, bev, probability, noise)
+        z = self.tag(inputs, *batch)
         self.observe_and_recycle(view)
         slots, cols = self.association.update(z, view.object_visibility, self.range_bias)
         self.matched = slots

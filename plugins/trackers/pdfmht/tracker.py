@@ -176,8 +176,12 @@ class PDFMHT(Tracker):
         """One frame of SPEC §1.8: predict, then one update per batch (camera, then each laser, SPEC §5.3)."""
         cameras, lasers = split_batches(detections)
         camera = stack_detections(cameras)
-        updates: list[tuple[SensorUpdate, object]] = [(self.camera, CameraBatch(camera.boxes.bev, camera.probability,
-                                                                                camera.covariance))]
+        bev, probability, noise = camera.boxes.bev, camera.probability, camera.covariance
+        p = self.params
+        if not p.genuity and p.no_genuity_min_probability > 0:  # module docstring: the no-genuity cut
+            confident = probability > p.no_genuity_min_probability
+            bev, probability, noise = bev[confident], probability[confident], noise[confident]
+        updates: list[tuple[SensorUpdate, object]] = [(self.camera, CameraBatch(bev, probability, noise))]
         if lasers:
             if self.fusion is None:
                 self.fusion = Fusion(self.params, self.spec, self.check, self.slots, self.rules)
