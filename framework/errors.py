@@ -27,32 +27,31 @@ class PersistBenchError(Exception):
 
 
 class InputError(PersistBenchError):
-    """Bad input: a malformed file, a missing frame, NaN, an unknown plugin, a wrong path.
+    """Bad input in a file: a malformed line, a missing frame, NaN, a wrong path.
 
     Parameters
     ----------
     path
-        The file or directory at fault (``None`` when the input is not a file, e.g. a config key).
+        The file or directory at fault. Required: an error with no file to name is a
+        :class:`ConfigError` (a config value), a :class:`RecordError` (a record) or a ``ValueError``.
     expected
         What was expected, phrased so that the message reads as one sentence.
     line
         1-based line number inside ``path``, when the fault is on a line.
     """
 
-    def __init__(self, path: str | Path | None, expected: str, line: int | None = None) -> None:
-        self.path = None if path is None else Path(path)
+    def __init__(self, path: str | Path, expected: str, line: int | None = None) -> None:
+        if path is None:
+            raise TypeError("InputError names the file at fault; without one use ConfigError, RecordError or "
+                            f"ValueError ({expected!r})")
+        self.path = Path(path)
         self.line = line
         self.expected = expected
         super().__init__(self._format())
 
     def _format(self) -> str:
-        where = ""
-        if self.path is not None:
-            where = str(self.path)
-            if self.line is not None:
-                where += f":{self.line}"
-            where += ": "
-        return f"{where}{self.expected}".replace("\n", " ")
+        where = str(self.path) if self.line is None else f"{self.path}:{self.line}"
+        return f"{where}: {self.expected}".replace("\n", " ")
 
 
 class RecordError(PersistBenchError, ValueError):

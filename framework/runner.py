@@ -58,7 +58,7 @@ class RunSettings:
     row: str = ""  #: the experiment row (``conf/row/<name>.yaml``) this run is, if any: a label, not part of the key
 
 
-def _batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...]:
+def detection_batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...]:
     if isinstance(result, Detections):
         return (result,)
     return tuple(result)
@@ -104,17 +104,16 @@ def checked_estimates(est: Any, frame: int, horizon: int, name: str) -> TrackEst
     return est
 
 
-def _plugin_fault(error: RecordError | InputError, kind: str, name: str, frame: int) -> PluginError:
-    """A :class:`RecordError` (or an ``InputError(None, ...)``) raised inside a plugin's call, as the plugin's fault.
+def _plugin_fault(error: RecordError, kind: str, name: str, frame: int) -> PluginError:
+    """A :class:`RecordError` raised inside a plugin's call, as the plugin's fault.
 
     A record built by a plugin (duplicate track ids, NaN in a box) raises :class:`RecordError` from
     :mod:`framework.types`, which knows no plugin; the runner does, so it re-raises that as a
-    :class:`PluginError` naming the plugin and the frame. Records raised ``InputError(None, ...)`` before
-    :class:`RecordError` existed, so that is still read the same way. An error naming a file (a plugin
-    reading a malformed detection file) is the file's fault and is re-raised unchanged by the caller.
+    :class:`PluginError` naming the plugin and the frame. An error naming a file (a plugin reading a
+    malformed detection file) is the file's fault and passes through unchanged.
     """
     where = f"frame {frame}: "
-    problem = error.expected if isinstance(error, InputError) else str(error)
+    problem = str(error)
     return PluginError(kind, name, problem if problem.startswith(where) else where + problem)
 
 
@@ -197,17 +196,13 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
                     if mask is not None:
                         inputs = dataclasses.replace(inputs, tile_mask=mask)
                 result = detector.detect(inputs)
-        except (RecordError, InputError) as error:
-            if isinstance(error, InputError) and error.path is not None:  # a file's fault, named by the error
-                raise
+        except RecordError as error:  # an InputError names a file: the file's fault, passed through
             raise _plugin_fault(error, "detector", det_name, frame) from error
         batches = checked_batches(result, frame, det_name)
         try:
             with tracker_watch.timing(counted=frame != first):
                 est = tracker.step(inputs, batches)
-        except (RecordError, InputError) as error:
-            if isinstance(error, InputError) and error.path is not None:  # a file's fault, named by the error
-                raise
+        except RecordError as error:  # an InputError names a file: the file's fault, passed through
             raise _plugin_fault(error, "tracker", trk_name, frame) from error
         estimates.append(checked_estimates(est, frame, horizon, trk_name))
     return estimates, max(end - first - 1, 0)

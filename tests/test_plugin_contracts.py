@@ -160,13 +160,11 @@ def test_runner_names_a_tracker_returning_another_frame() -> None:
         _scene_run(ZeroProbability(NoParams()), Late(NoParams()))
 
 
-@pytest.mark.parametrize("error", [RecordError("box 2 has NaN"), InputError(None, "box 2 has NaN")],
-                         ids=["RecordError", "InputError-without-path"])
-def test_runner_names_the_plugin_whose_record_is_inconsistent(error: Exception) -> None:
-    """A record's error (RecordError; records raised InputError(None, ...) before it) is the plugin's fault."""
+def test_runner_names_the_plugin_whose_record_is_inconsistent() -> None:
+    """A record's error (RecordError) is the fault of the plugin that built the record."""
     class Raising(Forgetful):
         def step(self, inputs: FrameInputs, detections: Any) -> TrackEstimates:
-            raise error
+            raise RecordError("box 2 has NaN")
 
     with pytest.raises(PluginError, match=r"^tracker 'trk': frame 0: box 2 has NaN$"):
         _scene_run(ZeroProbability(NoParams()), Raising(NoParams()))
@@ -215,3 +213,10 @@ run.main()
     assert result.returncode == 2, result.stderr
     assert lines == ["error: tracker 'none': frame 0: track ids are not unique"], result.stderr
 
+
+
+def test_an_input_error_must_name_a_file() -> None:
+    """InputError names the file at fault; an error without one is another type (framework/errors.py)."""
+    with pytest.raises(TypeError, match="names the file at fault"):
+        InputError(None, "a number")  # type: ignore[arg-type]
+    assert str(InputError("/data/dets.txt", "a number")) == "/data/dets.txt: a number"

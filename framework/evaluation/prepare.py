@@ -185,12 +185,12 @@ def match_sequence(labels: dict[int, GroundTruth], table: EstimateTable, frames:
     for frame in frames:
         lo, hi = np.searchsorted(sorted_frames, [frame, frame + 1])
         rows = order[lo:hi]
-        gt = labels.get(int(frame)) or _empty_gt(int(frame))
+        gt = labels.get(int(frame)) or empty_ground_truth(int(frame))
         out.append(match_frame(gt, table.boxes.take(rows), table.track_id[rows], table.score[rows],
                                calibration, params, iou_threshold))
     return out
 
 
-def _empty_gt(frame: int) -> GroundTruth:
+def empty_ground_truth(frame: int) -> GroundTruth:
     return GroundTruth(frame, np.zeros(0, np.int64), np.zeros(0, np.int8), np.zeros(0), np.zeros(0, np.int64),
                        np.zeros((0, 4)), Boxes.empty())

@@ -168,7 +168,7 @@ class Scene:
     ground: FloatArray
 
 
-def _rng(seed: int, sequence: int, purpose: int) -> np.random.Generator:
+def scene_rng(seed: int, sequence: int, purpose: int) -> np.random.Generator:
     return np.random.default_rng([int(seed) & 0xFFFFFFFF, int(sequence) & 0xFFFFFFFF, purpose])
 
 
@@ -177,14 +177,14 @@ def bev_to_velo(calibration: Calibration) -> FloatArray:
     return np.linalg.inv(calibration.velo_to_rect) @ np.linalg.inv(RECT_TO_BEV)
 
 
-def _transform_boxes(transform: FloatArray, centre: FloatArray, yaw: FloatArray) -> tuple[FloatArray, FloatArray]:
+def transform_boxes(transform: FloatArray, centre: FloatArray, yaw: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Centres ``(N, 3)`` and yaws under a rigid ``transform`` (yaw-only: tilt is ignored)."""
     c = centre @ transform[:3, :3].T + transform[:3, 3]
     d = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1) @ transform[:3, :3].T
     return c, np.arctan2(d[:, 1], d[:, 0])
 
 
-def _row(kind: int, c: NDArray, yaw: float, hx: float, hy: float, hz: float, refl: float, trans: float,
+def object_row(kind: int, c: NDArray, yaw: float, hx: float, hy: float, hz: float, refl: float, trans: float,
          obj: float, group: int, free_path: float = 0.0, dropout: float = 0.0) -> list[float]:
     return [kind, c[0], c[1], c[2], yaw, hx, hy, hz, refl, trans, obj, group, free_path, dropout]
 
@@ -212,7 +212,7 @@ def label_primitives(category: NDArray, boxes: Boxes, calibration: Calibration, 
     if n == 0:
         return np.zeros((0, PRIM_COLUMNS))
     centre_bev = np.column_stack([boxes.bev[:, 0], boxes.bev[:, 1], boxes.z])
-    centre, yaw = _transform_boxes(bev_to_velo(calibration), centre_bev, boxes.bev[:, 2])
+    centre, yaw = transform_boxes(bev_to_velo(calibration), centre_bev, boxes.bev[:, 2])
     rows: list[list[float]] = []
     paints = np.array([p for p, _ in CAR_PAINTS])
     probs = np.array([w for _, w in CAR_PAINTS])
@@ -228,28 +228,29 @@ def label_primitives(category: NDArray, boxes: Boxes, calibration: Calibration, 
         fwd = np.array([np.cos(ya), np.sin(ya), 0.0])
         key = int(object_key[i])
         if cat in (codes["Car"], codes["Van"]):
-            paint = float(paints[_rng(seed, sequence, 1000 + (key & 0xFFFFFF)).choice(len(paints), p=probs)])
+            paint = float(paints[scene_rng(seed, sequence, 1000 + (key & 0xFFFFFF)).choice(len(paints), p=probs)])
             split, cab_len, cab_shift = (0.55, 0.52, -0.08) if cat == codes["Car"] else (0.45, 0.85, -0.05)
             clearance = 0.15
             body_h = 0.5 * (split * 2 * hh - clearance)
             body_c = np.array([c[0], c[1], bottom + clearance + body_h])
-            rows.append(_row(BOX, body_c, ya, hl, hw, body_h, paint, 0.0, i, LABELLED, dropout=params.car_dropout))
+            rows.append(object_row(BOX, body_c, ya, hl, hw, body_h, paint, 0.0, i, LABELLED,
+                                   dropout=params.car_dropout))
             cab_h = 0.5 * (2 * hh * (1 - split))
             cab_c = np.array([c[0], c[1], bottom + 2 * hh * split + cab_h]) + cab_shift * hl * fwd
-            rows.append(_row(BOX, cab_c, ya, cab_len * hl, 0.88 * hw, cab_h, 0.12, params.cabin_transparency, i,
+            rows.append(object_row(BOX, cab_c, ya, cab_len * hl, 0.88 * hw, cab_h, 0.12, params.cabin_transparency, i,
                              LABELLED, dropout=params.car_dropout))
         elif cat in (codes["Pedestrian"], codes["Person_sitting"]):
             r = max(0.12, 0.8 * max(hl, hw))
-            rows.append(_row(CYLINDER, c, 0.0, r, r, hh, 0.3, 0.1, i, LABELLED))
+            rows.append(object_row(CYLINDER, c, 0.0, r, r, hh, 0.3, 0.1, i, LABELLED))
         elif cat == codes["Cyclist"]:
             bike_h = min(0.5, hh * 0.55)
-            rows.append(_row(BOX, np.array([c[0], c[1], bottom + bike_h]), ya, hl, 0.12, bike_h, 0.35, 0.3, i,
+            rows.append(object_row(BOX, np.array([c[0], c[1], bottom + bike_h]), ya, hl, 0.12, bike_h, 0.35, 0.3, i,
                              LABELLED))
             rider_h = 0.5 * (2 * hh - 0.8)
-            rows.append(_row(CYLINDER, np.array([c[0], c[1], bottom + 0.8 + rider_h]), 0.0, 0.25, 0.25, rider_h,
+            rows.append(object_row(CYLINDER, np.array([c[0], c[1], bottom + 0.8 + rider_h]), 0.0, 0.25, 0.25, rider_h,
                              0.3, 0.05, i, LABELLED))
         else:  # Truck, Tram, Misc: tall boxes
-            rows.append(_row(BOX, c, ya, hl, hw, hh, 0.4, 0.0, i, LABELLED))
+            rows.append(object_row(BOX, c, ya, hl, hw, hh, 0.4, 0.0, i, LABELLED))
     return np.array(rows, dtype=np.float64).reshape(-1, PRIM_COLUMNS)
 
 
@@ -258,7 +259,7 @@ def ego_primitives(sensor: SensorParams) -> FloatArray:
     rows = []
     for x0, x1, y0, y1, z0, z1 in sensor.ego_boxes:
         c = np.array([(x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2])
-        rows.append(_row(ABSORBER, c, 0.0, (x1 - x0) / 2, (y1 - y0) / 2, (z1 - z0) / 2, 0.0, 0.0, -1, EGO))
+        rows.append(object_row(ABSORBER, c, 0.0, (x1 - x0) / 2, (y1 - y0) / 2, (z1 - z0) / 2, 0.0, 0.0, -1, EGO))
     return np.array(rows, dtype=np.float64).reshape(-1, PRIM_COLUMNS)
 
 
@@ -269,7 +270,7 @@ def ground_row(seed: int, sequence: int, sensor: SensorParams, params: ScenePara
     The plane sits ``mount_height`` below the sensor in every frame (the road under the car) with a
     per-scene slope; the waves are evaluated at world coordinates so they do not move with the car.
     """
-    rng = _rng(seed, sequence, 1)
+    rng = scene_rng(seed, sequence, 1)
     a, b = rng.normal(0.0, params.ground_slope, 2)
     offset = rng.normal(0.0, 0.02)
     wavelengths = np.array([3.0, 7.0, 17.0, 40.0])

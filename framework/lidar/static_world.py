@@ -7,7 +7,7 @@ driven trajectory — once per drive, and re-expresses it in each frame's velody
 in world coordinates is what makes the clutter persistent: the same pole is seen from every frame at
 the same place, the kind of object behind the persistent false detections the paper is about.
 
-Every random choice comes from :func:`framework.lidar.scene._rng` ``((seed, sequence, purpose))``, in the
+Every random choice comes from :func:`framework.lidar.scene.scene_rng` ``((seed, sequence, purpose))``, in the
 same order as before the split, so sweeps are bit-identical (the simulator cache's manifests check it).
 """
 
@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from framework.lidar import roadside
 from framework.lidar.raycast import BOX, CYLINDER, PRIM_COLUMNS
-from framework.lidar.scene import CLUTTER, SceneParams, _rng, _row, _transform_boxes
+from framework.lidar.scene import CLUTTER, SceneParams, object_row, scene_rng, transform_boxes
 from framework.lidar.sensor import SensorParams
 from framework.types import Boxes
 
@@ -197,13 +197,13 @@ def build_static_world(trajectory: FloatArray, obstacles: FloatArray, seed: int,
         return np.zeros((0, PRIM_COLUMNS))
     params = params or SceneParams()
     world = RoadsideWorld(trajectory, obstacles, sight, sensor.mount_height)
-    rng = _rng(seed, sequence, 2)
+    rng = scene_rng(seed, sequence, 2)
     open_segments: list[roadside.Segment] = []  # the non-building stretches, for the rear facades
     for side in (1, -1):
         roadside.road_side(world, rng, side, density, params, open_segments)
-    roadside.rear_facades(world, _rng(seed, sequence, 5), open_segments, density, params)
-    roadside.kerb_band(world, _rng(seed, sequence, 3), density, params)
-    roadside.shrubs(world, _rng(seed, sequence, 4), density, params)
+    roadside.rear_facades(world, scene_rng(seed, sequence, 5), open_segments, density, params)
+    roadside.kerb_band(world, scene_rng(seed, sequence, 3), density, params)
+    roadside.shrubs(world, scene_rng(seed, sequence, 4), density, params)
     return np.array(world.rows, dtype=np.float64).reshape(-1, PRIM_COLUMNS)
 
 
@@ -273,11 +273,11 @@ class RoadsideWorld:
         hz = 0.5 * (height - (zb - (-self.mount_height)))
         cz = line[i, 2] + zb + hz
         if kind == CYLINDER:
-            self.rows.append(_row(CYLINDER, np.array([xy[0], xy[1], cz]), 0.0, along_half, along_half, hz, refl,
-                                  trans, -1, CLUTTER, free_path, dropout))
+            self.rows.append(object_row(CYLINDER, np.array([xy[0], xy[1], cz]), 0.0, along_half, along_half, hz, refl,
+                                        trans, -1, CLUTTER, free_path, dropout))
         else:
-            self.rows.append(_row(BOX, np.array([xy[0], xy[1], cz]), yaw, along_half, across_half, hz, refl, trans,
-                                  -1, CLUTTER, free_path, dropout))
+            self.rows.append(object_row(BOX, np.array([xy[0], xy[1], cz]), yaw, along_half, across_half, hz, refl,
+                                        trans, -1, CLUTTER, free_path, dropout))
         return True
 
 
@@ -285,7 +285,7 @@ def world_to_frame(world_prims: FloatArray, world_to_velo: FloatArray) -> FloatA
     """Re-express world primitives in one frame's velodyne frame (yaw-only)."""
     out = world_prims.copy()
     if len(out):
-        c, yaw = _transform_boxes(world_to_velo, out[:, 1:4], out[:, 4])
+        c, yaw = transform_boxes(world_to_velo, out[:, 1:4], out[:, 4])
         out[:, 1:4] = c
         out[:, 4] = yaw
     return out
@@ -300,6 +300,6 @@ def labelled_world_boxes(labels: list[tuple[NDArray, Boxes]], bev_to_world: list
             continue
         bev = boxes.bev[real]
         centre = np.column_stack([bev[:, 0], bev[:, 1], np.zeros(len(bev))])
-        c, yaw = _transform_boxes(transform, centre, bev[:, 2])
+        c, yaw = transform_boxes(transform, centre, bev[:, 2])
         parts.append(np.column_stack([c[:, :2], yaw, bev[:, 3:5]]))
     return np.vstack(parts) if parts else np.zeros((0, 5))

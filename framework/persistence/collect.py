@@ -27,13 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from framework.evaluation.prepare import _empty_gt, match_frame
+from framework.evaluation.prepare import empty_ground_truth, match_frame
 from framework.kitti.layout import KittiTrackingRoot, resolve_scenes
 from framework.plugins import Registry, build_registry
 from framework.runner import (
     RunSettings,
-    _batches,
     data_provenance,
+    detection_batches,
     frame_inputs,
     lidar_for,
     load_scene,
@@ -139,10 +139,10 @@ def _collect(settings: RunSettings, registry: Registry | None, iou_threshold: fl
         for frame in tqdm(range(first, end), desc=f"persistence {det_spec.name} scene {sequence:04d}",
                           leave=False, disable=not settings.progress):
             inputs = frame_inputs(info, frame, first, settings.prediction_frames, motions, lidar)
-            batches = _batches(detector.detect(inputs))
+            batches = detection_batches(detector.detect(inputs))
             boxes, prob, batch = stack_batches(batches)
             n_raw += len(prob)
-            gt = labels.get(frame) or _empty_gt(frame)
+            gt = labels.get(frame) or empty_ground_truth(frame)
             m = match_frame(gt, boxes, np.arange(len(prob)), prob, calibration, settings.eval, iou_threshold)
             detected = np.zeros(len(m.gt_track_id), bool)
             detected[m.est_gt_row[m.est_is_tp]] = True

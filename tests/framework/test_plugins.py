@@ -48,7 +48,7 @@ def test_registry_lists_builtin_detectors_and_trackers() -> None:
     assert registry.detectors and registry.trackers
     builtins = {name for name, _ in builtin_plugin_modules()}
     plugin_origins = {o for (kind, _), o in registry.origin.items() if kind != "mode"}
-    assert plugin_origins == builtins  # every entry point provides a plugin
+    assert plugin_origins == builtins - {"framework"}  # every plugin module provides one (framework: modes only)
     for (kind, name), origin in registry.origin.items():
         assert registry.get(kind, name).name == name and origin in builtins | {"framework"}
 

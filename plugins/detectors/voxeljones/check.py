@@ -84,7 +84,7 @@ def read_object_frame_labels(path: Path) -> dict[str, NDArray]:
             "height_px": numbers[:, 6] - numbers[:, 4], "bev": boxes.bev}
 
 
-def _greedy_match(iou: NDArray, threshold: float) -> list[tuple[int, int]]:
+def greedy_match(iou: NDArray, threshold: float) -> list[tuple[int, int]]:
     """One-to-one (detection, label) pairs with IoU ≥ threshold; rows (detections) in descending score order."""
     used: set[int] = set()
     pairs = []
@@ -207,7 +207,7 @@ def _score_frame(batch: Detections, labels: dict[str, NDArray], grid: GridSpec, 
     prob = batch.probability[order]
     gt = bev[hard]
     iou = bev_iou_matrix(dets, gt) if len(dets) and len(gt) else np.zeros((len(dets), len(gt)))
-    m50, m70 = _greedy_match(iou, 0.5), _greedy_match(iou, 0.7)
+    m50, m70 = greedy_match(iou, 0.5), greedy_match(iou, 0.7)
     vehicles = bev[np.isin(labels["type"], ["Car", "Van"])]
     iou_v = bev_iou_matrix(dets, vehicles) if len(dets) and len(vehicles) else np.zeros((len(dets), 0))
     explained = iou_v.max(axis=1) >= FP_IOU if iou_v.shape[1] else np.zeros(len(dets), dtype=bool)

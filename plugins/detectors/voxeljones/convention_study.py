@@ -46,7 +46,7 @@ from plugins.detectors.voxeljones.check import (
     HARD_HEIGHT,
     HARD_OCCLUSION,
     HARD_TRUNCATION,
-    _greedy_match,
+    greedy_match,
     object_frame_indices,
 )
 from plugins.detectors.voxeljones.detector import VoxelJones, VoxelJonesParams, model_points
@@ -235,8 +235,8 @@ def recall_ap(frames: list[Frame], dets: list[dict[str, NDArray]], check_tiles: 
         order = np.argsort(-d["score"], kind="stable")
         iou = bev_iou_matrix(d["bev"][order], bev[hard]) if len(order) and hard.any() else np.zeros((len(order), 0))
         hard_total += int(hard.sum())
-        m50 += len(_greedy_match(iou, 0.5))
-        m70 += len(_greedy_match(iou, 0.7))
+        m50 += len(greedy_match(iou, 0.5))
+        m70 += len(greedy_match(iou, 0.7))
     out: dict[str, float] = {"hard_cars": hard_total, "recall_iou50": m50 / max(hard_total, 1),
                              "recall_iou70": m70 / max(hard_total, 1)}
     for iou_threshold in (0.5, 0.7):
