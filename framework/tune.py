@@ -1,4 +1,4 @@
-"""``mode=tune``: the detection cutoff of a block of rows, chosen on scenes 10–20 (see :mod:`framework.tuning`).
+"""``mode=tune``: the detection cutoff of a block of rows, chosen on scenes 10–20 (see :mod:`framework.heldout`).
 
 **Detection cutoff** (``python run.py mode=tune tune.block=<block>``, :func:`tune_block`). For every row of
 the block (``conf/row/<block>-*.yaml``: PDFMHT, w/o detectability, w/o genuity, AB3DMOT, ...) and every
@@ -43,9 +43,9 @@ import pandas as pd
 import yaml
 
 from framework.errors import ConfigError, PersistBenchError
+from framework.heldout import is_train_run
 from framework.io import atomic_write_text
 from framework.rows import CONF_ROW, RowConfig, block_rows, default_registry
-from framework.tuning import is_train_run
 
 REPO_ROOT = CONF_ROW.parents[1]
 #: ``tune.values`` by default: the no-genuity cutoffs of issue 15 (0 = the detector's own cut only), extended to

@@ -4,7 +4,7 @@
 # Rows are conf/row/<block>-<name>.yaml; run one block with  '+row=glob(pointrcnn-*)'.
 # Each row runs twice: on the paper's test scenes 0-9 (dataset.scenes=paper) and on the training scenes
 # 10-20 (dataset.scenes=train), where its reporting threshold is chosen for the table's held-out column
-# "MOTA, threshold from scenes 10-20" (framework/tuning.py). The <block>-cutoff_* rows (written by
+# "MOTA, threshold from scenes 10-20" (framework/heldout.py). The <block>-cutoff_* rows (written by
 # python run.py mode=tune tune.block=<block>) apply the detection cutoff chosen on scenes 10-20 to every
 # row of the block.
 # In parallel: add  hydra/launcher=joblib hydra.launcher.n_jobs=2  (or hydra/launcher=persistbench_slurm).

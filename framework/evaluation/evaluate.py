@@ -13,7 +13,7 @@ for each scene and each block of frames (:mod:`framework.evaluation.units`), fro
 same threshold, and do not change any headline number.
 
 ``evaluate_scenes(..., threshold=τ)`` scores at a *fixed* threshold instead of the best one (the held-out
-protocol: τ chosen on scenes 10–20, :mod:`framework.tuning`); :func:`rescore_at` does it from a finished run's
+protocol: τ chosen on scenes 10–20, :mod:`framework.heldout`); :func:`rescore_at` does it from a finished run's
 written estimates. Without ``threshold`` nothing changes.
 """
 

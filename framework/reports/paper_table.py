@@ -14,7 +14,7 @@ difference the paper claims (:data:`CLAIMS`): the paper's difference, ours with 
 **Two thresholds.** Every row is shown at the paper's protocol — the best estimate-score threshold *on the
 test scenes* (``metrics.json["threshold"]``) — and at the threshold chosen on the training scenes 10–20: the
 best threshold of the same row's run with ``dataset.scenes=train`` (``+experiment=paper_table`` runs both),
-applied unchanged to the test run's written estimates (:mod:`framework.tuning`). The second MOTA, its
+applied unchanged to the test run's written estimates (:mod:`framework.heldout`). The second MOTA, its
 interval and its paired differences are held-out numbers; the first is optimistic by construction (the
 maximum over thresholds of a noisy curve). Rows ``<block>-cutoff_*`` (``python run.py mode=tune``) add each
 row of a block with the detection cutoff chosen on scenes 10–20; their claims are the paper's, re-tested with
@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from framework import tuning
+from framework import heldout
 from framework.errors import PersistBenchError
 from framework.io import atomic_write_text
 from framework.reports.claims import CLAIM_TEXT, CLAIMS, DIFFERENCE_COLUMNS, Claim, build_differences
@@ -53,8 +53,7 @@ from framework.reports.tables import (
     paper_values,
 )
 from framework.reports.uncertainty import CONTRADICTED, interval
-from framework.rows import CONF_ROW
-from framework.tuning import RowConfig, row_configs, row_variant
+from framework.rows import CONF_ROW, RowConfig, row_configs, row_variant
 
 #: Short data labels per detector; stand-ins are appended from each run's own provenance.
 DATA_LABELS = {"pointrcnn": "real PointRCNN", "voxeljones": "VoxelJones BT630", "mono3d": "mono3d from RRC 2D",
@@ -128,26 +127,26 @@ def _heldout(row: dict, results_dir: Path, run_dir: Path, m: dict, runs: list[tu
              rescore: bool) -> dict | None:
     """Fill the held-out columns of ``row`` (the test run ``m`` at the threshold of its train run); its metrics.
 
-    The threshold comes from the train run alone (:func:`framework.tuning.heldout_threshold`). The test run is
-    re-scored at it (:func:`framework.tuning.heldout_metrics`, cached in ``<results>/heldout/``); without its
+    The threshold comes from the train run alone (:func:`framework.heldout.heldout_threshold`). The test run is
+    re-scored at it (:func:`framework.heldout.heldout_metrics`, cached in ``<results>/heldout/``); without its
     estimates, or with ``rescore=False``, the MOTA is read from its ``curves.csv`` and has no interval.
     """
-    found = tuning.train_run_of(m, runs)
+    found = heldout.train_run_of(m, runs)
     if found is None:
         return None
     train_dir, train = found
-    threshold = tuning.heldout_threshold(train)
+    threshold = heldout.heldout_threshold(train)
     row.update({"heldout_threshold": threshold, "train_mota": float(train.get("mota", math.nan)),
                 "train_run_dir": _relative(train_dir, results_dir)})
     metrics = None
     if rescore:
         try:
-            metrics = tuning.heldout_metrics(run_dir, threshold, results_dir / "heldout")
+            metrics = heldout.heldout_metrics(run_dir, threshold, results_dir / "heldout")
         except (PersistBenchError, OSError, KeyError, TypeError, ValueError):
             metrics = None  # no estimates to re-score: the curves still give the number
     if metrics is None:
         with contextlib.suppress(OSError, KeyError, ValueError, pd.errors.ParserError):  # no curves: no number
-            row["heldout_mota"] = tuning.mota_at_threshold(pd.read_csv(run_dir / "curves.csv"), threshold)
+            row["heldout_mota"] = heldout.mota_at_threshold(pd.read_csv(run_dir / "curves.csv"), threshold)
         return None
     row["heldout_mota"], row["heldout_hota"] = metrics["mota"], metrics.get("hota", math.nan)
     for key in ("mota", "hota"):

@@ -38,7 +38,7 @@ THRESHOLDS = (
     "so it is optimistic, by more for a noisier curve. *MOTA, τ from scenes 10–20* is the same run at the "
     "threshold that maximised the *same row's* MOTA on the training scenes 10–20 (τ 10–20 beside it; the row's "
     "run with `dataset.scenes=train`), applied unchanged to scenes 0–9 by re-scoring the written estimates "
-    "(`framework/tuning.py`): a held-out number, never above the paper-protocol one. Its interval is from the "
+    "(`framework/heldout.py`): a held-out number, never above the paper-protocol one. Its interval is from the "
     "per-scene counts at that threshold. Rows named *cutoff c (tuned on 10–20)* apply one detection cutoff "
     "(detections of probability ≤ c dropped, in the detector), chosen on scenes 10–20 by `python run.py mode=tune "
     "tune.block=<block>` (`results/tune/<block>.md`), to every row of the block; *cutoff 0.15 (authors' note)* "

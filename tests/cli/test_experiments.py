@@ -55,7 +55,7 @@ def test_every_paper_row_has_a_row_config() -> None:
 
 
 def test_the_paper_table_grid_runs_every_row_on_the_test_and_the_training_scenes(composer) -> None:
-    """Scenes 10–20 give each row its held-out threshold (framework/tuning.py); realsim rows stay out."""
+    """Scenes 10–20 give each row its held-out threshold (framework/heldout.py); realsim rows stay out."""
     cfg = composer(["+experiment=paper_table"], return_hydra_config=True)
     params = cfg.hydra.sweeper.params
     assert params["dataset.scenes"] == "paper,train"

@@ -1,4 +1,4 @@
-"""Held-out tuning (framework/tuning.py): thresholds and cutoffs chosen on scenes 10–20 only, applied to 0–9."""
+"""Held-out tuning (framework/heldout.py): thresholds and cutoffs chosen on scenes 10–20 only, applied to 0–9."""
 
 from __future__ import annotations
 
@@ -13,19 +13,19 @@ import pytest
 import yaml
 from evaluation_cases import CALIB, car, ground_truth, table
 
+from framework import heldout, tune
 from framework import rows as row_files
-from framework import tune, tuning
 from framework.config import REPO_ROOT
 from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.prepare import EvalParams
 from framework.evaluation.units import recombine
-from framework.experiments import CONF_ROW
 from framework.io import atomic_write_json
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.reports import paper_table
 from framework.reports.tables import PAPER_SCENES
+from framework.rows import CONF_ROW
 from framework.types import CAR
 
 TRAIN_SCENES = [[s, 0, 100] for s in range(10, 21)]
@@ -48,7 +48,7 @@ def test_a_fixed_threshold_scores_what_the_curves_say(threshold: float) -> None:
     scenes = [SceneData(0, 0, 3, LABELS, CALIB, ESTIMATES), SceneData(1, 0, 3, LABELS, CALIB, ESTIMATES)]
     fixed, curves, _ = evaluate_scenes(scenes, EvalParams(), threshold=threshold)
     assert fixed["threshold"] == threshold and fixed["threshold_policy"] == "fixed"
-    assert fixed["mota"] == pytest.approx(tuning.mota_at_threshold(curves, threshold), abs=1e-12)
+    assert fixed["mota"] == pytest.approx(heldout.mota_at_threshold(curves, threshold), abs=1e-12)
     assert recombine(fixed["per_scene"], "mota") == pytest.approx(fixed["mota"], abs=1e-12)
     assert recombine(fixed["per_scene"], "hota") == pytest.approx(fixed["hota"], abs=1e-9)
     assert sum(fixed["per_scene"]["tp"]) == fixed["tp"] and sum(fixed["per_scene"]["fp"]) == fixed["fp"]
@@ -203,7 +203,7 @@ def test_the_heldout_mota_is_the_test_run_rescored_at_the_train_threshold(tmp_pa
 
     row = _heldout_row(tmp_path / "results", rescore=True)
     assert row["heldout_threshold"] == train_threshold and stored["threshold"] < train_threshold
-    assert row["heldout_mota"] == direct["mota"] == pytest.approx(tuning.mota_at_threshold(curves, train_threshold),
+    assert row["heldout_mota"] == direct["mota"] == pytest.approx(heldout.mota_at_threshold(curves, train_threshold),
                                                                   abs=1e-12)
     assert 0 < row["heldout_mota"] < row["mota"]  # the paper protocol maximises over τ on these very scenes
     assert row["heldout_mota_low"] < row["heldout_mota"] < row["heldout_mota_high"]

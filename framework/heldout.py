@@ -15,8 +15,7 @@ test run re-scored at τ from its written estimates (:func:`heldout_metrics`, vi
 bootstrap interval, is then measured at a threshold the test scenes did not choose. The test run's own
 curves give the same MOTA (:func:`mota_at_threshold`); the re-scoring adds HOTA and the intervals.
 
-The detection cutoff (``mode=tune``) is :mod:`framework.tune`; the rows it reads are :mod:`framework.rows`
-(their names are re-exported here for the paper table).
+The detection cutoff (``mode=tune``) is :mod:`framework.tune`; the rows both read are :mod:`framework.rows`.
 """
 
 from __future__ import annotations
@@ -32,9 +31,6 @@ import pandas as pd
 
 from framework.io import atomic_write_text
 from framework.kitti.layout import TRAIN_SEQUENCES
-from framework.rows import RowConfig, block_rows, read_row, row_configs, row_variant
-
-__all__ = ["RowConfig", "block_rows", "read_row", "row_configs", "row_variant"]  # the rows, read here by reports
 
 #: Metrics kept from a held-out re-scoring (what the tables and the bootstrap read).
 HELDOUT_KEYS = ("mota", "motp", "hota", "deta", "assa", "idf1", "clear_mota", "clear_id_switches", "id_switches",
