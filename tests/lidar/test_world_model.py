@@ -32,7 +32,7 @@ def _ground(sensor: SensorParams) -> np.ndarray:
 
 def _box(x: float, y: float, hx: float, hy: float, hz: float, *, free_path: float = 0.0, dropout: float = 0.0,
          obj: int = 0) -> list[float]:
-    return sc._row(BOX, np.array([x, y, 0.0]), 0.0, hx, hy, hz, 0.5, 0.0, obj, sc.CLUTTER, free_path, dropout)
+    return sc.object_row(BOX, np.array([x, y, 0.0]), 0.0, hx, hy, hz, 0.5, 0.0, obj, sc.CLUTTER, free_path, dropout)
 
 
 def _bend(n: int = 60) -> np.ndarray:
