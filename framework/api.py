@@ -54,19 +54,16 @@ from numpy.typing import NDArray
 
 from framework.errors import ConfigError, InputError, PersistBenchError
 from framework.evaluation.metrics.base import MetricInputs, MetricSpec
+from framework.ground_truth import CAR, DONTCARE, VAN, GroundTruth
 from framework.inputs import record_input, record_path
 from framework.tracking.common import concatenate_batches, future_motion, move_boxes, positive_score
 from framework.types import (
-    CAR,
-    DONTCARE,
     RECT_TO_BEV,
-    VAN,
     Boxes,
     Calibration,
     Detections,
     FloatArray,
     FrameInputs,
-    GroundTruth,
     SequenceInfo,
     TrackEstimates,
     wrap_angle,

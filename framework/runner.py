@@ -68,8 +68,8 @@ def checked_batches(result: Any, frame: int, name: str) -> tuple[Detections, ...
     """``Detector.detect``'s result as a tuple of batches, or a :class:`PluginError` naming detector ``name``.
 
     Why here: a detector returning a dict or a batch of another frame would otherwise fail inside
-    a tracker, with a message about the tracker's code. Only types and frame numbers are checked
-    (the batches' own values were checked when they were built), so it costs nothing per frame.
+    a tracker, with a message about the tracker's code. Each batch's values are checked here once
+    (:meth:`Detections.check`, no copy), because a built-in may have built it with ``Detections.trusted``.
     """
     if isinstance(result, Detections):
         return (result,)
@@ -82,19 +82,30 @@ def checked_batches(result: Any, frame: int, name: str) -> tuple[Detections, ...
                                                 f"frame {frame}; expected Detections")
         if batch.frame != frame:
             raise PluginError("detector", name, f"detect returned a batch of frame {batch.frame} at frame {frame}")
+        _checked_record(batch, "detector", name, frame)
     return tuple(result)
+
+
+def _checked_record(record: Detections | TrackEstimates, kind: str, name: str, frame: int) -> None:
+    """``record.check()`` at the plugin boundary, a failure as a :class:`PluginError` naming the plugin."""
+    try:
+        record.check()
+    except RecordError as error:
+        raise _plugin_fault(error, kind, name, frame) from error
 
 
 def checked_estimates(est: Any, frame: int, horizon: int, name: str) -> TrackEstimates:
     """``Tracker.step``'s result, or a :class:`PluginError` naming tracker ``name``.
 
-    Checks what the record cannot check by itself: its type, its frame, and that predictions are
-    keyed by the run's horizon (``FrameInputs.horizon``; a prediction at any other horizon would be
-    dropped silently by the evaluation, leaving an empty prediction panel).
+    Checks the record's values once (:meth:`TrackEstimates.check`: a built-in may have built it with
+    ``TrackEstimates.trusted``), its type, its frame, and that predictions are keyed by the run's
+    horizon (``FrameInputs.horizon``; a prediction at any other horizon would be dropped silently by
+    the evaluation, leaving an empty prediction panel).
     """
     if not isinstance(est, TrackEstimates):
         raise PluginError("tracker", name, f"step returned {type(est).__name__} at frame {frame}; "
                                            "expected TrackEstimates")
+    _checked_record(est, "tracker", name, frame)
     if est.frame != frame:
         raise PluginError("tracker", name, f"step returned estimates for frame {est.frame} at frame {frame}")
     if est.predicted and set(est.predicted) != {horizon}:

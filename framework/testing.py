@@ -29,9 +29,10 @@ import numpy as np
 
 from framework.api import Detector, Tracker
 from framework.errors import PersistBenchError, PluginError
+from framework.ground_truth import CAR, VAN
 from framework.kitti.layout import KittiTrackingRoot, default_root
 from framework.runner import Scene, frame_inputs, load_scene, scene_motions
-from framework.types import CAR, VAN, Boxes, Detections, FrameInputs, TrackEstimates
+from framework.types import Boxes, Detections, FrameInputs, TrackEstimates
 from framework.validation import validate_plugin_config
 
 #: The scene the suite runs on: sequence 0000 of the embedded data (real labels and sweeps).

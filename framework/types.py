@@ -5,6 +5,13 @@ Why this shape (DESIGN.md §3.1): kernels (IoU, Kalman filters, numba loops) wan
 finiteness once in ``__post_init__`` and freezes its arrays, so a tracker cannot silently change
 its input and a NaN is caught where it enters, not three modules later.
 
+Two ways in (issue 17): the constructor copies and checks everything, which is what a third-party plugin
+gets by default; ``trusted(...)`` wraps arrays the caller has just made itself (right dtype and shape, not
+reused afterwards) without copying or checking, for the framework's and the built-in plugins' hot paths.
+Trust is not blind: the runner checks every detector's and tracker's output once per frame at the plugin
+boundary (:meth:`Detections.check`, :meth:`TrackEstimates.check`), whichever way it was built, so a
+wrong trusted record still stops the run with a :class:`~framework.errors.PluginError` naming the plugin.
+
 Coordinate frame used everywhere (SPEC "Conventions"): bird's-eye view (BEV) with x forward,
 y left, z up, origin at the camera. KITTI rectified-camera labels map as x = z_cam, y = -x_cam,
 heading = 3π/2 - rotation_y (wrapped to [-π, π)). **Box sizes are half-lengths and half-widths.**
@@ -19,6 +26,7 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import NDArray
 
+from framework.columns import check_column, checked_extras, frozen_column, read_only
 from framework.errors import RecordError
 
 FloatArray = NDArray[np.float64]
@@ -26,25 +34,6 @@ IntArray = NDArray[np.int64]
 
 #: Columns of :attr:`Boxes.bev`.
 BEV_COLUMNS = ("x", "y", "heading", "half_length", "half_width")
-
-
-def _frozen(array: object, dtype: type, name: str, shape_tail: tuple[int, ...] = ()) -> NDArray:
-    """Return a read-only contiguous copy of ``array`` with checked trailing shape and finite values.
-
-    Kept lean (method calls, one pass each) because every frame builds a few of these records.
-    """
-    out = np.array(array, dtype=dtype, order="C")  # always a copy: the caller may reuse its buffer
-    if out.ndim != 1 + len(shape_tail) or out.shape[1:] != shape_tail:
-        if out.ndim == 0 and not shape_tail:
-            out = out.reshape(1)
-        elif out.size == 0:
-            out = out.reshape((0, *shape_tail))
-        else:
-            raise RecordError(f"{name} must have shape (N, {', '.join(map(str, shape_tail))}); got {out.shape}")
-    if out.dtype.kind == "f" and not np.isfinite(out).all():
-        raise RecordError(f"{name} contains NaN or infinity")
-    out.flags.writeable = False
-    return out
 
 
 def wrap_angle(angle: NDArray | float) -> NDArray | float:
@@ -71,12 +60,12 @@ class Boxes:
     half_height: FloatArray | None = None
 
     def __post_init__(self) -> None:
-        bev = _frozen(self.bev, np.float64, "boxes", (5,))
+        bev = frozen_column(self.bev, np.float64, "boxes", (5,))
         object.__setattr__(self, "bev", bev)
         for name in ("z", "half_height"):
             value = getattr(self, name)
             if value is not None:
-                col = _frozen(value, np.float64, name)
+                col = frozen_column(value, np.float64, name)
                 if len(col) != len(bev):
                     raise RecordError(f"{name} has {len(col)} rows but boxes have {len(bev)}")
                 object.__setattr__(self, name, col)
@@ -85,6 +74,28 @@ class Boxes:
 
     def __len__(self) -> int:
         return len(self.bev)
+
+    @classmethod
+    def trusted(cls, bev: FloatArray, z: FloatArray | None = None, half_height: FloatArray | None = None) -> Boxes:
+        """Boxes around arrays the caller just made (float64, ``(N, 5)``/``(N,)``), not copied or checked.
+
+        The arrays are made read-only; the caller must not keep writing into them. See the module docstring.
+        """
+        out = object.__new__(cls)
+        object.__setattr__(out, "bev", read_only(bev))
+        object.__setattr__(out, "z", None if z is None else read_only(z))
+        object.__setattr__(out, "half_height", None if half_height is None else read_only(half_height))
+        return out
+
+    def check(self, name: str = "boxes") -> None:
+        """Raise :class:`RecordError` unless these boxes satisfy what the constructor checks (no copy)."""
+        check_column(self.bev, np.float64, name, None, (5,))
+        for column in ("z", "half_height"):
+            value = getattr(self, column)
+            if value is not None:
+                check_column(value, np.float64, f"{name} {column}", len(self.bev))
+        if (self.bev[:, 3:5] < 0).any():
+            raise RecordError("box half sizes must be non-negative")
 
     @property
     def has_height(self) -> bool:
@@ -114,17 +125,6 @@ class Boxes:
         if all(p.has_height for p in parts):
             return Boxes(bev, np.concatenate([p.z for p in parts]), np.concatenate([p.half_height for p in parts]))
         return Boxes(bev)
-
-
-def _mapping(extras: Mapping[str, NDArray], n: int, owner: str) -> Mapping[str, NDArray]:
-    checked = {}
-    for key, value in extras.items():
-        arr = np.array(value, copy=True)
-        if len(arr) != n:
-            raise RecordError(f"{owner} extra column {key!r} has {len(arr)} rows, expected {n}")
-        arr.flags.writeable = False
-        checked[key] = arr
-    return MappingProxyType(checked)
 
 
 @dataclass(frozen=True, slots=True)
@@ -161,18 +161,44 @@ class Detections:
 
     def __post_init__(self) -> None:
         n = len(self.boxes)
-        object.__setattr__(self, "score", _frozen(self.score, np.float64, "detection score"))
-        object.__setattr__(self, "probability", _frozen(self.probability, np.float64, "detection probability"))
-        object.__setattr__(self, "covariance", _frozen(self.covariance, np.float64, "detection covariance", (5, 5)))
+        object.__setattr__(self, "score", frozen_column(self.score, np.float64, "detection score"))
+        object.__setattr__(self, "probability", frozen_column(self.probability, np.float64, "detection probability"))
+        covariance = frozen_column(self.covariance, np.float64, "detection covariance", (5, 5))
+        object.__setattr__(self, "covariance", covariance)
         for name in ("score", "probability", "covariance"):
             if len(getattr(self, name)) != n:
                 raise RecordError(f"detection {name} has {len(getattr(self, name))} rows, expected {n}")
         if np.any((self.probability < 0) | (self.probability > 1)):
             raise RecordError("detection probability must lie in [0, 1]")
-        object.__setattr__(self, "extras", _mapping(self.extras, n, "detection"))
+        object.__setattr__(self, "extras", checked_extras(self.extras, n, "detection"))
 
     def __len__(self) -> int:
         return len(self.boxes)
+
+    @classmethod
+    def trusted(cls, frame: int, boxes: Boxes, score: FloatArray, probability: FloatArray, covariance: FloatArray,
+                sensor: str = "", extras: Mapping[str, NDArray] | None = None) -> Detections:
+        """A batch around arrays the caller just made, not copied or checked (see the module docstring)."""
+        out = object.__new__(cls)
+        for name, value in (("frame", frame), ("boxes", boxes), ("score", read_only(score)),
+                            ("probability", read_only(probability)), ("covariance", read_only(covariance)),
+                            ("sensor", sensor),
+                            ("extras", MappingProxyType({k: read_only(v) for k, v in (extras or {}).items()}))):
+            object.__setattr__(out, name, value)
+        return out
+
+    def check(self) -> None:
+        """Raise :class:`RecordError` unless this batch satisfies what the constructor checks (no copy)."""
+        self.boxes.check("detection boxes")
+        n = len(self.boxes)
+        check_column(self.score, np.float64, "detection score", n)
+        check_column(self.probability, np.float64, "detection probability", n)
+        check_column(self.covariance, np.float64, "detection covariance", n, (5, 5))
+        if np.any((self.probability < 0) | (self.probability > 1)):
+            raise RecordError("detection probability must lie in [0, 1]")
+        for key, value in self.extras.items():
+            if len(value) != n:
+                raise RecordError(f"detection extra column {key!r} has {len(value)} rows, expected {n}")
 
     def take(self, index: NDArray) -> Detections:
         """The rows ``index`` of this batch."""
@@ -220,9 +246,14 @@ class TrackEstimates:
     predicted: Mapping[int, Boxes] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "track_id", frozen_column(self.track_id, np.int64, "track_id"))
+        object.__setattr__(self, "score", frozen_column(self.score, np.float64, "estimate score"))
+        self._check_rows()
+        object.__setattr__(self, "predicted", MappingProxyType(dict(self.predicted)))
+
+    def _check_rows(self) -> None:
+        """The rules across columns, for both ways in: equal lengths, unique ids, scores in (0, 1]."""
         n = len(self.boxes)
-        object.__setattr__(self, "track_id", _frozen(self.track_id, np.int64, "track_id"))
-        object.__setattr__(self, "score", _frozen(self.score, np.float64, "estimate score"))
         if len(self.track_id) != n or len(self.score) != n:
             raise RecordError(f"track estimates: {len(self.track_id)} ids, {len(self.score)} scores, {n} boxes")
         if n > 1 and not (np.diff(np.sort(self.track_id)) != 0).all():
@@ -232,69 +263,35 @@ class TrackEstimates:
         for horizon, boxes in self.predicted.items():
             if len(boxes) != n:
                 raise RecordError(f"prediction at horizon {horizon} has {len(boxes)} rows, expected {n}")
-        object.__setattr__(self, "predicted", MappingProxyType(dict(self.predicted)))
 
     def __len__(self) -> int:
         return len(self.boxes)
+
+    @classmethod
+    def trusted(cls, frame: int, track_id: IntArray, boxes: Boxes, score: FloatArray,
+                predicted: Mapping[int, Boxes] | None = None) -> TrackEstimates:
+        """Estimates around arrays the tracker just made, not copied or checked (see the module docstring)."""
+        out = object.__new__(cls)
+        object.__setattr__(out, "frame", frame)
+        object.__setattr__(out, "track_id", read_only(track_id))
+        object.__setattr__(out, "boxes", boxes)
+        object.__setattr__(out, "score", read_only(score))
+        object.__setattr__(out, "predicted", MappingProxyType(dict(predicted or {})))
+        return out
+
+    def check(self) -> None:
+        """Raise :class:`RecordError` unless these estimates satisfy what the constructor checks (no copy)."""
+        self.boxes.check("estimate boxes")
+        check_column(self.track_id, np.int64, "track_id", None)
+        check_column(self.score, np.float64, "estimate score", None)
+        for horizon, boxes in self.predicted.items():
+            boxes.check(f"prediction at horizon {horizon}")
+        self._check_rows()
 
     @staticmethod
     def empty(frame: int) -> TrackEstimates:
         """No estimates."""
         return TrackEstimates(frame, np.zeros(0, np.int64), Boxes.empty(), np.zeros(0))
-
-
-#: Ground-truth categories (:attr:`GroundTruth.category`).
-CATEGORY_CODES = {"Car": 0, "Van": 1, "Truck": 2, "Pedestrian": 3, "Person_sitting": 4, "Cyclist": 5,
-                  "Tram": 6, "Misc": 7, "DontCare": 8}
-CAR, VAN, DONTCARE = CATEGORY_CODES["Car"], CATEGORY_CODES["Van"], CATEGORY_CODES["DontCare"]
-
-
-@dataclass(frozen=True, slots=True)
-class GroundTruth:
-    """KITTI tracking labels of one frame (all categories, DontCare included).
-
-    Attributes
-    ----------
-    frame
-        Frame index.
-    track_id
-        ``(N,)`` int64; -1 for DontCare regions.
-    category
-        ``(N,)`` int8 codes from :data:`CATEGORY_CODES`.
-    truncated, occluded
-        ``(N,)`` KITTI truncation (float) and occlusion level (int, 0..3).
-    bbox2d
-        ``(N, 4)`` image box x1, y1, x2, y2 [px] in camera 2.
-    boxes
-        BEV boxes (meaningless rows for DontCare, which have no 3-D box).
-    """
-
-    frame: int
-    track_id: IntArray
-    category: NDArray[np.int8]
-    truncated: FloatArray
-    occluded: IntArray
-    bbox2d: FloatArray
-    boxes: Boxes
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "track_id", _frozen(self.track_id, np.int64, "track_id"))
-        object.__setattr__(self, "category", _frozen(self.category, np.int8, "category"))
-        object.__setattr__(self, "truncated", _frozen(self.truncated, np.float64, "truncated"))
-        object.__setattr__(self, "occluded", _frozen(self.occluded, np.int64, "occluded"))
-        object.__setattr__(self, "bbox2d", _frozen(self.bbox2d, np.float64, "bbox2d", (4,)))
-        n = len(self.track_id)
-        for name in ("category", "truncated", "occluded", "bbox2d", "boxes"):
-            if len(getattr(self, name)) != n:
-                raise RecordError(f"ground truth {name} has {len(getattr(self, name))} rows, expected {n}")
-
-    def __len__(self) -> int:
-        return len(self.track_id)
-
-    def take(self, index: NDArray) -> GroundTruth:
-        """The rows ``index``."""
-        return GroundTruth(self.frame, self.track_id[index], self.category[index], self.truncated[index],
-                           self.occluded[index], self.bbox2d[index], self.boxes.take(index))
 
 
 @dataclass(frozen=True, slots=True)

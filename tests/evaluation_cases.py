@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from framework.estimates import EstimateTable
-from framework.types import CAR, Boxes, Calibration, GroundTruth
+from framework.ground_truth import CAR, GroundTruth
+from framework.types import Boxes, Calibration
 
 P2 = np.array([[721.5377, 0.0, 609.5593, 44.85728], [0.0, 721.5377, 172.854, 0.2163791], [0.0, 0.0, 1.0, 0.002745884]])
 CALIB = Calibration(P2=P2, R0_rect=np.eye(3), Tr_velo_to_cam=np.eye(3, 4), Tr_imu_to_velo=np.eye(3, 4))

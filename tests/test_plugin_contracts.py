@@ -220,3 +220,14 @@ def test_an_input_error_must_name_a_file() -> None:
     with pytest.raises(TypeError, match="names the file at fault"):
         InputError(None, "a number")  # type: ignore[arg-type]
     assert str(InputError("/data/dets.txt", "a number")) == "/data/dets.txt: a number"
+
+
+def test_the_runner_checks_a_trusted_record_at_the_plugin_boundary() -> None:
+    """A built-in may skip the constructor's checks (``trusted``); the runner's boundary check still names it."""
+    class TrustedDuplicates(Forgetful):
+        def step(self, inputs: FrameInputs, detections: Any) -> TrackEstimates:
+            bev = np.array([[10.0, 0, 0, 2, 1], [12.0, 0, 0, 2, 1]])
+            return TrackEstimates.trusted(inputs.frame, np.array([4, 4]), Boxes.trusted(bev), np.array([0.5, 0.5]))
+
+    with pytest.raises(PluginError, match=r"^tracker 'trk': frame 0: track ids are not unique$"):
+        _scene_run(ZeroProbability(NoParams()), TrustedDuplicates(NoParams()))

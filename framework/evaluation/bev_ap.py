@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from framework.geometry.iou import bev_iou_matrix
-from framework.types import CAR, VAN, GroundTruth
+from framework.ground_truth import CAR, VAN, GroundTruth
 
 #: Level name → (max truncation, max occlusion, min image box height [px]).
 LEVELS: dict[str, tuple[float, int, float]] = {"easy": (0.15, 0, 40.0), "moderate": (0.3, 1, 25.0),

@@ -31,7 +31,8 @@ from scipy.optimize import linear_sum_assignment
 from framework.estimates import EstimateTable
 from framework.geometry.bev import project_to_image
 from framework.geometry.iou import bev_iou_matrix
-from framework.types import CAR, DONTCARE, VAN, Boxes, Calibration, GroundTruth
+from framework.ground_truth import CAR, DONTCARE, VAN, GroundTruth
+from framework.types import Boxes, Calibration
 from framework.validation import param, validate_params
 
 

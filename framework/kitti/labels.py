@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
+from framework.ground_truth import CATEGORY_CODES, DONTCARE, GroundTruth
 from framework.kitti.parsing import MAX_FRAME, Lines, read_text, split_lines
-from framework.types import CATEGORY_CODES, DONTCARE, Boxes, GroundTruth
+from framework.types import Boxes
 
 #: The 17 label_02 columns (an 18th ``score`` column, as in tracker output, is tolerated and ignored).
 LABEL_COLUMNS = ("frame", "track_id", "type", "truncated", "occluded", "alpha", "x1", "y1", "x2", "y2",

@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from framework.ground_truth import CATEGORY_CODES, DONTCARE
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import TYPE_ALIASES
 from framework.kitti.parsing import read_text, split_lines
-from framework.types import CATEGORY_CODES, DONTCARE, Boxes, Calibration
+from framework.types import Boxes, Calibration
 
 OBJECT_COLUMNS = ("type", "truncated", "occluded", "alpha", "x1", "y1", "x2", "y2", "h", "w", "l", "x", "y", "z",
                   "rot_y", "score")

@@ -102,12 +102,12 @@ def render_tracking_frame(root: str | Path, sequence: int, frame: int, out_dir: 
 
     Writes ``<out_dir>/tracking_SSSS_FFFFFF_{bev,range}.png`` with the frame's labelled boxes drawn.
     """
+    from framework.ground_truth import DONTCARE
     from framework.kitti.calib import read_calibration
     from framework.kitti.labels import read_tracking_labels
     from framework.kitti.layout import KittiTrackingRoot
     from framework.kitti.lidar import read_velodyne, velodyne_path
     from framework.lidar.simulator import SimulatorParams, simulate_tracking_frame
-    from framework.types import DONTCARE
 
     params = params if isinstance(params, SimulatorParams) else SimulatorParams()
     tree = KittiTrackingRoot(root)

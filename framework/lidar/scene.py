@@ -32,9 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from framework.ground_truth import CATEGORY_CODES
 from framework.lidar.raycast import ABSORBER, BOX, CYLINDER, GROUND_COLUMNS, PRIM_COLUMNS
 from framework.lidar.sensor import SensorParams
-from framework.types import CATEGORY_CODES, RECT_TO_BEV, Boxes, Calibration
+from framework.types import RECT_TO_BEV, Boxes, Calibration
 
 DONTCARE_CODE = CATEGORY_CODES["DontCare"]
 

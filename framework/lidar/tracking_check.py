@@ -334,8 +334,8 @@ def markdown_table(table: pd.DataFrame) -> str:
 def write_pictures(out_dir: Path, measurer: TrackingMeasurer, frames: list[int],
                    real: SweepProvider, simulated: SweepProvider) -> list[Path]:
     """Real beside simulated (BEV with label boxes, range image) for ``frames``."""
+    from framework.ground_truth import DONTCARE
     from framework.lidar.render import render_pair
-    from framework.types import DONTCARE
 
     paths = []
     for frame in frames:

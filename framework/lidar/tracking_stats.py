@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 from framework.evaluation.bev_ap import frame_from_labels
 from framework.geometry.grid import GridSpec
 from framework.geometry.iou import bev_iou_matrix
+from framework.ground_truth import CAR, CATEGORY_CODES, VAN, GroundTruth
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot
@@ -58,7 +59,7 @@ from framework.lidar.scene import bev_to_velo
 from framework.lidar.sensor import SensorParams, in_azimuth_window
 from framework.lidar.simulator import SimulatorParams, simulate_tracking_frame
 from framework.lidar.validation import points_in_box, sweep_statistics
-from framework.types import CAR, CATEGORY_CODES, VAN, Boxes, FrameInputs, GroundTruth
+from framework.types import Boxes, FrameInputs
 
 #: A sweep provider: frame → ``(M, 4)`` float32 velodyne points (real file, simulator, cache, a test's stub).
 SweepProvider = Callable[[int], NDArray[np.float32]]

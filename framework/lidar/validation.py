@@ -39,6 +39,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from framework.ground_truth import CATEGORY_CODES
 from framework.io import atomic_write_text
 from framework.kitti.lidar import read_velodyne
 from framework.kitti.parsing import read_text
@@ -46,7 +47,7 @@ from framework.lidar.objects import object_paths, read_object_calibration, read_
 from framework.lidar.scene import bev_to_velo
 from framework.lidar.sensor import SensorParams, in_azimuth_window, rings_by_elevation
 from framework.lidar.simulator import SimulatorParams, simulate_object_frame
-from framework.types import CATEGORY_CODES, Calibration
+from framework.types import Calibration
 
 #: The embedded KITTI object frames (000134 is cut to the camera's field of view by its source).
 OBJECT_FRAMES = (0, 1, 2, 3, 4, 5, 50, 134)

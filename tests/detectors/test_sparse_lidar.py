@@ -16,10 +16,11 @@ import pytest
 from framework.api import DetectorSpec
 from framework.errors import ConfigError
 from framework.geometry.grid import GridSpec
+from framework.ground_truth import CAR
 from framework.kitti.calib import read_calibration
 from framework.lidar.ground import flat_ground
 from framework.lidar.simulator import simulate_object_frame
-from framework.types import CAR, FrameInputs
+from framework.types import FrameInputs
 from plugins.detectors.sparse_lidar import plugin
 from plugins.detectors.sparse_lidar.detector import (
     FRAGMENT_UNOBSERVED_VARIANCE,

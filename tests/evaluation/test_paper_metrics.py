@@ -9,7 +9,8 @@ from evaluation_cases import CALIB, P2, car, ground_truth, table
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.metrics.paper import Records, best_operating_point, sequence_records, sweep
 from framework.evaluation.prepare import EvalParams, keep_estimates, match_frame, scored_and_ignored
-from framework.types import CAR, DONTCARE, VAN, Boxes
+from framework.ground_truth import CAR, DONTCARE, VAN
+from framework.types import Boxes
 
 PARAMS = EvalParams()
 

@@ -56,3 +56,42 @@ def test_a_detection_line_a_record_refuses_is_still_reported_at_its_file_and_lin
                                          r"box half sizes must be non-negative") as info:
         read_sequence_csv(path)
     assert info.value.path == path and info.value.line == 2
+
+
+# --- trusted records: no copy, no check when built; checked once at the plugin boundary -------------------
+
+
+def test_a_trusted_record_wraps_the_callers_arrays_without_copying_and_freezes_them() -> None:
+    bev, ids, score = np.array([[10.0, 0, 0, 2, 1]]), np.array([7]), np.array([0.5])
+    est = TrackEstimates.trusted(3, ids, Boxes.trusted(bev), score)
+    assert est.boxes.bev is bev and est.track_id is ids and est.score is score
+    assert not bev.flags.writeable and not ids.flags.writeable
+    est.check()  # a valid record passes the boundary check
+
+
+def test_a_trusted_record_that_breaks_a_rule_fails_its_boundary_check() -> None:
+    def estimates(bev: np.ndarray, ids: np.ndarray, score: np.ndarray) -> TrackEstimates:
+        return TrackEstimates.trusted(0, ids, Boxes.trusted(bev), score)
+
+    good = np.array([[10.0, 0, 0, 2, 1], [20.0, 0, 0, 2, 1]])
+    nan = good.copy()
+    nan[1, 0] = np.nan
+    cases = [
+        (estimates(nan, np.array([1, 2]), np.array([0.5, 0.5])), "NaN or infinity"),
+        (estimates(good, np.array([1, 1]), np.array([0.5, 0.5])), "track ids are not unique"),
+        (estimates(good, np.array([1, 2]), np.array([0.5, 0.0])), r"scores must lie in \(0, 1\]"),
+        (estimates(good, np.array([1, 2], np.int32), np.array([0.5, 0.5])), "track_id must be a int64 array"),
+        (estimates(good[:, :4].copy(), np.array([1, 2]), np.array([0.5, 0.5])), r"shape \(N, 5\)"),
+    ]
+    for record, message in cases:
+        with pytest.raises(RecordError, match=message):
+            record.check()
+    batch = Detections.trusted(0, Boxes.trusted(good), np.ones(2), np.array([0.5, 1.5]), np.tile(np.eye(5), (2, 1, 1)))
+    with pytest.raises(RecordError, match=r"probability must lie in \[0, 1\]"):
+        batch.check()
+
+
+def test_the_constructor_and_the_boundary_check_accept_the_same_valid_records() -> None:
+    est = TrackEstimates(0, [1, 2], _boxes(2), [0.5, 1.0], {10: _boxes(2)})
+    est.check()
+    Detections(0, _boxes(2), [1.0, 2.0], [0.5, 1.0], np.tile(np.eye(5), (2, 1, 1)), "s").check()

@@ -19,10 +19,10 @@ from fuzz_support import (
 )
 from hypothesis import strategies as st
 
+from framework.ground_truth import CATEGORY_CODES
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.parsing import MAX_FRAME
 from framework.lidar.objects import read_object_labels
-from framework.types import CATEGORY_CODES
 
 #: Sequences with every label type (0013 and 0019 spell the seated person "Person"); windows start in the
 #: first 300 lines, where frame numbers are low (every frame up to the last one gets a record).

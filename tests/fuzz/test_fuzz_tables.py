@@ -18,10 +18,11 @@ from fuzz_support import (
 from hypothesis import strategies as st
 
 from framework.estimates import EstimateTable
+from framework.ground_truth import DONTCARE
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.parsing import MAX_FRAME
-from framework.types import DONTCARE, Boxes
+from framework.types import Boxes
 
 
 def _written_lines() -> list[str]:

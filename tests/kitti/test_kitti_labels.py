@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from framework.errors import InputError
+from framework.ground_truth import CATEGORY_CODES
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import default_root
-from framework.types import CATEGORY_CODES, wrap_angle
+from framework.types import wrap_angle
 
 LABELS = default_root() / "training" / "label_02"
 

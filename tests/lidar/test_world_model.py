@@ -7,13 +7,14 @@ import dataclasses
 import numpy as np
 import pytest
 
+from framework.ground_truth import CATEGORY_CODES
 from framework.kitti.layout import default_root
 from framework.lidar import scene as sc
 from framework.lidar import static_world as sw
 from framework.lidar.raycast import BOX, DROPOUT, FREE_PATH, PRIM_COLUMNS
 from framework.lidar.sensor import SensorParams, in_azimuth_window, rings_by_elevation
 from framework.lidar.simulator import SimulatorParams, cast, simulate_tracking_frame
-from framework.types import CATEGORY_CODES, Boxes
+from framework.types import Boxes
 
 #: The world model's new clutter switched off (kerb band, houses behind open stretches, shrubs).
 BARE = dataclasses.replace(sc.SceneParams(), edge_coverage=0.0, rear_facade_probability=0.0, shrub_spacing=0.0)

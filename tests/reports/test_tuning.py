@@ -20,13 +20,13 @@ from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.prepare import EvalParams
 from framework.evaluation.units import recombine
+from framework.ground_truth import CAR
 from framework.io import atomic_write_json
 from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.reports import paper_table
 from framework.reports.tables import PAPER_SCENES
 from framework.rows import CONF_ROW
-from framework.types import CAR
 
 TRAIN_SCENES = [[s, 0, 100] for s in range(10, 21)]
 EMBEDDED = REPO_ROOT / "data" / "kitti"

@@ -19,7 +19,8 @@ from framework.evaluation.metrics.data import SequenceMatches
 from framework.evaluation.metrics.hota import hota_metrics
 from framework.evaluation.metrics.paper import Curves, Records
 from framework.evaluation.prepare import EvalParams, FrameMatches
-from framework.types import Calibration, GroundTruth
+from framework.ground_truth import GroundTruth
+from framework.types import Calibration
 
 
 @dataclass(frozen=True)
