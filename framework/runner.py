@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,7 +32,7 @@ from framework.kitti.poses import ego_poses_path, load_ego_poses
 from framework.plugins import PluginSpec, Registry, build_registry
 from framework.provenance import data_provenance
 from framework.reports.plots import four_panel
-from framework.timing import CompileClock, Stopwatch
+from framework.timing import CompileClock, CompileNotice, Stopwatch
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
 
 log = logging.getLogger(__name__)
@@ -196,9 +196,20 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     detector.start_sequence(info)
     tracker.start_sequence(info)
     motions = scene_motions(info, first)
-    estimates = []
     frames = range(first, end)
-    for frame in tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress):
+    bar = tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress)
+    with clock.observed(CompileNotice(bar)):
+        estimates = _frame_loop(bar, detector, tracker, info, first, horizon, motions, lidar, tracker_watch,
+                                detector_watch, det_name, trk_name)
+    return estimates, max(end - first - 1, 0)
+
+
+def _frame_loop(frames: Iterable[int], detector: Detector, tracker: Tracker, info: SequenceInfo, first: int,
+                horizon: int, motions: Any, lidar: Any, tracker_watch: Stopwatch, detector_watch: Stopwatch,
+                det_name: str, trk_name: str) -> list[TrackEstimates]:
+    """The frames of one scene: detect, check, track, check (see :func:`run_scene`)."""
+    estimates = []
+    for frame in frames:
         inputs = frame_inputs(info, frame, first, horizon, motions, lidar)
         try:
             with detector_watch.timing(counted=frame != first):
@@ -216,7 +227,7 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
         except RecordError as error:  # an InputError names a file: the file's fault, passed through
             raise _plugin_fault(error, "tracker", trk_name, frame) from error
         estimates.append(checked_estimates(est, frame, horizon, trk_name))
-    return estimates, max(end - first - 1, 0)
+    return estimates
 
 
 def needs_lidar(det_spec: PluginSpec, det_values: Mapping[str, Any], trk_spec: PluginSpec | None = None,

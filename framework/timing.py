@@ -11,7 +11,7 @@ callees reports nested events). Timed sections subtract the compile time that fe
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from numba.core import event
@@ -25,10 +25,16 @@ class CompileClock(event.Listener):
         self.compilations = 0
         self._depth = 0
         self._start = 0.0
+        #: Called with the function's name when an outermost compilation starts, and with None when it ends
+        #: (the progress bar says "compiling ..." meanwhile instead of a per-frame ETA).
+        self.observers: list[Callable[[str | None], None]] = []
 
     def on_start(self, ev: event.Event) -> None:
         if self._depth == 0:
             self._start = time.perf_counter()
+            name = getattr(getattr(ev.data.get("dispatcher"), "py_func", None), "__qualname__", "a kernel")
+            for observer in self.observers:
+                observer(name)
         self._depth += 1
 
     def on_end(self, ev: event.Event) -> None:
@@ -36,6 +42,17 @@ class CompileClock(event.Listener):
         if self._depth == 0:
             self.seconds += time.perf_counter() - self._start
             self.compilations += 1
+            for observer in self.observers:
+                observer(None)
+
+    @contextmanager
+    def observed(self, observer: Callable[[str | None], None]) -> Iterator[None]:
+        """Call ``observer`` at each outermost compilation's start (its name) and end (None) in the block."""
+        self.observers.append(observer)
+        try:
+            yield
+        finally:
+            self.observers.remove(observer)
 
     @contextmanager
     def installed(self) -> Iterator[CompileClock]:
@@ -65,3 +82,31 @@ class Stopwatch:
             self.compile_seconds += compiling
             if counted:
                 self.seconds += max(elapsed - compiling, 0.0)
+
+
+class CompileNotice:
+    """A tqdm bar's words while numba compiles: "compiling <kernel> ..." and no ETA, then the bar as it was.
+
+    Why: the first run on a machine compiles kernels inside the first frames, so a per-frame ETA would
+    promise hours; after the compilation the bar's timer restarts (``unpause``), so the compile pause
+    does not spoil the rate either.
+    """
+
+    PAUSED_FORMAT = "{desc} {n_fmt}/{total_fmt} [{elapsed}]"
+
+    def __init__(self, bar: object) -> None:
+        self.bar = bar
+        self.description = getattr(bar, "desc", "")
+        self.format = getattr(bar, "bar_format", None)
+
+    def __call__(self, name: str | None) -> None:
+        bar = self.bar
+        if getattr(bar, "disable", True):
+            return
+        if name is not None:
+            bar.bar_format = self.PAUSED_FORMAT
+            bar.set_description_str(f"{self.description}: compiling {name} (numba, first run only)", refresh=True)
+        else:
+            bar.bar_format = self.format
+            bar.set_description_str(self.description, refresh=False)
+            bar.unpause()
