@@ -206,6 +206,24 @@ def _initial_height(sub: NDArray, nominal_bin: float, half_band: float) -> float
 
 
 @njit(cache=True, error_model="numpy")
+def _seen(scored: NDArray, n: int, a: float, b: float, c: float, d: float) -> bool:
+    """True when the plane (a, b, c, d) equals one of the first ``n`` rows of ``scored``.
+
+    Why the supertile fit may stop then: a pass is a pure function of the plane it scores (its
+    inliers, their sums, the refit), so a plane met before starts the same passes over again;
+    their inlier counts were all counted already, and the kept plane changes only on strictly
+    more inliers. About half the refits on the real sweeps reproduce the plane just scored (the
+    inliers did not change), so this saves about half the passes with bit-identical planes.
+    """
+    found = False  # a loop, not any(...): numba compiles no generator expressions
+    for k in range(n):
+        if scored[k, 0] == a and scored[k, 1] == b and scored[k, 2] == c and scored[k, 3] == d:
+            found = True
+            break
+    return found
+
+
+@njit(cache=True, error_model="numpy")
 def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_planes: int, out: NDArray) -> float:
     """Fit one supertile's points ``sub (n, 3)``; write its plane into ``out (4,)``; return the score.
 
@@ -216,7 +234,8 @@ def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_planes: 
        the inliers (|height| < 0.15 m) of the plane just scored and fits them by PCA (normal =
        eigenvector of the smallest covariance eigenvalue, flipped up, through the inlier mean).
        The search stops early when a plane has no inliers, or when a refit is steeper than
-       normal_z < 1/(1 + 0.1²) (that refit is discarded). The plane kept is the first one with
+       normal_z < 1/(1 + 0.1²) (that refit is discarded), or when a refit equals a plane already
+       scored (the passes would only repeat, :func:`_seen`). The plane kept is the first one with
        the most inliers: a later plane replaces it only with **strictly more** inliers.
     3. Accept if fewer than 10 % of the points lie more than 0.15 m below it (a plane floating
        above the road, e.g. on car roofs, has many) and it has more than ``min_inliers``
@@ -246,7 +265,9 @@ def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_planes: 
     best_in = 0
     best_below = 0
     cov = np.empty((3, 3))
+    scored = np.empty((n_planes, 4))
     for it in range(n_planes):
+        scored[it, 0], scored[it, 1], scored[it, 2], scored[it, 3] = a, b_, c, d
         count = 0
         below = 0
         sx = sy = sz = 0.0
@@ -274,7 +295,7 @@ def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_planes: 
         if it == n_planes - 1 or count < 3:
             break
         ok, a, b_, c, d = pca_plane(count, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz, min_nz, cov)
-        if not ok:
+        if not ok or _seen(scored, it + 1, a, b_, c, d):
             break
     out[0], out[1], out[2], out[3] = best[0], best[1], best[2], best[3]
     ratio = best_below / n
