@@ -77,11 +77,24 @@ def scored_and_ignored(gt: GroundTruth, params: EvalParams) -> tuple[NDArray[np.
 def keep_estimates(boxes: Boxes, dontcare_boxes: NDArray, calibration: Calibration,
                    params: EvalParams) -> NDArray[np.bool_]:
     """Mask of estimates that survive the field-of-view, image and DontCare filters (SPEC §2.3)."""
-    bev = boxes.bev
-    if len(bev) == 0:
+    if len(boxes.bev) == 0:
         return np.zeros(0, bool)
+    keep, clipped, clipped_area = image_filter(boxes.bev, calibration, params)
+    if len(dontcare_boxes) and np.any(keep):
+        keep &= ~inside_dontcare(clipped, clipped_area, dontcare_boxes, params.dontcare_overlap)
+    return keep
+
+
+def image_filter(bev: NDArray, calibration: Calibration,
+                 params: EvalParams) -> tuple[NDArray[np.bool_], NDArray, NDArray]:
+    """The field-of-view and image filters of ``(N, 5)`` BEV boxes, with their clipped image boxes and areas.
+
+    Every step is row by row, so a whole sequence's estimates can be filtered in one call (what
+    :func:`match_sequence` does: one call per sequence instead of one per frame) with the same bits
+    as frame by frame; only the DontCare test (:func:`inside_dontcare`) needs the frame.
+    """
     keep = np.abs(bev[:, 1]) <= params.fov_slope * bev[:, 0] + params.fov_offset
-    bbox, in_front = project_to_image(Boxes(bev), calibration.P2, params.box_height, params.camera_height)
+    bbox, in_front = project_to_image(Boxes.trusted(bev), calibration.P2, params.box_height, params.camera_height)
     keep &= in_front
     width, height = calibration.image_size
     full = np.nan_to_num(bbox)
@@ -93,15 +106,19 @@ def keep_estimates(boxes: Boxes, dontcare_boxes: NDArray, calibration: Calibrati
         truncation = np.where(full_area > 0, 1 - clipped_area / full_area, 1.0)
     keep &= truncation <= params.max_image_truncation
     keep &= (clipped[:, 3] - clipped[:, 1]) >= params.min_estimate_height_px
-    if len(dontcare_boxes) and np.any(keep):
-        ix = np.clip(np.minimum(clipped[:, None, 2], dontcare_boxes[None, :, 2])
-                     - np.maximum(clipped[:, None, 0], dontcare_boxes[None, :, 0]), 0, None)
-        iy = np.clip(np.minimum(clipped[:, None, 3], dontcare_boxes[None, :, 3])
-                     - np.maximum(clipped[:, None, 1], dontcare_boxes[None, :, 1]), 0, None)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inside = np.where(clipped_area[:, None] > 0, ix * iy / clipped_area[:, None], 0.0)
-        keep &= ~np.any(inside > params.dontcare_overlap, axis=1)
-    return keep
+    return keep, clipped, clipped_area
+
+
+def inside_dontcare(clipped: NDArray, clipped_area: NDArray, dontcare_boxes: NDArray,
+                    overlap: float) -> NDArray[np.bool_]:
+    """Mask of clipped image boxes more than ``overlap`` of whose area lies inside one DontCare box of the frame."""
+    ix = np.clip(np.minimum(clipped[:, None, 2], dontcare_boxes[None, :, 2])
+                 - np.maximum(clipped[:, None, 0], dontcare_boxes[None, :, 0]), 0, None)
+    iy = np.clip(np.minimum(clipped[:, None, 3], dontcare_boxes[None, :, 3])
+                 - np.maximum(clipped[:, None, 1], dontcare_boxes[None, :, 1]), 0, None)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inside = np.where(clipped_area[:, None] > 0, ix * iy / clipped_area[:, None], 0.0)
+    return np.any(inside > overlap, axis=1)
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,11 +154,16 @@ class FrameMatches:
 
 
 def match_frame(gt: GroundTruth, est_boxes: Boxes, est_ids: NDArray, est_scores: NDArray,
-                calibration: Calibration, params: EvalParams, iou_threshold: float) -> FrameMatches:
-    """Filter one frame's estimates and match them to ground truth (SPEC §2.4 steps 1–2)."""
+                calibration: Calibration, params: EvalParams, iou_threshold: float,
+                keep: NDArray[np.bool_] | None = None) -> FrameMatches:
+    """Filter one frame's estimates and match them to ground truth (SPEC §2.4 steps 1–2).
+
+    ``keep``: the filter's mask when the caller computed it already (:func:`match_sequence`, for a whole
+    sequence at once); by default :func:`keep_estimates`.
+    """
     scored, ignored = scored_and_ignored(gt, params)
-    dontcare = gt.bbox2d[gt.category == DONTCARE]
-    keep = keep_estimates(est_boxes, dontcare, calibration, params)
+    if keep is None:
+        keep = keep_estimates(est_boxes, gt.bbox2d[gt.category == DONTCARE], calibration, params)
     bev = est_boxes.bev[keep]
     ids, scores = np.asarray(est_ids)[keep], np.asarray(est_scores)[keep]
     relevant = np.flatnonzero(scored | ignored)
@@ -179,16 +201,27 @@ def match_frame(gt: GroundTruth, est_boxes: Boxes, est_ids: NDArray, est_scores:
 
 def match_sequence(labels: dict[int, GroundTruth], table: EstimateTable, frames: NDArray, calibration: Calibration,
                    params: EvalParams, iou_threshold: float) -> list[FrameMatches]:
-    """:func:`match_frame` for every frame in ``frames`` (missing label frames count as empty)."""
+    """:func:`match_frame` for every frame in ``frames`` (missing label frames count as empty).
+
+    The image filter runs once over the whole table (:func:`image_filter` is row by row, so the masks are
+    those of :func:`keep_estimates` frame by frame); only the DontCare test is per frame.
+    """
     order = np.argsort(table.frame, kind="stable")
     sorted_frames = table.frame[order]
+    sorted_bev = table.boxes.bev[order]
+    if len(order):
+        keep_all, clipped, clipped_area = image_filter(sorted_bev, calibration, params)
+    bounds = np.searchsorted(sorted_frames, np.stack([frames, np.asarray(frames) + 1], axis=1))
     out = []
-    for frame in frames:
-        lo, hi = np.searchsorted(sorted_frames, [frame, frame + 1])
+    for frame, (lo, hi) in zip(frames, bounds.tolist(), strict=True):
         rows = order[lo:hi]
         gt = labels.get(int(frame)) or empty_ground_truth(int(frame))
-        out.append(match_frame(gt, table.boxes.take(rows), table.track_id[rows], table.score[rows],
-                               calibration, params, iou_threshold))
+        keep = keep_all[lo:hi] if hi > lo else np.zeros(0, bool)
+        dontcare = gt.bbox2d[gt.category == DONTCARE]
+        if len(dontcare) and np.any(keep):
+            keep = keep & ~inside_dontcare(clipped[lo:hi], clipped_area[lo:hi], dontcare, params.dontcare_overlap)
+        out.append(match_frame(gt, Boxes.trusted(sorted_bev[lo:hi]), table.track_id[rows], table.score[rows],
+                               calibration, params, iou_threshold, keep))
     return out
 
 
