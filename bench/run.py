@@ -8,8 +8,10 @@ the max and every value, because on a shared 2-core machine a single timing is n
 
 Parts (``--only name[,name]``):
 
-* ``trackers``: ``Tracker.step`` frames/s on the PointRCNN detections of the paper scenes
-  (``bench_trackers``; in this process, 2 numba threads).
+* ``trackers``: ``Tracker.step`` on the PointRCNN detections of the paper scenes, on one core
+  (``tracker_frames`` in a subprocess with ``NUMBA_NUM_THREADS=1``): frames/s of each of 9 passes
+  (median, min) and the *clean* figure, per frame the minimum over the passes summed over frames
+  (µs/frame; robust to a shared machine's interruptions, the figure to compare before → after).
 * ``voxeljones``: VoxelJones ms/frame, full and subselected, real and simulated frames, on one core
   (``bench_voxeljones`` in a subprocess with ``NUMBA_NUM_THREADS=1`` and BLAS/OpenMP threads at 1, so
   that this process keeps its threads for the other parts).
@@ -26,12 +28,23 @@ Parts (``--only name[,name]``):
 5 simulated sweeps, scene 0 frames 0-39 for the block) — a smoke test; its figures are not comparable
 with a full run's. A part that fails is recorded as ``{"error": ...}`` and the others still run;
 ``results.json`` is rewritten (atomically) after every part, with ``"complete": false`` until the end.
+
+Every part records the load average at its start and end; a figure measured while the 1-minute load
+exceeded the usable cores (other work competing for them) gets ``"noisy": true`` and is flagged in the
+table. ``bench/results.json`` is the committed record of a commit's figures, so writing it from a tree
+with uncommitted changes (other than that file) is refused unless ``--allow-dirty``; the commit and
+whether the tree was dirty are recorded either way.
+
+``--profile``: instead of the figures, a stage table per tracker — ``Tracker.step``'s callees, numba
+kernel time vs Python glue (``bench/profile.py``) — for ``--profile-trackers`` (default PDFMHT and
+AB3DMOT); printed, and written as JSON to ``--profile-out`` if given.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import json
 import os
 import platform
@@ -49,10 +62,14 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from framework.io import atomic_write_json
-
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "bench"
+# Run as a script, this file's directory comes first on sys.path, where bench/profile.py would shadow the
+# standard library's ``profile`` (which cProfile imports): put bench/ last instead.
+sys.path[:] = [entry for entry in sys.path if Path(entry or ".").resolve() != BENCH] + [str(BENCH)]
+
+from framework.io import atomic_write_json  # noqa: E402  (after the sys.path fix above)
+
 RUN_PY = ROOT / "run.py"
 PARTS = ("trackers", "voxeljones", "evaluation", "simulator", "block")
 
@@ -70,9 +87,11 @@ BLOCK_RUNS: tuple[tuple[str, ...], ...] = (
 BLOCK_JOBS = (1, 2)
 #: --quick: one short scene instead of the paper scenes (the same override the experiment tests use).
 QUICK_BLOCK_OVERRIDES = ('dataset.scenes=["0:0-40"]',)
+DEFAULT_OUT = BENCH / "results.json"
 EVALUATION_RUN = ROOT / "results" / "runs" / "pointrcnn" / "pdfmht"
 LIDAR_CACHE = ROOT / "results" / "cache" / "lidar"
-#: Environment of the one-core VoxelJones subprocess.
+TRACKER_PASSES = 9
+#: Environment of the one-core subprocesses (trackers, VoxelJones).
 ONE_CORE_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                 "MKL_NUM_THREADS": "1"}
 _STARTED = time.perf_counter()
@@ -89,6 +108,42 @@ def summary(values: list[float]) -> dict[str, Any]:
             "values": list(values)}
 
 
+def load_average() -> list[float] | None:
+    """The 1-, 5- and 15-minute load averages (None where the platform has none)."""
+    return list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+
+
+def is_noisy(loads: list[list[float] | None], cores: int | None) -> bool:
+    """Whether any 1-minute load in ``loads`` exceeded ``cores``: other work competed for the cores."""
+    return bool(cores) and any(load is not None and load[0] > cores for load in loads)
+
+
+def mark_noisy(data: dict[str, Any], cores: int | None) -> None:
+    """Set ``noisy`` on every figure of a part: from the figure's own ``load_average`` when it has one
+    (measured around that figure), else from the part's start and end loads."""
+    part_loads = [data.get("load_average", {}).get("start"), data.get("load_average", {}).get("end")]
+    for figure in data.get("figures", {}).values():
+        own = figure.get("load_average")
+        figure["noisy"] = is_noisy([own.get("start"), own.get("end")] if own else part_loads, cores)
+
+
+def tree_is_dirty(ignore: Path | None = None) -> bool | None:
+    """Uncommitted changes to tracked files, apart from ``ignore`` (the results file itself); None without git."""
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    if status is None:
+        return None
+    ignored = str(ignore.resolve().relative_to(ROOT)) if ignore is not None and _inside_root(ignore) else None
+    return any(line[3:].strip() != ignored for line in status.splitlines() if line.strip())
+
+
+def _inside_root(path: Path) -> bool:
+    try:
+        path.resolve().relative_to(ROOT)
+    except ValueError:
+        return False
+    return True
+
+
 def error_text(error: BaseException) -> str:
     """One line for the table and the JSON."""
     return f"{type(error).__name__}: {error}".strip()
@@ -100,6 +155,18 @@ def _import_bench(name: str) -> Any:
     if str(BENCH) not in sys.path:
         sys.path.append(str(BENCH))
     return importlib.import_module(name)
+
+
+def _import_bench_file(stem: str, as_name: str) -> Any:
+    """Import ``bench/<stem>.py`` under ``as_name`` (``profile`` is also a standard-library module)."""
+    if as_name in sys.modules:
+        return sys.modules[as_name]
+    spec = importlib.util.spec_from_file_location(as_name, BENCH / f"{stem}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[as_name] = module
+    spec.loader.exec_module(module)
+    return module
 
 
 def _subprocess_env(extra: dict[str, str] | None = None) -> dict[str, str]:
@@ -150,7 +217,7 @@ def _version(package: str) -> str | None:
         return None
 
 
-def machine_facts() -> dict[str, Any]:
+def machine_facts(results_file: Path | None = None) -> dict[str, Any]:
     """What a figure depends on besides the code: CPU, cores, library versions, commit, load.
 
     ``git_dirty`` matters here: other work in the tree changes the code being measured. The load
@@ -158,7 +225,6 @@ def machine_facts() -> dict[str, Any]:
     """
     import numba
 
-    status = _git("status", "--porcelain", "--untracked-files=no")
     try:
         memory = next(line.split(":", 1)[1].strip() for line in Path("/proc/meminfo").read_text().splitlines()
                       if line.startswith("MemTotal"))
@@ -178,8 +244,8 @@ def machine_facts() -> dict[str, Any]:
         "hydra_core": _version("hydra-core"),
         "numba_threads_main_process": numba.config.NUMBA_NUM_THREADS,
         "git_commit": _git("rev-parse", "HEAD"),
-        "git_dirty": bool(status) if status is not None else None,
-        "load_average_at_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "git_dirty": tree_is_dirty(results_file),
+        "load_average_at_start": load_average(),
     }
 
 
@@ -187,23 +253,35 @@ def machine_facts() -> dict[str, Any]:
 
 
 def bench_trackers_part(args: argparse.Namespace) -> dict[str, Any]:
-    """Tracker frames/s; one tracker's failure is recorded beside the others' figures."""
+    """Tracker frames/s per pass and the clean per-frame minimum, on one core, measured in a child."""
     bench_trackers = _import_bench("bench_trackers")
-    max_frames = 30 if args.quick else None
-    log(f"trackers: preparing the PointRCNN detections of the paper scenes"
-        f"{f' (first {max_frames} frames of each)' if max_frames else ''}")
-    scenes = bench_trackers.prepare("pointrcnn", max_frames)
+    passes = max(args.repeats, 2) if args.quick else max(args.repeats, TRACKER_PASSES)
+    with tempfile.TemporaryDirectory(prefix="pb-bench-trk-") as tmp:
+        out = Path(tmp) / "trackers.json"
+        argv = [sys.executable, str(BENCH / "tracker_frames.py"), "--passes", str(passes), "--json", str(out),
+                *(["--max-frames", "30"] if args.quick else []), *bench_trackers.DEFAULT_TRACKERS]
+        log(f"trackers: {shlex.join(argv)} (NUMBA_NUM_THREADS=1)")
+        _run_checked(argv, args.timeout, ONE_CORE_ENV)
+        raw = json.loads(out.read_text())
+    return tracker_figures(raw, passes)
+
+
+def tracker_figures(raw: dict[str, Any], passes: int) -> dict[str, Any]:
+    """The trackers part from ``tracker_frames.py``'s JSON: per tracker the passes' frames/s and the clean figure."""
     figures: dict[str, Any] = {}
-    for item in bench_trackers.DEFAULT_TRACKERS:
-        name, values = bench_trackers.parse_tracker(item)
-        log(f"trackers: {item} × {args.repeats}")
-        try:
-            figures[item] = summary(bench_trackers.tracker_rates(name, values, scenes, args.repeats))
-        except Exception as error:  # one tracker's bug must not cost the others' figures
-            figures[item] = {"error": error_text(error), "traceback": traceback.format_exc()}
-    return {"unit": "frames/s", "figures": figures, "scenes": len(scenes),
-            "frames": sum(len(frames) for _, frames in scenes),
-            "note": "Tracker.step only (detections read once beforehand); numba compilation stepped outside"}
+    frames = None
+    for item, figure in raw.items():
+        if not isinstance(figure, dict):
+            continue
+        if "error" in figure:
+            figures[item] = {"error": figure["error"], "load_average": figure.get("load_average")}
+            continue
+        frames = figure["frames"]
+        figures[item] = {**summary(figure["pass_frames_per_s"]), "clean_us_per_frame": figure["clean_us_per_frame"],
+                         "clean_frames_per_s": figure["clean_frames_per_s"], "load_average": figure["load_average"]}
+    return {"unit": "frames/s", "figures": figures, "frames": frames, "passes": passes, "env": ONE_CORE_ENV,
+            "note": "Tracker.step only (detections read once beforehand), one core; median/min over passes; "
+                    "clean = per frame the minimum over the passes, summed over frames"}
 
 
 def bench_voxeljones_part(args: argparse.Namespace) -> dict[str, Any]:
@@ -217,9 +295,16 @@ def bench_voxeljones_part(args: argparse.Namespace) -> dict[str, Any]:
         log(f"voxeljones: {shlex.join(argv)} (NUMBA_NUM_THREADS=1)")
         _run_checked(argv, args.timeout, ONE_CORE_ENV)
         raw = json.loads(out.read_text())
-    figures = {key: {**summary(figure["ms_per_frame"]), "frames": figure["frames"]} for key, figure in raw.items()}
+    figures = {key: {**summary(figure["ms_per_frame"]), "frames": figure["frames"],
+                     **({"load_average": _start_end(figure["load_average"])} if "load_average" in figure else {})}
+               for key, figure in raw.items()}
     return {"unit": "ms/frame", "figures": figures, "env": ONE_CORE_ENV,
             "note": "mean per frame of each repeat; subselect = a third of the check tiles (choice included)"}
+
+
+def _start_end(load: dict[str, Any]) -> dict[str, Any]:
+    """``bench_voxeljones``' ``before``/``after`` loads under this file's names."""
+    return {"start": load.get("start", load.get("before")), "end": load.get("end", load.get("after"))}
 
 
 def bench_evaluation_part(args: argparse.Namespace) -> dict[str, Any]:
@@ -396,12 +481,25 @@ def _number(value: float) -> str:
     return f"{value:.2f}"
 
 
+def figure_note(figure: dict[str, Any]) -> str:
+    """What follows a figure's numbers in the table: its clean per-frame time, and NOISY."""
+    parts = []
+    if "clean_us_per_frame" in figure:
+        parts.append(f"clean {_number(figure['clean_us_per_frame'])} µs/frame")
+    if figure.get("noisy"):
+        parts.append("NOISY (load above the cores)")
+    return "  " + "; ".join(parts) if parts else ""
+
+
 def format_table(results: dict[str, Any]) -> str:
-    """The figures as a plain-text table: one line per figure, errors in place of numbers."""
+    """The figures as a plain-text table: one line per figure, errors in place of numbers; after the numbers
+    the trackers' clean per-frame figure and ``NOISY`` where the load exceeded the cores."""
     rows = [("part", "figure", "unit", "median", "min", "max", "n")]
+    notes = [""]
     for part, data in results["parts"].items():
         if "error" in data:
             rows.append((part, "-", "-", f"ERROR {data['error'].splitlines()[0][:70]}", "", "", ""))
+            notes.append("")
             continue
         for name, figure in data["figures"].items():
             if "error" in figure:
@@ -409,14 +507,15 @@ def format_table(results: dict[str, Any]) -> str:
             else:
                 rows.append((part, name, data["unit"], _number(figure["median"]), _number(figure["min"]),
                              _number(figure["max"]), str(figure["repeats"])))
+            notes.append(figure_note(figure))
     widths = [max(len(row[i]) for row in rows if not row[3].startswith("ERROR") or i < 3) for i in range(7)]
     lines = []
-    for row in rows:
+    for row, note in zip(rows, notes, strict=True):
         if row[3].startswith("ERROR"):
             lines.append("  ".join(cell.ljust(w) for cell, w in zip(row[:3], widths[:3], strict=True)) + "  " + row[3])
         else:
             lines.append("  ".join(cell.ljust(w) if i < 3 else cell.rjust(w)
-                                   for i, (cell, w) in enumerate(zip(row, widths, strict=True))))
+                                   for i, (cell, w) in enumerate(zip(row, widths, strict=True))) + note)
     lines.insert(1, "-" * len(lines[0]))
     block = results["parts"].get("block", {})
     if "speedup_2_jobs" in block:
@@ -449,8 +548,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--block-command", default=DEFAULT_BLOCK_COMMAND,
                         help="the block as one command; {python}, {n_jobs}, {results_dir} are filled in; "
                              "'' = separate runs only (default: %(default)s)")
-    parser.add_argument("--out", type=Path, default=BENCH / "results.json", help="default: bench/results.json")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="default: bench/results.json")
     parser.add_argument("--timeout", type=float, default=3600.0, help="seconds allowed to each child process")
+    parser.add_argument("--allow-dirty", action="store_true",
+                        help="write bench/results.json even from a tree with uncommitted changes")
+    parser.add_argument("--profile", action="store_true",
+                        help="print a stage table (kernel vs glue) per tracker instead of the figures")
+    parser.add_argument("--profile-trackers", nargs="+", default=None, metavar="TRACKER",
+                        help="trackers to profile, name or name:key=value,... (default: pdfmht ab3dmot)")
+    parser.add_argument("--profile-out", type=Path, default=None, help="also write the profiles as JSON here")
     args = parser.parse_args(argv)
     if args.repeats is None:
         args.repeats = 1 if args.quick else 3
@@ -459,30 +565,66 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def refuse_dirty(args: argparse.Namespace) -> str | None:
+    """Why this run must not write its results (the committed record from uncommitted code), or None."""
+    if args.allow_dirty or args.out.resolve() != DEFAULT_OUT.resolve():
+        return None
+    if tree_is_dirty(args.out):
+        return (f"the git tree has uncommitted changes: {DEFAULT_OUT.relative_to(ROOT)} would record figures "
+                "of code no commit holds; commit first, write elsewhere (--out) or pass --allow-dirty")
+    return None
+
+
+def run_part(part: str, args: argparse.Namespace, cores: int | None) -> dict[str, Any]:
+    """One part's data with its seconds and start/end load; a failure is recorded, not raised."""
+    start, start_load = time.perf_counter(), load_average()
+    log(f"== {part} (load {start_load[0] if start_load else '?'})")
+    try:
+        data = PART_FUNCTIONS[part](args)
+    except Exception as error:  # record and go on: the other parts' figures are independent
+        log(f"{part} failed: {error_text(error)}")
+        data = {"error": error_text(error), "traceback": traceback.format_exc()}
+    data["seconds"] = time.perf_counter() - start
+    data["load_average"] = {"start": start_load, "end": load_average()}
+    mark_noisy(data, cores)
+    return data
+
+
+def run_profile(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """``--profile``: the stage tables of the chosen trackers, printed (and written with ``--profile-out``)."""
+    profile = _import_bench_file("profile", "bench_profile")
+    items = args.profile_trackers or list(profile.DEFAULT_PROFILED)
+    log(f"profile: {', '.join(items)} over the paper scenes{' (30 frames each)' if args.quick else ''}")
+    profiles = profile.profile_trackers(items, 30 if args.quick else None)
+    if args.profile_out is not None:
+        atomic_write_json(args.profile_out, {"machine": machine_facts(), "profiles": profiles})
+    print("\n\n".join(profile.format_profile(one) for one in profiles))
+    return profiles
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Run the chosen parts, writing the JSON after each one, and print the table."""
     args = parse_args(argv)
+    if args.profile:
+        return {"profiles": run_profile(args)}
+    refusal = refuse_dirty(args)
+    if refusal:
+        print(f"error: {refusal}", file=sys.stderr)
+        raise SystemExit(2)
     results: dict[str, Any] = {
-        "machine": machine_facts(),
+        "machine": machine_facts(args.out),
         "options": {"repeats": args.repeats, "quick": args.quick, "only": args.only,
-                    "block_command": args.block_command},
+                    "block_command": args.block_command, "allow_dirty": args.allow_dirty},
         "complete": False,
         "parts": {},
     }
+    cores = results["machine"]["usable_cores"]
     log(f"parts {', '.join(args.only)}; {args.repeats} repeat(s){'; quick' if args.quick else ''} -> {args.out}")
     for part in args.only:
-        start = time.perf_counter()
-        log(f"== {part}")
-        try:
-            data = PART_FUNCTIONS[part](args)
-        except Exception as error:  # record and go on: the other parts' figures are independent
-            log(f"{part} failed: {error_text(error)}")
-            data = {"error": error_text(error), "traceback": traceback.format_exc()}
-        data["seconds"] = time.perf_counter() - start
-        results["parts"][part] = data
+        results["parts"][part] = run_part(part, args, cores)
         atomic_write_json(args.out, results)
     results["complete"] = True
-    results["machine"]["load_average_at_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    results["machine"]["load_average_at_end"] = load_average()
     results["elapsed_seconds"] = time.perf_counter() - _STARTED
     atomic_write_json(args.out, results)
     log(f"done in {results['elapsed_seconds']:.0f} s -> {args.out}")
