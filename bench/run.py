@@ -324,18 +324,20 @@ def bench_evaluation_part(args: argparse.Namespace) -> dict[str, Any]:
         start = time.perf_counter()
         rescore(EVALUATION_RUN)
         first_call = time.perf_counter() - start
-    seconds = []
+    seconds, cpu_seconds = [], []
     metrics: dict[str, Any] = {}
     for repeat in range(args.repeats):
         log(f"evaluation: re-score {repeat + 1}/{args.repeats}")
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         metrics = rescore(EVALUATION_RUN)
         seconds.append(time.perf_counter() - start)
-    return {"unit": "s", "figures": {"paper scenes": summary(seconds)},
+        cpu_seconds.append(time.process_time() - start_cpu)
+    return {"unit": "s", "figures": {"paper scenes": summary(seconds), "paper scenes (CPU)": summary(cpu_seconds)},
             "run_dir": str(EVALUATION_RUN.relative_to(ROOT)), "produced_run": produced,
             "first_call_seconds": first_call, "frames": stored.get("frames"),
             "n_gt": stored.get("n_gt"), "matches_stored_mota": metrics.get("mota") == stored.get("mota"),
-            "note": "framework.evaluation rescore: read estimates, predictions and labels, then evaluate_scenes"}
+            "note": "framework.evaluation rescore: read estimates, predictions and labels, then score them; wall "
+                    "seconds, and CPU seconds of this process (less sensitive to a shared machine)"}
 
 
 def bench_simulator_part(args: argparse.Namespace) -> dict[str, Any]:

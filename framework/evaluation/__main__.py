@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from framework.errors import PersistBenchError
-from framework.evaluation.evaluate import evaluate_scenes, load_run_scenes
+from framework.evaluation.evaluate import load_run_scenes, score_scenes
 
 KEYS = ("n_gt", "mota", "motp", "id_switches", "clear_id_switches", "hota", "idf1", "recall", "precision")
 
@@ -21,8 +21,7 @@ KEYS = ("n_gt", "mota", "motp", "id_switches", "clear_id_switches", "hota", "idf
 def rescore(run_dir: Path, threshold: float | None = None) -> dict:
     """The metrics of ``run_dir`` computed again from its tables (at its best threshold, or at ``threshold``)."""
     scenes, params = load_run_scenes(run_dir)
-    metrics, _, _ = evaluate_scenes(scenes, params, threshold=threshold)
-    return metrics
+    return score_scenes(scenes, params, threshold=threshold)[0]
 
 
 def main() -> None:

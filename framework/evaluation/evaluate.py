@@ -21,9 +21,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from framework.estimates import EstimateTable
 from framework.evaluation.metrics.base import MetricInputs, MetricSpec, SceneData
@@ -39,7 +39,11 @@ from framework.evaluation.metrics.paper import (
 from framework.evaluation.metrics.registry import compute_metrics, installed_metrics
 from framework.evaluation.prepare import EvalParams, FrameMatches, match_sequence
 
-__all__ = ["SceneData", "evaluate_scenes", "load_run_scenes", "operating_point_at", "prepare_inputs", "rescore_at"]
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["SceneData", "evaluate_scenes", "load_run_scenes", "operating_point_at", "prepare_inputs", "rescore_at",
+           "score_scenes"]
 
 
 def _standard_inputs(matches: list[FrameMatches], threshold: float) -> SequenceMatches:
@@ -103,6 +107,16 @@ def prepare_inputs(scenes: list[SceneData], params: EvalParams, threshold: float
                         prediction_records=pred, prediction_curves=sweep(pred) if pred is not None else None)
 
 
+def score_scenes(scenes: list[SceneData], params: EvalParams, threshold: float | None = None,
+                 metrics: Sequence[MetricSpec] | None = None) -> tuple[dict, MetricInputs]:
+    """The metrics of :func:`evaluate_scenes` and the inputs they were computed from, without the curve tables."""
+    inputs = prepare_inputs(scenes, params, threshold)
+    result = compute_metrics(installed_metrics() if metrics is None else metrics, inputs)
+    if threshold is not None:
+        result["threshold_policy"] = "fixed"
+    return result, inputs
+
+
 def evaluate_scenes(scenes: list[SceneData], params: EvalParams, threshold: float | None = None,
                     metrics: Sequence[MetricSpec] | None = None) -> tuple[dict, pd.DataFrame, pd.DataFrame]:
     """Score every scene; return (metrics, current-estimate curves, prediction curves).
@@ -113,10 +127,9 @@ def evaluate_scenes(scenes: list[SceneData], params: EvalParams, threshold: floa
     ``metrics``: the metrics to compute, in order; by default every installed one (the framework's and the
     plugins', :func:`framework.evaluation.metrics.registry.installed_metrics`).
     """
-    inputs = prepare_inputs(scenes, params, threshold)
-    result = compute_metrics(installed_metrics() if metrics is None else metrics, inputs)
-    if threshold is not None:
-        result["threshold_policy"] = "fixed"
+    import pandas as pd  # here, not at the top: re-scoring (score_scenes) needs no tables, nor pandas' import time
+
+    result, inputs = score_scenes(scenes, params, threshold, metrics)
     curves = inputs.curves
     curve_frame = pd.DataFrame({k: getattr(curves, k) for k in (
         "threshold", "recall", "precision", "close_fit_recall", "id_switches", "mota", "tp", "fp", "motp")})
@@ -164,5 +177,4 @@ def rescore_at(run_dir: Path, threshold: float) -> dict:
     :func:`evaluate_scenes` gives with ``threshold``; the prediction metrics are left out.
     """
     scenes, params = load_run_scenes(run_dir, predictions=False)
-    metrics, _, _ = evaluate_scenes(scenes, params, threshold=threshold)
-    return metrics
+    return score_scenes(scenes, params, threshold=threshold)[0]
