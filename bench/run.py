@@ -47,7 +47,6 @@ import importlib
 import importlib.util
 import json
 import os
-import platform
 import shlex
 import statistics
 import subprocess
@@ -57,8 +56,6 @@ import time
 import traceback
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -68,7 +65,9 @@ BENCH = ROOT / "bench"
 # standard library's ``profile`` (which cProfile imports): put bench/ last instead.
 sys.path[:] = [entry for entry in sys.path if Path(entry or ".").resolve() != BENCH] + [str(BENCH)]
 
-from framework.io import atomic_write_json  # noqa: E402  (after the sys.path fix above)
+import machine  # noqa: E402  (bench/, found through the sys.path line above)
+
+from framework.io import atomic_write_json  # noqa: E402
 
 RUN_PY = ROOT / "run.py"
 PARTS = ("trackers", "voxeljones", "evaluation", "simulator", "block")
@@ -106,42 +105,6 @@ def summary(values: list[float]) -> dict[str, Any]:
     """Median, min, max and repeat count of a figure, keeping every value (the spread is part of the figure)."""
     return {"median": statistics.median(values), "min": min(values), "max": max(values), "repeats": len(values),
             "values": list(values)}
-
-
-def load_average() -> list[float] | None:
-    """The 1-, 5- and 15-minute load averages (None where the platform has none)."""
-    return list(os.getloadavg()) if hasattr(os, "getloadavg") else None
-
-
-def is_noisy(loads: list[list[float] | None], cores: int | None) -> bool:
-    """Whether any 1-minute load in ``loads`` exceeded ``cores``: other work competed for the cores."""
-    return bool(cores) and any(load is not None and load[0] > cores for load in loads)
-
-
-def mark_noisy(data: dict[str, Any], cores: int | None) -> None:
-    """Set ``noisy`` on every figure of a part: from the figure's own ``load_average`` when it has one
-    (measured around that figure), else from the part's start and end loads."""
-    part_loads = [data.get("load_average", {}).get("start"), data.get("load_average", {}).get("end")]
-    for figure in data.get("figures", {}).values():
-        own = figure.get("load_average")
-        figure["noisy"] = is_noisy([own.get("start"), own.get("end")] if own else part_loads, cores)
-
-
-def tree_is_dirty(ignore: Path | None = None) -> bool | None:
-    """Uncommitted changes to tracked files, apart from ``ignore`` (the results file itself); None without git."""
-    status = _git("status", "--porcelain", "--untracked-files=no")
-    if status is None:
-        return None
-    ignored = str(ignore.resolve().relative_to(ROOT)) if ignore is not None and _inside_root(ignore) else None
-    return any(line[3:].strip() != ignored for line in status.splitlines() if line.strip())
-
-
-def _inside_root(path: Path) -> bool:
-    try:
-        path.resolve().relative_to(ROOT)
-    except ValueError:
-        return False
-    return True
 
 
 def error_text(error: BaseException) -> str:
@@ -187,66 +150,6 @@ def _run_checked(argv: list[str], timeout: float, env: dict[str, str] | None = N
     if result.returncode != 0:
         raise RuntimeError(f"exit {result.returncode}: {shlex.join(argv)}\n{_tail(result.stderr or result.stdout)}")
     return result
-
-
-# --------------------------------------------------------------------------------------------- machine facts
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _git(*args: str) -> str | None:
-    try:
-        result = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=30)
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-    return result.stdout.strip() if result.returncode == 0 else None
-
-
-def _version(package: str) -> str | None:
-    try:
-        return metadata.version(package)
-    except metadata.PackageNotFoundError:
-        return None
-
-
-def machine_facts(results_file: Path | None = None) -> dict[str, Any]:
-    """What a figure depends on besides the code: CPU, cores, library versions, commit, load.
-
-    ``git_dirty`` matters here: other work in the tree changes the code being measured. The load
-    average says whether something else was running (the figures are only as quiet as the machine).
-    """
-    import numba
-
-    try:
-        memory = next(line.split(":", 1)[1].strip() for line in Path("/proc/meminfo").read_text().splitlines()
-                      if line.startswith("MemTotal"))
-    except (OSError, StopIteration):
-        memory = None
-    return {
-        "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "cpu_model": _cpu_model(),
-        "cpu_count": os.cpu_count(),
-        "usable_cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
-        "memory": memory,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": _version("numpy"),
-        "numba": _version("numba"),
-        "scipy": _version("scipy"),
-        "hydra_core": _version("hydra-core"),
-        "numba_threads_main_process": numba.config.NUMBA_NUM_THREADS,
-        "git_commit": _git("rev-parse", "HEAD"),
-        "git_dirty": tree_is_dirty(results_file),
-        "load_average_at_start": load_average(),
-    }
 
 
 # --------------------------------------------------------------------------------------------- parts
@@ -571,7 +474,7 @@ def refuse_dirty(args: argparse.Namespace) -> str | None:
     """Why this run must not write its results (the committed record from uncommitted code), or None."""
     if args.allow_dirty or args.out.resolve() != DEFAULT_OUT.resolve():
         return None
-    if tree_is_dirty(args.out):
+    if machine.tree_is_dirty(args.out):
         return (f"the git tree has uncommitted changes: {DEFAULT_OUT.relative_to(ROOT)} would record figures "
                 "of code no commit holds; commit first, write elsewhere (--out) or pass --allow-dirty")
     return None
@@ -579,7 +482,7 @@ def refuse_dirty(args: argparse.Namespace) -> str | None:
 
 def run_part(part: str, args: argparse.Namespace, cores: int | None) -> dict[str, Any]:
     """One part's data with its seconds and start/end load; a failure is recorded, not raised."""
-    start, start_load = time.perf_counter(), load_average()
+    start, start_load = time.perf_counter(), machine.load_average()
     log(f"== {part} (load {start_load[0] if start_load else '?'})")
     try:
         data = PART_FUNCTIONS[part](args)
@@ -587,8 +490,8 @@ def run_part(part: str, args: argparse.Namespace, cores: int | None) -> dict[str
         log(f"{part} failed: {error_text(error)}")
         data = {"error": error_text(error), "traceback": traceback.format_exc()}
     data["seconds"] = time.perf_counter() - start
-    data["load_average"] = {"start": start_load, "end": load_average()}
-    mark_noisy(data, cores)
+    data["load_average"] = {"start": start_load, "end": machine.load_average()}
+    machine.mark_noisy(data, cores)
     return data
 
 
@@ -599,7 +502,7 @@ def run_profile(args: argparse.Namespace) -> list[dict[str, Any]]:
     log(f"profile: {', '.join(items)} over the paper scenes{' (30 frames each)' if args.quick else ''}")
     profiles = profile.profile_trackers(items, 30 if args.quick else None)
     if args.profile_out is not None:
-        atomic_write_json(args.profile_out, {"machine": machine_facts(), "profiles": profiles})
+        atomic_write_json(args.profile_out, {"machine": machine.facts(), "profiles": profiles})
     print("\n\n".join(profile.format_profile(one) for one in profiles))
     return profiles
 
@@ -614,7 +517,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"error: {refusal}", file=sys.stderr)
         raise SystemExit(2)
     results: dict[str, Any] = {
-        "machine": machine_facts(args.out),
+        "machine": machine.facts(args.out),
         "options": {"repeats": args.repeats, "quick": args.quick, "only": args.only,
                     "block_command": args.block_command, "allow_dirty": args.allow_dirty},
         "complete": False,
@@ -626,18 +529,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         results["parts"][part] = run_part(part, args, cores)
         atomic_write_json(args.out, results)
     results["complete"] = True
-    results["machine"]["load_average_at_end"] = load_average()
+    results["machine"]["load_average_at_end"] = machine.load_average()
     results["elapsed_seconds"] = time.perf_counter() - _STARTED
     atomic_write_json(args.out, results)
     log(f"done in {results['elapsed_seconds']:.0f} s -> {args.out}")
-    machine = results["machine"]
-    print(f"{machine['cpu_model']}, {machine['usable_cores']} cores; python {machine['python']}, "
-          f"numpy {machine['numpy']}, numba {machine['numba']}; {machine['git_commit'] or '?'}"
-          f"{' (dirty)' if machine['git_dirty'] else ''}; {machine['date']}")
-    load = machine.get("load_average_at_start")
+    facts = results["machine"]
+    print(f"{facts['cpu_model']}, {facts['usable_cores']} cores; python {facts['python']}, "
+          f"numpy {facts['numpy']}, numba {facts['numba']}; {facts['git_commit'] or '?'}"
+          f"{' (dirty)' if facts['git_dirty'] else ''}; {facts['date']}")
+    load = facts.get("load_average_at_start")
     if load and load[0] > 0.5:
         print(f"warning: load average {load[0]:.2f} when the benchmark started; other processes share the "
-              f"{machine['usable_cores']} cores and slow the figures down")
+              f"{facts['usable_cores']} cores and slow the figures down")
     print(format_table(results))
     return results
 

@@ -69,7 +69,7 @@ def test_a_failing_part_keeps_the_others(bench: ModuleType, tmp_path: Path, monk
     def block(args: argparse.Namespace) -> dict:
         raise RuntimeError("run.py is broken")
 
-    monkeypatch.setattr(bench, "load_average", lambda: [0.5, 0.5, 0.5])
+    monkeypatch.setattr(bench.machine, "load_average", lambda: [0.5, 0.5, 0.5])
     monkeypatch.setitem(bench.PART_FUNCTIONS, "simulator", simulator)
     monkeypatch.setitem(bench.PART_FUNCTIONS, "block", block)
     out = tmp_path / "results.json"
@@ -87,14 +87,14 @@ def test_a_failing_part_keeps_the_others(bench: ModuleType, tmp_path: Path, monk
 
 
 def test_noisy_marks_figures_measured_under_load_above_the_cores(bench: ModuleType) -> None:
-    assert not bench.is_noisy([[2.0, 0, 0], None], 2) and bench.is_noisy([[0.1, 0, 0], [2.1, 0, 0]], 2)
+    assert not bench.machine.is_noisy([[2.0, 0, 0], None], 2) and bench.machine.is_noisy([[0.1, 0, 0], [2.1, 0, 0]], 2)
     data = {"load_average": {"start": [0.3, 0, 0], "end": [0.4, 0, 0]},
             "figures": {"quiet": {"median": 1.0}, "busy": {"median": 1.0, "load_average": {"start": [3.0, 0, 0],
                                                                                           "end": [0.1, 0, 0]}}}}
-    bench.mark_noisy(data, 2)
+    bench.machine.mark_noisy(data, 2)
     assert data["figures"]["quiet"]["noisy"] is False and data["figures"]["busy"]["noisy"] is True
     data["load_average"]["end"] = [2.5, 0, 0]  # the part's load counts for figures without their own
-    bench.mark_noisy(data, 2)
+    bench.machine.mark_noisy(data, 2)
     assert data["figures"]["quiet"]["noisy"] is True
     figure = {**bench.summary([100.0, 90.0]), "clean_us_per_frame": 1234.0, "noisy": True}
     table = bench.format_table({"parts": {"trackers": {"unit": "frames/s", "figures": {"pdfmht": figure}}}})
@@ -103,16 +103,16 @@ def test_noisy_marks_figures_measured_under_load_above_the_cores(bench: ModuleTy
 
 def test_dirty_tree_refuses_the_committed_results_file(bench: ModuleType, monkeypatch: pytest.MonkeyPatch,
                                                        tmp_path: Path) -> None:
-    monkeypatch.setattr(bench, "_git", lambda *args: " M bench/results.json\n M framework/config.py")
-    assert bench.tree_is_dirty(bench.DEFAULT_OUT) is True
+    monkeypatch.setattr(bench.machine, "_git", lambda *args: " M bench/results.json\n M framework/config.py")
+    assert bench.machine.tree_is_dirty(bench.DEFAULT_OUT) is True
     assert "uncommitted" in bench.refuse_dirty(bench.parse_args([]))
     assert bench.refuse_dirty(bench.parse_args(["--allow-dirty"])) is None
     assert bench.refuse_dirty(bench.parse_args(["--out", str(tmp_path / "r.json")])) is None
     with pytest.raises(SystemExit):
         bench.main(["--only", "simulator"])  # refused before any part runs or any file is written
-    monkeypatch.setattr(bench, "_git", lambda *args: " M bench/results.json")
-    assert bench.tree_is_dirty(bench.DEFAULT_OUT) is False  # the results file itself is not code
-    assert bench.tree_is_dirty(None) is True
+    monkeypatch.setattr(bench.machine, "_git", lambda *args: " M bench/results.json")
+    assert bench.machine.tree_is_dirty(bench.DEFAULT_OUT) is False  # the results file itself is not code
+    assert bench.machine.tree_is_dirty(None) is True
 
 
 def test_tracker_figures_keep_passes_clean_figure_and_errors(bench: ModuleType) -> None:
