@@ -20,7 +20,7 @@ import os
 import typing
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 from hydra.core.config_store import ConfigStore
@@ -31,7 +31,9 @@ from framework.api import PluginSpec
 from framework.errors import ConfigError
 from framework.evaluation.prepare import EvalParams
 from framework.plugins import Registry
-from framework.runner import RunSettings
+
+if TYPE_CHECKING:  # the runner imports the evaluation and the plots (matplotlib): only a run needs them
+    from framework.runner import RunSettings
 
 REPO_ROOT = Path(framework.__file__).resolve().parents[1]
 CONF_DIR = REPO_ROOT / "conf"
@@ -286,6 +288,8 @@ def _plain(node: Any) -> Any:
 
 def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> RunSettings:
     """Turn the composed config into the runner's settings."""
+    from framework.runner import RunSettings  # here: `run.py --help` and the other modes need no runner
+
     seed = cfg.seed
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
         raise ConfigError(f"seed={seed!r}: expected an integer in [0, 2^63) (numpy's SeedSequence takes no "
