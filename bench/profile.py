@@ -28,7 +28,7 @@ from collections import defaultdict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from types import FrameType, ModuleType
+from types import CodeType, FrameType, ModuleType
 from typing import Any
 
 #: Profiled by default: the paper's tracker and the baseline it is compared with.
@@ -80,27 +80,34 @@ def _project_modules() -> list[ModuleType]:
             if module is not None and name.split(".", 1)[0] in PROJECT_PACKAGES]
 
 
+def _timed(dispatcher: Any, name: str, step_code: Any, charge: Callable[[Key | None, str, float], None]) -> Callable:
+    """A stand-in for ``dispatcher`` that charges each call's seconds to the stage calling it."""
+    clock = time.perf_counter
+
+    def kernel(*args: Any, **kwargs: Any) -> Any:
+        start = clock()
+        try:
+            return dispatcher(*args, **kwargs)
+        finally:
+            charge(stage_of(sys._getframe(1), step_code), name, clock() - start)
+    return kernel
+
+
+#: The profile's key of the stand-ins (a kernel that ``step`` calls directly shows up as this callee).
+WRAPPER_KEY: Key = next((c.co_filename, c.co_firstlineno, c.co_name) for c in _timed.__code__.co_consts
+                        if isinstance(c, CodeType))
+
+
 @contextmanager
 def timed_kernels(step_code: Any, charge: Callable[[Key | None, str, float], None]) -> Iterator[int]:
     """Every project module's dispatcher globals wrapped so that each call charges its seconds; yields the count."""
-    clock = time.perf_counter
-
-    def wrap(dispatcher: Any, name: str) -> Callable:
-        def kernel(*args: Any, **kwargs: Any) -> Any:
-            start = clock()
-            try:
-                return dispatcher(*args, **kwargs)
-            finally:
-                charge(stage_of(sys._getframe(1), step_code), name, clock() - start)
-        return kernel
-
     patched: list[tuple[dict, str, Any]] = []
     for module in _project_modules():
         space = vars(module)
         for attr, value in list(space.items()):
             if is_dispatcher(value):
                 patched.append((space, attr, value))
-                space[attr] = wrap(value, f"{module.__name__}.{attr}")
+                space[attr] = _timed(value, f"{module.__name__}.{attr}", step_code, charge)
     try:
         yield len(patched)
     finally:
@@ -154,12 +161,11 @@ def profile_tracker(name: str, values: dict, scenes: list) -> dict[str, Any]:
         if step_key in callers:
             calls, _, _, cumulative = callers[step_key]
             stages[key].calls, stages[key].total = calls, cumulative
-    wrapper_code = "kernel"
     direct = stages.pop(None, StageTimes())
     direct.calls, direct.total = step_calls, step_own
     rows = []
     for key, times in stages.items():
-        if key is not None and key[2] == wrapper_code:
+        if key == WRAPPER_KEY:
             continue  # a kernel called by step directly: its time is in step's own (DIRECT) row
         rows.append({"stage": _stage_label(key), **_row(times)})
     rows.sort(key=lambda row: -row["total_s"])

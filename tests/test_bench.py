@@ -169,3 +169,27 @@ def test_profile_charges_a_kernel_to_the_stage_step_called() -> None:
     seen.clear()
     leaf()  # outside step: no stage
     assert seen == [None]
+
+
+def test_profile_wraps_project_dispatchers_only_while_profiling(monkeypatch: pytest.MonkeyPatch) -> None:
+    import numba
+
+    profile = _load("profile")
+    module = ModuleType("framework._bench_profile_probe")
+    module.add_one = numba.njit(lambda x: x + 1)  # type: ignore[attr-defined]
+    module.add_one(1)  # compiled before the wrappers go in, as profile_tracker does
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    charged = []
+
+    def stage() -> int:
+        return module.add_one(2)
+
+    def step() -> int:
+        return stage()
+
+    with profile.timed_kernels(step.__code__, lambda *args: charged.append(args)) as n_wrapped:
+        assert n_wrapped >= 1 and not profile.is_dispatcher(module.add_one)
+        assert step() == 3
+    assert profile.is_dispatcher(module.add_one)  # restored
+    ((stage_key, name, seconds),) = charged
+    assert stage_key[2] == "stage" and name == "framework._bench_profile_probe.add_one" and seconds >= 0
