@@ -17,7 +17,8 @@ Parts (``--only name[,name]``):
   that this process keeps its threads for the other parts).
 * ``evaluation``: seconds to re-score the paper scenes of ``results/runs/pointrcnn/pdfmht`` from its
   written tables (``python -m framework.evaluation``'s ``rescore``: reading tables and labels plus
-  ``evaluate_scenes``); the run is produced first with ``run.py`` if it has no ``metrics.json``.
+  ``score_scenes``), wall and CPU seconds; the run is produced first with ``run.py`` if it has no
+  ``metrics.json``.
 * ``simulator``: simulated lidar sweeps/s (``bench_lidar``; its kernels are serial).
 * ``block``: wall time of the PointRCNN block of the paper table (4 runs) with 1 and with 2 jobs,
   with ``--block-command`` (the Hydra multirun, default) or, when that command fails or is given as
