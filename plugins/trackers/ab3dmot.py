@@ -104,12 +104,14 @@ from framework.api import (
     concatenate_batches,
     future_motion,
     hookimpl,
-    move_boxes,
     positive_score,
     wrap_angle,
 )
 from framework.geometry.iou import giou3d_matrix, iou3d_matrix
+from plugins.trackers.ab3dmot_kernels import box_columns, measurement_rows, predict
+from plugins.trackers.ab3dmot_kernels import orientation_correction as kernel_orientation_correction
 from plugins.trackers.ab3dmot_settings import PRESETS, AB3DMOTParams, AB3DMOTSettings
+from plugins.trackers.ego_boxes import moved_boxes
 
 __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_assignment", "orientation_correction",
            "persistbench_trackers"]
@@ -118,33 +120,26 @@ __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_ass
 # Kalman filter constants (SPEC §3.1; identical in the 2022 class KF, SPEC §3.2).
 _DIM_X, _DIM_Z = 10, 7
 _THETA = 3
-_F = np.eye(_DIM_X)
-_F[0, 7] = _F[1, 8] = _F[2, 9] = 1.0                    # x += vx, y += vy, z += vz (dt = 1 frame)
-_H = np.eye(_DIM_Z, _DIM_X)                             # H = [I7 0]
 _P0 = np.diag([10.0] * 7 + [10000.0] * 3)               # filterpy I10, velocity ×1000, then all ×10
 _Q = np.diag([1.0] * 7 + [0.01] * 3)                    # filterpy I10, velocity ×0.01
 _I10 = np.eye(_DIM_X)                                   # R = I7 enters as S = HPHᵀ + I and KKᵀ
+# F = I10 with ones at (i, i + 7) (x += vx, y += vy, z += vz; dt = 1 frame) and H = [I7 0] are applied
+# by ab3dmot_kernels.predict and by the slicing in AB3DMOT._update (bit-identical to the products).
 
-
-def _box_columns(rows: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-    """``(bev, z_centre, half_height)`` of state/measurement rows ``[x, y, z_bottom, θ, l, w, h, ...]``."""
-    sizes = np.maximum(rows[:, 4:7], 0.0)
-    bev = np.column_stack([rows[:, 0], rows[:, 1], wrap_angle(rows[:, _THETA]), sizes[:, 0] / 2, sizes[:, 1] / 2])
-    return bev, rows[:, 2] + sizes[:, 2] / 2, sizes[:, 2] / 2
+# Columns of the integer track table AB3DMOT._counts.
+_ID, _HITS, _STREAK, _SINCE = 0, 1, 2, 3
 
 
 def _boxes_from_rows(rows: NDArray) -> Boxes:
-    """Boxes (centre height, half sizes) from state/measurement rows (see :func:`_box_columns`)."""
-    return Boxes(*_box_columns(rows))
+    """Boxes (centre height, half sizes) from state/measurement rows (:func:`.ab3dmot_kernels.box_columns`)."""
+    return Boxes.trusted(*box_columns(rows))
 
 
 def _measurements(boxes: Boxes) -> NDArray:
     """``(N, 7)`` measurement rows ``[x, y, z_bottom, θ, l, w, h]`` (full sizes; see module notes)."""
     if len(boxes) == 0:
         return np.zeros((0, _DIM_Z))
-    bev = boxes.bev
-    return np.column_stack([bev[:, 0], bev[:, 1], boxes.z - boxes.half_height, wrap_angle(bev[:, 2]),
-                            2 * bev[:, 3], 2 * bev[:, 4], 2 * boxes.half_height])
+    return measurement_rows(boxes.bev, boxes.z, boxes.half_height)
 
 
 def orientation_correction(track_theta: NDArray, det_theta: NDArray) -> NDArray:
@@ -207,27 +202,21 @@ class AB3DMOT(Tracker):
         """Forget every track; ids restart at 1 and ``frame_count`` at 0."""
         self._x = np.zeros((0, _DIM_X))             # means [x, y, z_bottom, θ, l, w, h, vx, vy, vz]
         self._P = np.zeros((0, _DIM_X, _DIM_X))     # covariances
-        self._id = np.zeros(0, np.int64)            # internal ids (output id = id + 1)
-        self._hits = np.zeros(0, np.int64)          # all hits, the birth detection included
-        self._hit_streak = np.zeros(0, np.int64)    # consecutive hits (kept for fidelity; unused for output)
-        self._since_update = np.zeros(0, np.int64)  # time_since_update
+        # Per track: internal id (output id = id + 1), all hits (the birth detection included),
+        # consecutive hits (kept for fidelity; unused for output), time_since_update.
+        self._counts = np.zeros((0, 4), np.int64)   # columns _ID, _HITS, _STREAK, _SINCE
         self._raw_score = np.zeros(0)               # raw score of the last matched detection
         self._next_id = 0
         self._frame_count = 0
 
     def _keep(self, mask: NDArray) -> None:
-        self._x, self._P, self._id = self._x[mask], self._P[mask], self._id[mask]
-        self._hits, self._hit_streak = self._hits[mask], self._hit_streak[mask]
-        self._since_update, self._raw_score = self._since_update[mask], self._raw_score[mask]
+        self._x, self._P = self._x[mask], self._P[mask]
+        self._counts, self._raw_score = self._counts[mask], self._raw_score[mask]
 
     # ------------------------------------------------------------------------------- the steps
     def _predict(self) -> None:
-        """Constant-velocity prediction of every track at once."""
-        self._x = self._x @ _F.T
-        self._x[:, _THETA] = wrap_angle(self._x[:, _THETA])
-        self._P = _F @ self._P @ _F.T + _Q
-        self._hit_streak[self._since_update > 0] = 0
-        self._since_update += 1
+        """Constant-velocity prediction of every track at once, in place (:func:`.ab3dmot_kernels.predict`)."""
+        predict(self._x, self._P, _Q, self._counts[:, _STREAK], self._counts[:, _SINCE])
 
     def _compensate_ego(self, ego_from_previous: NDArray) -> None:
         """Move predicted positions into the current frame (2022); heading and velocity untouched."""
@@ -236,8 +225,8 @@ class AB3DMOT(Tracker):
 
     def _affinity(self, measurements: NDArray) -> NDArray:
         """``(N_det, K)`` affinity of detections with predicted tracks."""
-        det_bev, det_z, det_hh = _box_columns(measurements)
-        trk_bev, trk_z, trk_hh = _box_columns(self._x)
+        det_bev, det_z, det_hh = box_columns(measurements)
+        trk_bev, trk_z, trk_hh = box_columns(self._x)
         metric = self.settings.metric
         if metric == "iou_3d":
             return iou3d_matrix(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh)
@@ -265,17 +254,21 @@ class AB3DMOT(Tracker):
         if len(tracks) == 0:
             return
         x, P = self._x[tracks], self._P[tracks]
-        x[:, _THETA] = orientation_correction(x[:, _THETA], measurements[:, _THETA])
+        x[:, _THETA] = kernel_orientation_correction(x[:, _THETA], measurements[:, _THETA])
         S = P[:, :_DIM_Z, :_DIM_Z] + np.eye(_DIM_Z)                     # H P Hᵀ + R
         K = np.linalg.solve(S, P[:, :_DIM_Z, :]).transpose(0, 2, 1)     # P Hᵀ S⁻¹ (P, S symmetric)
         x = x + np.einsum("kij,kj->ki", K, measurements - x[:, :_DIM_Z])
         x[:, _THETA] = wrap_angle(x[:, _THETA])
-        I_KH = _I10 - K @ _H
+        # I - K H with H = [I7 0]: K H is K padded with zero columns, exactly, so it is not multiplied out.
+        I_KH = np.empty((len(tracks), _DIM_X, _DIM_X))
+        I_KH[:, :, :_DIM_Z] = _I10[:, :_DIM_Z] - K
+        I_KH[:, :, _DIM_Z:] = _I10[:, _DIM_Z:]
         P = I_KH @ P @ I_KH.transpose(0, 2, 1) + K @ K.transpose(0, 2, 1)
         self._x[tracks], self._P[tracks] = x, P
-        self._since_update[tracks] = 0
-        self._hits[tracks] += 1
-        self._hit_streak[tracks] += 1
+        counts = self._counts
+        counts[tracks, _SINCE] = 0
+        counts[tracks, _HITS] += 1
+        counts[tracks, _STREAK] += 1
         self._raw_score[tracks] = raw_score
 
     def _birth(self, measurements: NDArray, raw_score: NDArray) -> None:
@@ -287,11 +280,11 @@ class AB3DMOT(Tracker):
         x[:, :_DIM_Z] = measurements
         self._x = np.concatenate([self._x, x])
         self._P = np.concatenate([self._P, np.broadcast_to(_P0, (n, _DIM_X, _DIM_X))])
-        self._id = np.concatenate([self._id, np.arange(self._next_id, self._next_id + n, dtype=np.int64)])
+        counts = np.zeros((n, 4), np.int64)
+        counts[:, _ID] = np.arange(self._next_id, self._next_id + n)
+        counts[:, _HITS] = counts[:, _STREAK] = 1
+        self._counts = np.concatenate([self._counts, counts])
         self._next_id += n
-        self._hits = np.concatenate([self._hits, np.ones(n, np.int64)])
-        self._hit_streak = np.concatenate([self._hit_streak, np.ones(n, np.int64)])
-        self._since_update = np.concatenate([self._since_update, np.zeros(n, np.int64)])
         self._raw_score = np.concatenate([self._raw_score, raw_score])
 
     def _predict_ahead(self, x: NDArray, inputs: FrameInputs) -> Boxes | None:
@@ -309,7 +302,7 @@ class AB3DMOT(Tracker):
             velocity = velocity - (position - (position @ back[:3, :3].T + back[:3, 3]))
         ahead = x[:, :_DIM_Z].copy()
         ahead[:, 0:3] += horizon * velocity
-        return move_boxes(_boxes_from_rows(ahead), motion)
+        return moved_boxes(*box_columns(ahead), motion)
 
     def _check_heights(self, detections: Sequence[Detections]) -> None:
         for batch in detections:
@@ -334,15 +327,17 @@ class AB3DMOT(Tracker):
         self._birth(measurements[unmatched], raw[unmatched])
 
         s = self.settings
-        report = (self._since_update < s.max_age) & ((self._hits >= s.min_hits) | (self._frame_count <= s.min_hits))
+        since_update = self._counts[:, _SINCE]
+        report = (since_update < s.max_age) & ((self._counts[:, _HITS] >= s.min_hits) |
+                                               (self._frame_count <= s.min_hits))
         x = self._x[report]
         predicted = {}
         ahead = self._predict_ahead(x, inputs)
         if ahead is not None:
             predicted[inputs.horizon] = ahead
-        estimates = TrackEstimates(inputs.frame, self._id[report] + 1, _boxes_from_rows(x),
-                                   positive_score(self._raw_score[report]), predicted)
-        self._keep(self._since_update < s.max_age)
+        estimates = TrackEstimates.trusted(inputs.frame, self._counts[report, _ID] + 1, _boxes_from_rows(x),
+                                           positive_score(self._raw_score[report]), predicted)
+        self._keep(since_update < s.max_age)
         return estimates
 
 

@@ -27,9 +27,9 @@ from framework.api import (
     concatenate_batches,
     future_motion,
     hookimpl,
-    move_boxes,
     positive_score,
 )
+from plugins.trackers.ego_boxes import moved_boxes
 
 
 @dataclass
@@ -64,8 +64,9 @@ class NoTracking(Tracker):
         predicted = {}
         motion = future_motion(inputs.future_ego, inputs.horizon)
         if motion is not None:
-            predicted[inputs.horizon] = move_boxes(boxes, motion)
-        return TrackEstimates(inputs.frame, ids, boxes, positive_score(raw), predicted)
+            predicted[inputs.horizon] = moved_boxes(boxes.bev, boxes.z, boxes.half_height, motion)
+        # The detections were checked when read, the rest is made here: no second check (the runner's).
+        return TrackEstimates.trusted(inputs.frame, ids, boxes, positive_score(raw), predicted)
 
 
 @hookimpl
