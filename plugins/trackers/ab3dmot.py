@@ -33,8 +33,9 @@ dt = 1 frame, ``H = [I7 0]``, ``R = I7``, ``P0 = diag(10 ×7, 10000 ×3)``,
    reported at its predicted box. Output id = internal id + 1;
 7. delete tracks with ``time_since_update >= max_age``.
 
-The filter is vectorised: all means are one ``(K, 10)`` array and all covariances one
-``(K, 10, 10)`` array, predicted and updated in batched NumPy operations.
+The filter works on struct-of-arrays state: all means are one ``(K, 10)`` array, all covariances one
+``(K, 10, 10)`` array and the counters one ``(K, 4)`` integer table, predicted and updated in place by
+the numba kernels of :mod:`.ab3dmot_kernels` (the gain's linear solve stays in NumPy/LAPACK).
 
 1-second prediction
 -------------------
@@ -108,8 +109,7 @@ from framework.api import (
     wrap_angle,
 )
 from framework.geometry.iou import giou3d_matrix, iou3d_matrix
-from plugins.trackers.ab3dmot_kernels import box_columns, measurement_rows, predict
-from plugins.trackers.ab3dmot_kernels import orientation_correction as kernel_orientation_correction
+from plugins.trackers.ab3dmot_kernels import box_columns, measurement_rows, predict, update_apply, update_inputs
 from plugins.trackers.ab3dmot_settings import PRESETS, AB3DMOTParams, AB3DMOTSettings
 from plugins.trackers.ego_boxes import moved_boxes
 
@@ -122,9 +122,8 @@ _DIM_X, _DIM_Z = 10, 7
 _THETA = 3
 _P0 = np.diag([10.0] * 7 + [10000.0] * 3)               # filterpy I10, velocity ×1000, then all ×10
 _Q = np.diag([1.0] * 7 + [0.01] * 3)                    # filterpy I10, velocity ×0.01
-_I10 = np.eye(_DIM_X)                                   # R = I7 enters as S = HPHᵀ + I and KKᵀ
-# F = I10 with ones at (i, i + 7) (x += vx, y += vy, z += vz; dt = 1 frame) and H = [I7 0] are applied
-# by ab3dmot_kernels.predict and by the slicing in AB3DMOT._update (bit-identical to the products).
+# F = I10 with ones at (i, i + 7) (x += vx, y += vy, z += vz; dt = 1 frame), H = [I7 0] and R = I7 are
+# applied inside ab3dmot_kernels (predict, update_inputs, update_apply), bit-identical to the products.
 
 # Columns of the integer track table AB3DMOT._counts.
 _ID, _HITS, _STREAK, _SINCE = 0, 1, 2, 3
@@ -253,18 +252,10 @@ class AB3DMOT(Tracker):
         """Kalman update of the matched tracks, all at once (filterpy's Joseph-form covariance)."""
         if len(tracks) == 0:
             return
-        x, P = self._x[tracks], self._P[tracks]
-        x[:, _THETA] = kernel_orientation_correction(x[:, _THETA], measurements[:, _THETA])
-        S = P[:, :_DIM_Z, :_DIM_Z] + np.eye(_DIM_Z)                     # H P Hᵀ + R
-        K = np.linalg.solve(S, P[:, :_DIM_Z, :]).transpose(0, 2, 1)     # P Hᵀ S⁻¹ (P, S symmetric)
-        x = x + np.einsum("kij,kj->ki", K, measurements - x[:, :_DIM_Z])
-        x[:, _THETA] = wrap_angle(x[:, _THETA])
-        # I - K H with H = [I7 0]: K H is K padded with zero columns, exactly, so it is not multiplied out.
-        I_KH = np.empty((len(tracks), _DIM_X, _DIM_X))
-        I_KH[:, :, :_DIM_Z] = _I10[:, :_DIM_Z] - K
-        I_KH[:, :, _DIM_Z:] = _I10[:, _DIM_Z:]
-        P = I_KH @ P @ I_KH.transpose(0, 2, 1) + K @ K.transpose(0, 2, 1)
-        self._x[tracks], self._P[tracks] = x, P
+        # Heading correction, S and H P, then the gain by LAPACK, then the mean and Joseph-form
+        # covariance update (x + K(z - Hx), (I - KH) P (I - KH)ᵀ + K Kᵀ; ab3dmot_kernels).
+        corrected, S, HP = update_inputs(self._x, self._P, tracks, measurements)
+        update_apply(self._x, self._P, tracks, measurements, corrected, np.linalg.solve(S, HP))
         counts = self._counts
         counts[tracks, _SINCE] = 0
         counts[tracks, _HITS] += 1

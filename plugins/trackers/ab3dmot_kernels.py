@@ -6,10 +6,13 @@ arithmetic in one call each, in the same floating-point order, so every result i
 
 * the prediction ``x F^T`` and ``F P F^T + Q`` only ever add two numbers (F is the identity plus ones
   at (i, i + 7)), so BLAS's sum with exact zero and unit products equals the single addition here;
-* the box columns, the measurement rows and the orientation correction are element-wise.
+* the box columns, the measurement rows and the orientation correction are element-wise;
+* the update's ``K (z - Hx)`` is summed in the order NumPy's ``einsum`` sums, and its 10×10 products
+  are numba's ``@``, which calls the same BLAS ``gemm`` as NumPy's ``matmul``.
 
-The gain matrix and the covariance update (general 7×7 solves and 10×10 products) stay in NumPy
-(:mod:`.ab3dmot`): a hand-written loop could sum in a different order than LAPACK/BLAS.
+The gain's 7×7 solve stays in NumPy (:mod:`.ab3dmot`): numba's ``np.linalg.solve`` calls SciPy's
+LAPACK, which rounds differently from NumPy's. tests/trackers/test_ab3dmot_kernels.py pins every
+kernel against the NumPy formulas, bit for bit, so a BLAS that sums differently is caught.
 """
 
 from __future__ import annotations
@@ -107,3 +110,52 @@ def orientation_correction(track_theta: NDArray, det_theta: NDArray) -> NDArray:
             trk = trk + (_TWO_PI if det > trk else -_TWO_PI)
         out[k] = trk
     return out
+
+
+@nb.njit(cache=True)
+def update_inputs(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """The matched tracks' states with corrected headings, ``S = H P Hᵀ + R`` and ``H P``, for the gain.
+
+    The gain ``P Hᵀ S⁻¹`` itself is left to ``np.linalg.solve`` (LAPACK): a hand-written or another
+    library's LU can round differently.
+    """
+    n = tracks.shape[0]
+    xs = np.empty((n, 10))
+    S = np.empty((n, 7, 7))
+    HP = np.empty((n, 7, 10))
+    for m in range(n):
+        k = tracks[m]
+        xs[m] = x[k]
+        for i in range(7):
+            for j in range(7):
+                S[m, i, j] = P[k, i, j] + (1.0 if i == j else 0.0)
+            HP[m, i] = P[k, i]
+    xs[:, 3] = orientation_correction(xs[:, 3], z[:, 3])
+    return xs, S, HP
+
+
+@nb.njit(cache=True)
+def update_apply(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray, xs: NDArray, gain_t: NDArray) -> None:
+    """In place: the matched tracks' means and (Joseph-form) covariances after the update.
+
+    ``gain_t`` is ``Kᵀ`` (``S⁻¹ H P``). Same operations in the same order as the batched NumPy version:
+    ``x + Σ_j K_ij (z - Hx)_j`` summed in j order, θ wrapped, ``(I - KH) P (I - KH)ᵀ + K Kᵀ`` with
+    the products by BLAS (numba's ``@``, the same kernels as NumPy's ``matmul``).
+    """
+    for m in range(tracks.shape[0]):
+        k = tracks[m]
+        gain = np.ascontiguousarray(gain_t[m].T)
+        residual = np.empty(7)
+        for j in range(7):
+            residual[j] = z[m, j] - xs[m, j]
+        for i in range(10):
+            acc = 0.0
+            for j in range(7):
+                acc += gain[i, j] * residual[j]
+            x[k, i] = xs[m, i] + acc
+        x[k, 3] = _wrap(x[k, 3])
+        i_kh = np.eye(10)
+        for i in range(10):
+            for j in range(7):
+                i_kh[i, j] = i_kh[i, j] - gain[i, j]
+        P[k] = (i_kh @ np.ascontiguousarray(P[k])) @ np.ascontiguousarray(i_kh.T) + gain @ np.ascontiguousarray(gain.T)
