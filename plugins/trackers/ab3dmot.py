@@ -109,9 +109,15 @@ from framework.api import (
     wrap_angle,
 )
 from framework.geometry.iou import giou3d_matrix, iou3d_matrix
-from plugins.trackers.ab3dmot_kernels import box_columns, measurement_rows, predict, update_apply, update_inputs
+from plugins.trackers.ab3dmot_kernels import (
+    ahead_boxes,
+    box_columns,
+    measurement_rows,
+    predict,
+    update_apply,
+    update_inputs,
+)
 from plugins.trackers.ab3dmot_settings import PRESETS, AB3DMOTParams, AB3DMOTSettings
-from plugins.trackers.ego_boxes import moved_boxes
 
 __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_assignment", "orientation_correction",
            "persistbench_trackers"]
@@ -124,6 +130,8 @@ _P0 = np.diag([10.0] * 7 + [10000.0] * 3)               # filterpy I10, velocity
 _Q = np.diag([1.0] * 7 + [0.01] * 3)                    # filterpy I10, velocity ×0.01
 # F = I10 with ones at (i, i + 7) (x += vx, y += vy, z += vz; dt = 1 frame), H = [I7 0] and R = I7 are
 # applied inside ab3dmot_kernels (predict, update_inputs, update_apply), bit-identical to the products.
+
+_NO_MOTION = np.eye(4)                                  # the unused ego step of a 2022 prediction
 
 # Columns of the integer track table AB3DMOT._counts.
 _ID, _HITS, _STREAK, _SINCE = 0, 1, 2, 3
@@ -284,16 +292,13 @@ class AB3DMOT(Tracker):
         motion = future_motion(inputs.future_ego, horizon)
         if motion is None:
             return None
-        velocity = x[:, 7:10]
-        if not self.settings.ego_compensation:
-            # The filter's velocity is relative to the moving ego car: remove the apparent velocity
-            # u = p - T⁻¹p that a static point at p has, or the true ego motion is counted twice.
-            back = np.linalg.inv(inputs.ego_from_previous)
-            position = x[:, 0:3]
-            velocity = velocity - (position - (position @ back[:3, :3].T + back[:3, 3]))
-        ahead = x[:, :_DIM_Z].copy()
-        ahead[:, 0:3] += horizon * velocity
-        return moved_boxes(*box_columns(ahead), motion)
+        # The filter's velocity is relative to the moving ego car without ego compensation: the kernel
+        # removes the apparent velocity u = p - T⁻¹p of a static point at p, or the true ego motion
+        # would be counted twice.
+        ego_relative = not self.settings.ego_compensation
+        back = np.linalg.inv(inputs.ego_from_previous) if ego_relative else _NO_MOTION
+        yaw = float(np.arctan2(motion[1, 0], motion[0, 0]))
+        return Boxes.trusted(*ahead_boxes(x, horizon, back, ego_relative, motion, yaw))
 
     def _check_heights(self, detections: Sequence[Detections]) -> None:
         for batch in detections:

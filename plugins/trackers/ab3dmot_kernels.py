@@ -159,3 +159,43 @@ def update_apply(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray, xs: NDArra
             for j in range(7):
                 i_kh[i, j] = i_kh[i, j] - gain[i, j]
         P[k] = (i_kh @ np.ascontiguousarray(P[k])) @ np.ascontiguousarray(i_kh.T) + gain @ np.ascontiguousarray(gain.T)
+
+
+@nb.njit(cache=True)
+def ahead_boxes(x: NDArray, horizon: int, back: NDArray, ego_relative: bool, motion: NDArray,
+                yaw: float) -> tuple[NDArray, NDArray, NDArray]:
+    """``(bev, z, half_height)`` of the states ``x`` extrapolated ``horizon`` frames, in the future frame.
+
+    The operations of ``AB3DMOT._predict_ahead`` then ``move_boxes``, in order: for an ego-relative
+    velocity (no ego compensation) ``v - (p - (p backᵀ[:3, :3] + back[:3, 3]))`` with ``back`` the
+    inverse of the last ego step; ``p + h·v``; the box columns; the centres times ``motionᵀ`` and the
+    headings turned by ``yaw`` (the products by BLAS, as NumPy's).
+    """
+    n = x.shape[0]
+    position = np.ascontiguousarray(x[:, 0:3])
+    velocity = np.ascontiguousarray(x[:, 7:10])
+    if ego_relative:
+        static = position @ np.ascontiguousarray(back[:3, :3].T)
+        for k in range(n):
+            for i in range(3):
+                velocity[k, i] = velocity[k, i] - (position[k, i] - (static[k, i] + back[i, 3]))
+    ahead = np.empty((n, 7))
+    for k in range(n):
+        for i in range(7):
+            ahead[k, i] = x[k, i]
+        for i in range(3):
+            ahead[k, i] += horizon * velocity[k, i]
+    bev, z, hh = box_columns(ahead)
+    points = np.empty((n, 4))
+    for k in range(n):
+        points[k, 0] = bev[k, 0]
+        points[k, 1] = bev[k, 1]
+        points[k, 2] = z[k]
+        points[k, 3] = 1.0
+    points = points @ np.ascontiguousarray(motion.T)
+    for k in range(n):
+        bev[k, 0] = points[k, 0]
+        bev[k, 1] = points[k, 1]
+        bev[k, 2] = _wrap(bev[k, 2] + yaw)
+        z[k] = points[k, 2]
+    return bev, z, hh
