@@ -103,7 +103,6 @@ from framework.api import (
     TrackerSpec,
     TrackEstimates,
     concatenate_batches,
-    future_motion,
     hookimpl,
     positive_score,
     wrap_angle,
@@ -118,6 +117,7 @@ from plugins.trackers.ab3dmot_kernels import (
     update_inputs,
 )
 from plugins.trackers.ab3dmot_settings import PRESETS, AB3DMOTParams, AB3DMOTSettings
+from plugins.trackers.ego_boxes import compose_motion, motion_yaw
 
 __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_assignment", "orientation_correction",
            "persistbench_trackers"]
@@ -289,16 +289,15 @@ class AB3DMOT(Tracker):
     def _predict_ahead(self, x: NDArray, inputs: FrameInputs) -> Boxes | None:
         """Boxes of the states ``x`` ``inputs.horizon`` frames ahead, in that future frame (module notes)."""
         horizon = inputs.horizon
-        motion = future_motion(inputs.future_ego, horizon)
-        if motion is None:
+        known, motion = compose_motion(np.asarray(inputs.future_ego, dtype=np.float64), horizon)
+        if not known:
             return None
         # The filter's velocity is relative to the moving ego car without ego compensation: the kernel
         # removes the apparent velocity u = p - T⁻¹p of a static point at p, or the true ego motion
         # would be counted twice.
         ego_relative = not self.settings.ego_compensation
         back = np.linalg.inv(inputs.ego_from_previous) if ego_relative else _NO_MOTION
-        yaw = float(np.arctan2(motion[1, 0], motion[0, 0]))
-        return Boxes.trusted(*ahead_boxes(x, horizon, back, ego_relative, motion, yaw))
+        return Boxes.trusted(*ahead_boxes(x, horizon, back, ego_relative, motion, motion_yaw(motion)))
 
     def _check_heights(self, detections: Sequence[Detections]) -> None:
         for batch in detections:

@@ -23,6 +23,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from plugins.trackers.ego_boxes import move_columns
+
 _PI = np.pi
 _TWO_PI = 2 * np.pi
 
@@ -186,16 +188,4 @@ def ahead_boxes(x: NDArray, horizon: int, back: NDArray, ego_relative: bool, mot
         for i in range(3):
             ahead[k, i] += horizon * velocity[k, i]
     bev, z, hh = box_columns(ahead)
-    points = np.empty((n, 4))
-    for k in range(n):
-        points[k, 0] = bev[k, 0]
-        points[k, 1] = bev[k, 1]
-        points[k, 2] = z[k]
-        points[k, 3] = 1.0
-    points = points @ np.ascontiguousarray(motion.T)
-    for k in range(n):
-        bev[k, 0] = points[k, 0]
-        bev[k, 1] = points[k, 1]
-        bev[k, 2] = _wrap(bev[k, 2] + yaw)
-        z[k] = points[k, 2]
-    return bev, z, hh
+    return bev, move_columns(bev, z, motion, yaw), hh

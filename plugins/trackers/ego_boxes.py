@@ -1,31 +1,72 @@
-"""Boxes moved into a future ego frame, built without the record checks (trackers ``ab3dmot``, ``none``).
+"""Boxes moved into a future ego frame, in numba and without the record checks (trackers ``ab3dmot``, ``none``).
 
-Why not :func:`framework.tracking.common.move_boxes`: that builds checked :class:`Boxes`, which copies
-and validates every column; in a tracker's per-frame path the arrays are ones it has just made, so
-:meth:`Boxes.trusted` wraps them instead (the runner checks every record at the plugin boundary).
-The arithmetic is the same, operation for operation, so the boxes are bit-identical.
+Why not :func:`framework.tracking.common.future_motion` and ``move_boxes``: those build a checked
+:class:`Boxes` and make many tiny NumPy calls, most of a simple tracker's time per frame. These do
+the same operations in the same order (the 4×4 products by numba's ``@``, which calls the same BLAS
+``gemm`` as NumPy's ``matmul``), so the boxes are bit-identical; the boxes are wrapped by
+:meth:`Boxes.trusted`, since the runner checks every record at the plugin boundary anyway.
+tests/trackers/test_ego_boxes.py pins them against the NumPy helpers, bit for bit.
 """
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.api import Boxes, wrap_angle
+from framework.api import Boxes
+
+_PI = np.pi
+_TWO_PI = 2 * np.pi
+
+
+@nb.njit(cache=True)
+def compose_motion(future_ego: NDArray, horizon: int) -> tuple[bool, NDArray]:
+    """``(known, motion)``: ``future_ego[horizon - 1] @ ... @ future_ego[0]``, or ``known`` False near the end."""
+    motion = np.eye(4)
+    if horizon <= 0 or future_ego.shape[0] < horizon:
+        return False, motion
+    for h in range(horizon):
+        motion = np.ascontiguousarray(future_ego[h]) @ motion
+    return True, motion
+
+
+@nb.njit(cache=True)
+def move_columns(bev: NDArray, z: NDArray, motion: NDArray, yaw: float) -> NDArray:
+    """In place: ``bev``'s centres and headings in the frame ``motion`` maps into; returns the new heights.
+
+    ``z`` is the box-centre height (zeros for BEV-only boxes); ``yaw`` is ``arctan2(m10, m00)``.
+    """
+    n = bev.shape[0]
+    points = np.empty((n, 4))
+    for k in range(n):
+        points[k, 0] = bev[k, 0]
+        points[k, 1] = bev[k, 1]
+        points[k, 2] = z[k]
+        points[k, 3] = 1.0
+    points = points @ np.ascontiguousarray(motion.T)
+    out_z = np.empty(n)
+    for k in range(n):
+        bev[k, 0] = points[k, 0]
+        bev[k, 1] = points[k, 1]
+        bev[k, 2] = (bev[k, 2] + yaw + _PI) % _TWO_PI - _PI
+        out_z[k] = points[k, 2]
+    return out_z
+
+
+def motion_yaw(motion: NDArray) -> float:
+    """The heading turn of a BEV motion, as ``move_boxes`` computes it."""
+    return float(np.arctan2(motion[1, 0], motion[0, 0]))
 
 
 def moved_boxes(bev: NDArray, z: NDArray | None, half_height: NDArray | None, motion: NDArray) -> Boxes:
     """Boxes ``(bev, z, half_height)`` expressed in the frame ``motion`` maps into (see ``move_boxes``).
 
-    Centres are moved by the ``(4, 4)`` motion, headings turned by its yaw; boxes without heights use
-    the planar part (centre taken at z = 0) and stay BEV-only. The inputs are not modified.
+    Boxes without heights use the planar part (centre taken at z = 0) and stay BEV-only. The inputs
+    are not modified.
     """
     out = bev.copy()
-    yaw = np.arctan2(motion[1, 0], motion[0, 0])
-    n = len(bev)
-    points = np.column_stack([bev[:, 0], bev[:, 1], np.zeros(n) if z is None else z, np.ones(n)]) @ motion.T
-    out[:, 0:2] = points[:, 0:2]
-    out[:, 2] = wrap_angle(out[:, 2] + yaw)
+    moved_z = move_columns(out, np.zeros(len(bev)) if z is None else z, motion, motion_yaw(motion))
     if z is not None and half_height is not None:
-        return Boxes.trusted(out, points[:, 2].copy(), half_height)
+        return Boxes.trusted(out, moved_z, half_height)
     return Boxes.trusted(out)

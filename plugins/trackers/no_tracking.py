@@ -25,11 +25,10 @@ from framework.api import (
     TrackerSpec,
     TrackEstimates,
     concatenate_batches,
-    future_motion,
     hookimpl,
     positive_score,
 )
-from plugins.trackers.ego_boxes import moved_boxes
+from plugins.trackers.ego_boxes import compose_motion, moved_boxes
 
 
 @dataclass
@@ -62,8 +61,8 @@ class NoTracking(Tracker):
         ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64) + 1
         self._next_id += n
         predicted = {}
-        motion = future_motion(inputs.future_ego, inputs.horizon)
-        if motion is not None:
+        known, motion = compose_motion(np.asarray(inputs.future_ego, dtype=np.float64), inputs.horizon)
+        if known:
             predicted[inputs.horizon] = moved_boxes(boxes.bev, boxes.z, boxes.half_height, motion)
         # The detections were checked when read, the rest is made here: no second check (the runner's).
         return TrackEstimates.trusted(inputs.frame, ids, boxes, positive_score(raw), predicted)
