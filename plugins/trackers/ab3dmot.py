@@ -110,6 +110,7 @@ from framework.api import (
 from framework.geometry.iou import giou3d_matrix, iou3d_matrix
 from plugins.trackers.ab3dmot_kernels import (
     ahead_boxes,
+    birth_report_delete,
     box_columns,
     measurement_rows,
     predict,
@@ -216,10 +217,6 @@ class AB3DMOT(Tracker):
         self._next_id = 0
         self._frame_count = 0
 
-    def _keep(self, mask: NDArray) -> None:
-        self._x, self._P = self._x[mask], self._P[mask]
-        self._counts, self._raw_score = self._counts[mask], self._raw_score[mask]
-
     # ------------------------------------------------------------------------------- the steps
     def _predict(self) -> None:
         """Constant-velocity prediction of every track at once, in place (:func:`.ab3dmot_kernels.predict`)."""
@@ -270,22 +267,6 @@ class AB3DMOT(Tracker):
         counts[tracks, _STREAK] += 1
         self._raw_score[tracks] = raw_score
 
-    def _birth(self, measurements: NDArray, raw_score: NDArray) -> None:
-        """A new track at each unmatched detection: zero velocity, P0, one hit."""
-        n = len(measurements)
-        if n == 0:
-            return
-        x = np.zeros((n, _DIM_X))
-        x[:, :_DIM_Z] = measurements
-        self._x = np.concatenate([self._x, x])
-        self._P = np.concatenate([self._P, np.broadcast_to(_P0, (n, _DIM_X, _DIM_X))])
-        counts = np.zeros((n, 4), np.int64)
-        counts[:, _ID] = np.arange(self._next_id, self._next_id + n)
-        counts[:, _HITS] = counts[:, _STREAK] = 1
-        self._counts = np.concatenate([self._counts, counts])
-        self._next_id += n
-        self._raw_score = np.concatenate([self._raw_score, raw_score])
-
     def _predict_ahead(self, x: NDArray, inputs: FrameInputs) -> Boxes | None:
         """Boxes of the states ``x`` ``inputs.horizon`` frames ahead, in that future frame (module notes)."""
         horizon = inputs.horizon
@@ -317,23 +298,17 @@ class AB3DMOT(Tracker):
             self._compensate_ego(np.asarray(inputs.ego_from_previous, dtype=np.float64))
         det_index, trk_index = self._associate(measurements)
         self._update(trk_index, measurements[det_index], raw[det_index])
-        unmatched = np.ones(len(measurements), bool)
-        unmatched[det_index] = False
-        self._birth(measurements[unmatched], raw[unmatched])
-
         s = self.settings
-        since_update = self._counts[:, _SINCE]
-        report = (since_update < s.max_age) & ((self._counts[:, _HITS] >= s.min_hits) |
-                                               (self._frame_count <= s.min_hits))
-        x = self._x[report]
+        x, internal_id, raw_score, self._x, self._P, self._counts, self._raw_score = birth_report_delete(
+            self._x, self._P, self._counts, self._raw_score, measurements, raw, det_index, self._next_id, _P0,
+            self._frame_count <= s.min_hits, s.min_hits, s.max_age)
+        self._next_id += len(measurements) - len(det_index)        # one new track per unmatched detection
         predicted = {}
         ahead = self._predict_ahead(x, inputs)
         if ahead is not None:
             predicted[inputs.horizon] = ahead
-        estimates = TrackEstimates.trusted(inputs.frame, self._counts[report, _ID] + 1, _boxes_from_rows(x),
-                                           positive_score(self._raw_score[report]), predicted)
-        self._keep(since_update < s.max_age)
-        return estimates
+        return TrackEstimates.trusted(inputs.frame, internal_id + 1, _boxes_from_rows(x), positive_score(raw_score),
+                                      predicted)
 
 
 @hookimpl
