@@ -23,7 +23,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from plugins.trackers.ego_boxes import move_columns
+from plugins.trackers.ego_boxes import move_columns, times_transpose
 
 _PI = np.pi
 _TWO_PI = 2 * np.pi
@@ -177,7 +177,7 @@ def ahead_boxes(x: NDArray, horizon: int, back: NDArray, ego_relative: bool, mot
     position = np.ascontiguousarray(x[:, 0:3])
     velocity = np.ascontiguousarray(x[:, 7:10])
     if ego_relative:
-        static = position @ np.ascontiguousarray(back[:3, :3].T)
+        static = times_transpose(position, back[:3, :3])
         for k in range(n):
             for i in range(3):
                 velocity[k, i] = velocity[k, i] - (position[k, i] - (static[k, i] + back[i, 3]))

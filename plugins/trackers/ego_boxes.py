@@ -2,8 +2,8 @@
 
 Why not :func:`framework.tracking.common.future_motion` and ``move_boxes``: those build a checked
 :class:`Boxes` and make many tiny NumPy calls, most of a simple tracker's time per frame. These do
-the same operations in the same order (the 4×4 products by numba's ``@``, which calls the same BLAS
-``gemm`` as NumPy's ``matmul``), so the boxes are bit-identical; the boxes are wrapped by
+the same operations in the same order (the products by the same BLAS routines as NumPy's ``matmul``,
+:func:`times_transpose`), so the boxes are bit-identical; the boxes are wrapped by
 :meth:`Boxes.trusted`, since the runner checks every record at the plugin boundary anyway.
 tests/trackers/test_ego_boxes.py pins them against the NumPy helpers, bit for bit.
 """
@@ -18,6 +18,21 @@ from framework.api import Boxes
 
 _PI = np.pi
 _TWO_PI = 2 * np.pi
+
+
+@nb.njit(cache=True)
+def times_transpose(rows: NDArray, matrix: NDArray) -> NDArray:
+    """``rows @ matrix.T`` rounded as NumPy's ``matmul`` rounds it: BLAS ``gemv`` for one row, ``gemm`` else.
+
+    NumPy treats a ``(1, k)`` left operand as a vector (``gemv``), which can round differently from
+    the ``gemm`` that numba's ``@`` calls for any 2-D operands.
+    """
+    m = np.ascontiguousarray(matrix)
+    if rows.shape[0] == 1:
+        out = np.empty((1, m.shape[0]))
+        out[0] = np.dot(m, np.ascontiguousarray(rows[0]))
+        return out
+    return np.ascontiguousarray(rows) @ np.ascontiguousarray(m.T)
 
 
 @nb.njit(cache=True)
@@ -44,7 +59,7 @@ def move_columns(bev: NDArray, z: NDArray, motion: NDArray, yaw: float) -> NDArr
         points[k, 1] = bev[k, 1]
         points[k, 2] = z[k]
         points[k, 3] = 1.0
-    points = points @ np.ascontiguousarray(motion.T)
+    points = times_transpose(points, motion)
     out_z = np.empty(n)
     for k in range(n):
         bev[k, 0] = points[k, 0]
