@@ -6,8 +6,8 @@ the difference between its curves and these. Because every detection gets an id 
 seen again, every frame-to-frame continuation counts against it, which is exactly what "no
 tracking" means for identity metrics.
 
-The module also holds the two small ego-motion helpers that both built-in trackers use to place
-1-second predictions in a future frame (:func:`future_motion`, :func:`move_boxes`).
+The 1-second prediction uses the numba ego-motion helpers of :mod:`plugins.trackers.ego_boxes`
+(bit-identical to :func:`framework.tracking.common.future_motion` and ``move_boxes``, and faster).
 """
 
 from __future__ import annotations
