@@ -33,8 +33,9 @@ dt = 1 frame, ``H = [I7 0]``, ``R = I7``, ``P0 = diag(10 ×7, 10000 ×3)``,
    reported at its predicted box. Output id = internal id + 1;
 7. delete tracks with ``time_since_update >= max_age``.
 
-The filter is vectorised: all means are one ``(K, 10)`` array and all covariances one
-``(K, 10, 10)`` array, predicted and updated in batched NumPy operations.
+The filter works on struct-of-arrays state: all means are one ``(K, 10)`` array, all covariances one
+``(K, 10, 10)`` array and the counters one ``(K, 4)`` integer table, predicted and updated in place by
+the numba kernels of :mod:`.ab3dmot_kernels` (the gain's linear solve stays in NumPy/LAPACK).
 
 1-second prediction
 -------------------
@@ -102,14 +103,22 @@ from framework.api import (
     TrackerSpec,
     TrackEstimates,
     concatenate_batches,
-    future_motion,
     hookimpl,
-    move_boxes,
     positive_score,
     wrap_angle,
 )
 from framework.geometry.iou import giou3d_matrix, iou3d_matrix
+from plugins.trackers.ab3dmot_kernels import (
+    ahead_boxes,
+    birth_report_delete,
+    box_columns,
+    measurement_rows,
+    predict,
+    update_apply,
+    update_inputs,
+)
 from plugins.trackers.ab3dmot_settings import PRESETS, AB3DMOTParams, AB3DMOTSettings
+from plugins.trackers.ego_boxes import compose_motion, motion_yaw
 
 __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_assignment", "orientation_correction",
            "persistbench_trackers"]
@@ -118,33 +127,27 @@ __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_ass
 # Kalman filter constants (SPEC §3.1; identical in the 2022 class KF, SPEC §3.2).
 _DIM_X, _DIM_Z = 10, 7
 _THETA = 3
-_F = np.eye(_DIM_X)
-_F[0, 7] = _F[1, 8] = _F[2, 9] = 1.0                    # x += vx, y += vy, z += vz (dt = 1 frame)
-_H = np.eye(_DIM_Z, _DIM_X)                             # H = [I7 0]
 _P0 = np.diag([10.0] * 7 + [10000.0] * 3)               # filterpy I10, velocity ×1000, then all ×10
 _Q = np.diag([1.0] * 7 + [0.01] * 3)                    # filterpy I10, velocity ×0.01
-_I10 = np.eye(_DIM_X)                                   # R = I7 enters as S = HPHᵀ + I and KKᵀ
+# F = I10 with ones at (i, i + 7) (x += vx, y += vy, z += vz; dt = 1 frame), H = [I7 0] and R = I7 are
+# applied inside ab3dmot_kernels (predict, update_inputs, update_apply), bit-identical to the products.
 
+_NO_MOTION = np.eye(4)                                  # the unused ego step of a 2022 prediction
 
-def _box_columns(rows: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-    """``(bev, z_centre, half_height)`` of state/measurement rows ``[x, y, z_bottom, θ, l, w, h, ...]``."""
-    sizes = np.maximum(rows[:, 4:7], 0.0)
-    bev = np.column_stack([rows[:, 0], rows[:, 1], wrap_angle(rows[:, _THETA]), sizes[:, 0] / 2, sizes[:, 1] / 2])
-    return bev, rows[:, 2] + sizes[:, 2] / 2, sizes[:, 2] / 2
+# Columns of the integer track table AB3DMOT._counts.
+_ID, _HITS, _STREAK, _SINCE = 0, 1, 2, 3
 
 
 def _boxes_from_rows(rows: NDArray) -> Boxes:
-    """Boxes (centre height, half sizes) from state/measurement rows (see :func:`_box_columns`)."""
-    return Boxes(*_box_columns(rows))
+    """Boxes (centre height, half sizes) from state/measurement rows (:func:`.ab3dmot_kernels.box_columns`)."""
+    return Boxes.trusted(*box_columns(rows))
 
 
 def _measurements(boxes: Boxes) -> NDArray:
     """``(N, 7)`` measurement rows ``[x, y, z_bottom, θ, l, w, h]`` (full sizes; see module notes)."""
     if len(boxes) == 0:
         return np.zeros((0, _DIM_Z))
-    bev = boxes.bev
-    return np.column_stack([bev[:, 0], bev[:, 1], boxes.z - boxes.half_height, wrap_angle(bev[:, 2]),
-                            2 * bev[:, 3], 2 * bev[:, 4], 2 * boxes.half_height])
+    return measurement_rows(boxes.bev, boxes.z, boxes.half_height)
 
 
 def orientation_correction(track_theta: NDArray, det_theta: NDArray) -> NDArray:
@@ -207,27 +210,17 @@ class AB3DMOT(Tracker):
         """Forget every track; ids restart at 1 and ``frame_count`` at 0."""
         self._x = np.zeros((0, _DIM_X))             # means [x, y, z_bottom, θ, l, w, h, vx, vy, vz]
         self._P = np.zeros((0, _DIM_X, _DIM_X))     # covariances
-        self._id = np.zeros(0, np.int64)            # internal ids (output id = id + 1)
-        self._hits = np.zeros(0, np.int64)          # all hits, the birth detection included
-        self._hit_streak = np.zeros(0, np.int64)    # consecutive hits (kept for fidelity; unused for output)
-        self._since_update = np.zeros(0, np.int64)  # time_since_update
+        # Per track: internal id (output id = id + 1), all hits (the birth detection included),
+        # consecutive hits (kept for fidelity; unused for output), time_since_update.
+        self._counts = np.zeros((0, 4), np.int64)   # columns _ID, _HITS, _STREAK, _SINCE
         self._raw_score = np.zeros(0)               # raw score of the last matched detection
         self._next_id = 0
         self._frame_count = 0
 
-    def _keep(self, mask: NDArray) -> None:
-        self._x, self._P, self._id = self._x[mask], self._P[mask], self._id[mask]
-        self._hits, self._hit_streak = self._hits[mask], self._hit_streak[mask]
-        self._since_update, self._raw_score = self._since_update[mask], self._raw_score[mask]
-
     # ------------------------------------------------------------------------------- the steps
     def _predict(self) -> None:
-        """Constant-velocity prediction of every track at once."""
-        self._x = self._x @ _F.T
-        self._x[:, _THETA] = wrap_angle(self._x[:, _THETA])
-        self._P = _F @ self._P @ _F.T + _Q
-        self._hit_streak[self._since_update > 0] = 0
-        self._since_update += 1
+        """Constant-velocity prediction of every track at once, in place (:func:`.ab3dmot_kernels.predict`)."""
+        predict(self._x, self._P, _Q, self._counts[:, _STREAK], self._counts[:, _SINCE])
 
     def _compensate_ego(self, ego_from_previous: NDArray) -> None:
         """Move predicted positions into the current frame (2022); heading and velocity untouched."""
@@ -236,8 +229,8 @@ class AB3DMOT(Tracker):
 
     def _affinity(self, measurements: NDArray) -> NDArray:
         """``(N_det, K)`` affinity of detections with predicted tracks."""
-        det_bev, det_z, det_hh = _box_columns(measurements)
-        trk_bev, trk_z, trk_hh = _box_columns(self._x)
+        det_bev, det_z, det_hh = box_columns(measurements)
+        trk_bev, trk_z, trk_hh = box_columns(self._x)
         metric = self.settings.metric
         if metric == "iou_3d":
             return iou3d_matrix(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh)
@@ -264,52 +257,28 @@ class AB3DMOT(Tracker):
         """Kalman update of the matched tracks, all at once (filterpy's Joseph-form covariance)."""
         if len(tracks) == 0:
             return
-        x, P = self._x[tracks], self._P[tracks]
-        x[:, _THETA] = orientation_correction(x[:, _THETA], measurements[:, _THETA])
-        S = P[:, :_DIM_Z, :_DIM_Z] + np.eye(_DIM_Z)                     # H P Hᵀ + R
-        K = np.linalg.solve(S, P[:, :_DIM_Z, :]).transpose(0, 2, 1)     # P Hᵀ S⁻¹ (P, S symmetric)
-        x = x + np.einsum("kij,kj->ki", K, measurements - x[:, :_DIM_Z])
-        x[:, _THETA] = wrap_angle(x[:, _THETA])
-        I_KH = _I10 - K @ _H
-        P = I_KH @ P @ I_KH.transpose(0, 2, 1) + K @ K.transpose(0, 2, 1)
-        self._x[tracks], self._P[tracks] = x, P
-        self._since_update[tracks] = 0
-        self._hits[tracks] += 1
-        self._hit_streak[tracks] += 1
+        # Heading correction, S and H P, then the gain by LAPACK, then the mean and Joseph-form
+        # covariance update (x + K(z - Hx), (I - KH) P (I - KH)ᵀ + K Kᵀ; ab3dmot_kernels).
+        corrected, S, HP = update_inputs(self._x, self._P, tracks, measurements)
+        update_apply(self._x, self._P, tracks, measurements, corrected, np.linalg.solve(S, HP))
+        counts = self._counts
+        counts[tracks, _SINCE] = 0
+        counts[tracks, _HITS] += 1
+        counts[tracks, _STREAK] += 1
         self._raw_score[tracks] = raw_score
-
-    def _birth(self, measurements: NDArray, raw_score: NDArray) -> None:
-        """A new track at each unmatched detection: zero velocity, P0, one hit."""
-        n = len(measurements)
-        if n == 0:
-            return
-        x = np.zeros((n, _DIM_X))
-        x[:, :_DIM_Z] = measurements
-        self._x = np.concatenate([self._x, x])
-        self._P = np.concatenate([self._P, np.broadcast_to(_P0, (n, _DIM_X, _DIM_X))])
-        self._id = np.concatenate([self._id, np.arange(self._next_id, self._next_id + n, dtype=np.int64)])
-        self._next_id += n
-        self._hits = np.concatenate([self._hits, np.ones(n, np.int64)])
-        self._hit_streak = np.concatenate([self._hit_streak, np.ones(n, np.int64)])
-        self._since_update = np.concatenate([self._since_update, np.zeros(n, np.int64)])
-        self._raw_score = np.concatenate([self._raw_score, raw_score])
 
     def _predict_ahead(self, x: NDArray, inputs: FrameInputs) -> Boxes | None:
         """Boxes of the states ``x`` ``inputs.horizon`` frames ahead, in that future frame (module notes)."""
         horizon = inputs.horizon
-        motion = future_motion(inputs.future_ego, horizon)
-        if motion is None:
+        known, motion = compose_motion(np.asarray(inputs.future_ego, dtype=np.float64), horizon)
+        if not known:
             return None
-        velocity = x[:, 7:10]
-        if not self.settings.ego_compensation:
-            # The filter's velocity is relative to the moving ego car: remove the apparent velocity
-            # u = p - T⁻¹p that a static point at p has, or the true ego motion is counted twice.
-            back = np.linalg.inv(inputs.ego_from_previous)
-            position = x[:, 0:3]
-            velocity = velocity - (position - (position @ back[:3, :3].T + back[:3, 3]))
-        ahead = x[:, :_DIM_Z].copy()
-        ahead[:, 0:3] += horizon * velocity
-        return move_boxes(_boxes_from_rows(ahead), motion)
+        # The filter's velocity is relative to the moving ego car without ego compensation: the kernel
+        # removes the apparent velocity u = p - T⁻¹p of a static point at p, or the true ego motion
+        # would be counted twice.
+        ego_relative = not self.settings.ego_compensation
+        back = np.linalg.inv(inputs.ego_from_previous) if ego_relative else _NO_MOTION
+        return Boxes.trusted(*ahead_boxes(x, horizon, back, ego_relative, motion, motion_yaw(motion)))
 
     def _check_heights(self, detections: Sequence[Detections]) -> None:
         for batch in detections:
@@ -329,21 +298,17 @@ class AB3DMOT(Tracker):
             self._compensate_ego(np.asarray(inputs.ego_from_previous, dtype=np.float64))
         det_index, trk_index = self._associate(measurements)
         self._update(trk_index, measurements[det_index], raw[det_index])
-        unmatched = np.ones(len(measurements), bool)
-        unmatched[det_index] = False
-        self._birth(measurements[unmatched], raw[unmatched])
-
         s = self.settings
-        report = (self._since_update < s.max_age) & ((self._hits >= s.min_hits) | (self._frame_count <= s.min_hits))
-        x = self._x[report]
+        x, internal_id, raw_score, self._x, self._P, self._counts, self._raw_score = birth_report_delete(
+            self._x, self._P, self._counts, self._raw_score, measurements, raw, det_index, self._next_id, _P0,
+            self._frame_count <= s.min_hits, s.min_hits, s.max_age)
+        self._next_id += len(measurements) - len(det_index)        # one new track per unmatched detection
         predicted = {}
         ahead = self._predict_ahead(x, inputs)
         if ahead is not None:
             predicted[inputs.horizon] = ahead
-        estimates = TrackEstimates(inputs.frame, self._id[report] + 1, _boxes_from_rows(x),
-                                   positive_score(self._raw_score[report]), predicted)
-        self._keep(self._since_update < s.max_age)
-        return estimates
+        return TrackEstimates.trusted(inputs.frame, internal_id + 1, _boxes_from_rows(x), positive_score(raw_score),
+                                      predicted)
 
 
 @hookimpl

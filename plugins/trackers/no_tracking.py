@@ -6,8 +6,8 @@ the difference between its curves and these. Because every detection gets an id 
 seen again, every frame-to-frame continuation counts against it, which is exactly what "no
 tracking" means for identity metrics.
 
-The module also holds the two small ego-motion helpers that both built-in trackers use to place
-1-second predictions in a future frame (:func:`future_motion`, :func:`move_boxes`).
+The 1-second prediction uses the numba ego-motion helpers of :mod:`plugins.trackers.ego_boxes`
+(bit-identical to :func:`framework.tracking.common.future_motion` and ``move_boxes``, and faster).
 """
 
 from __future__ import annotations
@@ -25,11 +25,10 @@ from framework.api import (
     TrackerSpec,
     TrackEstimates,
     concatenate_batches,
-    future_motion,
     hookimpl,
-    move_boxes,
     positive_score,
 )
+from plugins.trackers.ego_boxes import compose_motion, moved_boxes
 
 
 @dataclass
@@ -62,10 +61,11 @@ class NoTracking(Tracker):
         ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64) + 1
         self._next_id += n
         predicted = {}
-        motion = future_motion(inputs.future_ego, inputs.horizon)
-        if motion is not None:
-            predicted[inputs.horizon] = move_boxes(boxes, motion)
-        return TrackEstimates(inputs.frame, ids, boxes, positive_score(raw), predicted)
+        known, motion = compose_motion(np.asarray(inputs.future_ego, dtype=np.float64), inputs.horizon)
+        if known:
+            predicted[inputs.horizon] = moved_boxes(boxes.bev, boxes.z, boxes.half_height, motion)
+        # The detections were checked when read, the rest is made here: no second check (the runner's).
+        return TrackEstimates.trusted(inputs.frame, ids, boxes, positive_score(raw), predicted)
 
 
 @hookimpl

@@ -1,0 +1,245 @@
+"""numba kernels of tracker ``ab3dmot``: the element-wise parts of one frame, over the ``(K, 10)`` states.
+
+Why they exist: the filter handles a few tracks per frame, so the NumPy version spent almost all its
+time in the overhead of many tiny array operations, not in arithmetic. These kernels do the same
+arithmetic in one call each, in the same floating-point order, so every result is bit-identical:
+
+* the prediction ``x F^T`` and ``F P F^T + Q`` only ever add two numbers (F is the identity plus ones
+  at (i, i + 7)), so BLAS's sum with exact zero and unit products equals the single addition here;
+* the box columns, the measurement rows and the orientation correction are element-wise;
+* the update's ``K (z - Hx)`` is summed in the order NumPy's ``einsum`` sums, and its 10×10 products
+  are numba's ``@``, which calls the same BLAS ``gemm`` as NumPy's ``matmul``.
+
+The gain's 7×7 solve stays in NumPy (:mod:`.ab3dmot`): numba's ``np.linalg.solve`` calls SciPy's
+LAPACK, which rounds differently from NumPy's. tests/trackers/test_ab3dmot_kernels.py pins every
+kernel against the NumPy formulas, bit for bit, so a BLAS that sums differently is caught.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from plugins.trackers.ego_boxes import move_columns, times_transpose
+
+_PI = np.pi
+_TWO_PI = 2 * np.pi
+
+
+@nb.njit(cache=True, inline="always")
+def _wrap(angle: float) -> float:
+    """:func:`framework.types.wrap_angle` of one angle (numba's float ``%`` is NumPy's/Python's)."""
+    return (angle + _PI) % _TWO_PI - _PI
+
+
+@nb.njit(cache=True, inline="always")
+def _non_negative(value: float) -> float:
+    """``np.maximum(value, 0.0)`` of one number (a tie keeps ``value``, as NumPy does)."""
+    return value if value >= 0.0 else 0.0
+
+
+@nb.njit(cache=True)
+def predict(x: NDArray, P: NDArray, Q: NDArray, hit_streak: NDArray, since_update: NDArray) -> None:
+    """In place: ``x ← x F^T`` (θ wrapped), ``P ← F P F^T + Q``, hit streak reset after a miss, age + 1."""
+    for k in range(x.shape[0]):
+        for i in range(3):
+            x[k, i] = x[k, i] + x[k, i + 7]
+        x[k, 3] = _wrap(x[k, 3])
+        p = P[k]
+        for i in range(3):          # F P: row i gains row i + 7
+            for j in range(10):
+                p[i, j] = p[i, j] + p[i + 7, j]
+        for i in range(10):         # (F P) F^T: column j gains column j + 7
+            for j in range(3):
+                p[i, j] = p[i, j] + p[i, j + 7]
+        for i in range(10):
+            for j in range(10):
+                p[i, j] = p[i, j] + Q[i, j]
+        if since_update[k] > 0:
+            hit_streak[k] = 0
+        since_update[k] += 1
+
+
+@nb.njit(cache=True)
+def box_columns(rows: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """``(bev, z_centre, half_height)`` of rows ``[x, y, z_bottom, θ, l, w, h, ...]`` (sizes clipped at 0)."""
+    n = rows.shape[0]
+    bev = np.empty((n, 5))
+    z = np.empty(n)
+    hh = np.empty(n)
+    for k in range(n):
+        bev[k, 0] = rows[k, 0]
+        bev[k, 1] = rows[k, 1]
+        bev[k, 2] = _wrap(rows[k, 3])
+        bev[k, 3] = _non_negative(rows[k, 4]) / 2
+        bev[k, 4] = _non_negative(rows[k, 5]) / 2
+        h = _non_negative(rows[k, 6])
+        z[k] = rows[k, 2] + h / 2
+        hh[k] = h / 2
+    return bev, z, hh
+
+
+@nb.njit(cache=True)
+def measurement_rows(bev: NDArray, z: NDArray, half_height: NDArray) -> NDArray:
+    """``(N, 7)`` rows ``[x, y, z_bottom, θ, l, w, h]`` (full sizes, θ wrapped) of 3-D boxes."""
+    n = bev.shape[0]
+    out = np.empty((n, 7))
+    for k in range(n):
+        out[k, 0] = bev[k, 0]
+        out[k, 1] = bev[k, 1]
+        out[k, 2] = z[k] - half_height[k]
+        out[k, 3] = _wrap(bev[k, 2])
+        out[k, 4] = 2 * bev[k, 3]
+        out[k, 5] = 2 * bev[k, 4]
+        out[k, 6] = 2 * half_height[k]
+    return out
+
+
+@nb.njit(cache=True)
+def orientation_correction(track_theta: NDArray, det_theta: NDArray) -> NDArray:
+    """:func:`.ab3dmot.orientation_correction`, one pair at a time (same operations, same order)."""
+    out = np.empty(track_theta.shape[0])
+    for k in range(track_theta.shape[0]):
+        trk = _wrap(track_theta[k])
+        det = _wrap(det_theta[k])
+        diff = math.fabs(det - trk)
+        if diff > _PI / 2 and diff < 1.5 * _PI:
+            trk = _wrap(trk + _PI)
+        if math.fabs(det - trk) >= 1.5 * _PI:
+            trk = trk + (_TWO_PI if det > trk else -_TWO_PI)
+        out[k] = trk
+    return out
+
+
+@nb.njit(cache=True)
+def update_inputs(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """The matched tracks' states with corrected headings, ``S = H P Hᵀ + R`` and ``H P``, for the gain.
+
+    The gain ``P Hᵀ S⁻¹`` itself is left to ``np.linalg.solve`` (LAPACK): a hand-written or another
+    library's LU can round differently.
+    """
+    n = tracks.shape[0]
+    xs = np.empty((n, 10))
+    S = np.empty((n, 7, 7))
+    HP = np.empty((n, 7, 10))
+    for m in range(n):
+        k = tracks[m]
+        xs[m] = x[k]
+        for i in range(7):
+            for j in range(7):
+                S[m, i, j] = P[k, i, j] + (1.0 if i == j else 0.0)
+            HP[m, i] = P[k, i]
+    xs[:, 3] = orientation_correction(xs[:, 3], z[:, 3])
+    return xs, S, HP
+
+
+@nb.njit(cache=True)
+def update_apply(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray, xs: NDArray, gain_t: NDArray) -> None:
+    """In place: the matched tracks' means and (Joseph-form) covariances after the update.
+
+    ``gain_t`` is ``Kᵀ`` (``S⁻¹ H P``). Same operations in the same order as the batched NumPy version:
+    ``x + Σ_j K_ij (z - Hx)_j`` summed in j order, θ wrapped, ``(I - KH) P (I - KH)ᵀ + K Kᵀ`` with
+    the products by BLAS (numba's ``@``, the same kernels as NumPy's ``matmul``).
+    """
+    for m in range(tracks.shape[0]):
+        k = tracks[m]
+        gain = np.ascontiguousarray(gain_t[m].T)
+        residual = np.empty(7)
+        for j in range(7):
+            residual[j] = z[m, j] - xs[m, j]
+        for i in range(10):
+            acc = 0.0
+            for j in range(7):
+                acc += gain[i, j] * residual[j]
+            x[k, i] = xs[m, i] + acc
+        x[k, 3] = _wrap(x[k, 3])
+        i_kh = np.eye(10)
+        for i in range(10):
+            for j in range(7):
+                i_kh[i, j] = i_kh[i, j] - gain[i, j]
+        P[k] = (i_kh @ np.ascontiguousarray(P[k])) @ np.ascontiguousarray(i_kh.T) + gain @ np.ascontiguousarray(gain.T)
+
+
+@nb.njit(cache=True)
+def ahead_boxes(x: NDArray, horizon: int, back: NDArray, ego_relative: bool, motion: NDArray,
+                yaw: float) -> tuple[NDArray, NDArray, NDArray]:
+    """``(bev, z, half_height)`` of the states ``x`` extrapolated ``horizon`` frames, in the future frame.
+
+    The operations of ``AB3DMOT._predict_ahead`` then ``move_boxes``, in order: for an ego-relative
+    velocity (no ego compensation) ``v - (p - (p backᵀ[:3, :3] + back[:3, 3]))`` with ``back`` the
+    inverse of the last ego step; ``p + h·v``; the box columns; the centres times ``motionᵀ`` and the
+    headings turned by ``yaw`` (the products by BLAS, as NumPy's).
+    """
+    n = x.shape[0]
+    position = np.ascontiguousarray(x[:, 0:3])
+    velocity = np.ascontiguousarray(x[:, 7:10])
+    if ego_relative:
+        static = times_transpose(position, back[:3, :3])
+        for k in range(n):
+            for i in range(3):
+                velocity[k, i] = velocity[k, i] - (position[k, i] - (static[k, i] + back[i, 3]))
+    ahead = np.empty((n, 7))
+    for k in range(n):
+        for i in range(7):
+            ahead[k, i] = x[k, i]
+        for i in range(3):
+            ahead[k, i] += horizon * velocity[k, i]
+    bev, z, hh = box_columns(ahead)
+    return bev, move_columns(bev, z, motion, yaw), hh
+
+
+@nb.njit(cache=True)
+def birth_report_delete(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, z: NDArray, z_raw: NDArray,
+                        matched: NDArray, next_id: int, P0: NDArray, report_all: bool, min_hits: int,
+                        max_age: int) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """Steps 5-7 of a frame: a track born at every unmatched detection, the reported tracks, the survivors.
+
+    Tracks are numbered in order, the new ones last (ids from ``next_id``; zero velocity, ``P0``, one
+    hit). A track is reported while ``time_since_update < max_age`` and (``hits >= min_hits`` or
+    ``report_all``) and kept while ``time_since_update < max_age``. Returns the reported states, their
+    internal ids and raw scores, then the kept ``x, P, counts, raw`` (counts columns: id, hits, streak,
+    time since update).
+    """
+    n_old, n_det = x.shape[0], z.shape[0]
+    born = np.ones(n_det, np.bool_)
+    for d in matched:
+        born[d] = False
+    n_total = n_old + born.sum()
+    keep = np.empty(n_total, np.bool_)
+    report = np.empty(n_total, np.bool_)
+    for k in range(n_old):
+        keep[k] = counts[k, 3] < max_age
+        report[k] = keep[k] and (counts[k, 1] >= min_hits or report_all)
+    for k in range(n_old, n_total):                     # a new track: one hit, updated now
+        keep[k] = max_age > 0
+        report[k] = keep[k] and (min_hits <= 1 or report_all)
+    n_keep, n_report = keep.sum(), report.sum()
+    x_out, P_out = np.zeros((n_keep, 10)), np.empty((n_keep, 10, 10))
+    counts_out, raw_out = np.zeros((n_keep, 4), np.int64), np.empty(n_keep)
+    x_rep, id_rep, raw_rep = np.empty((n_report, 10)), np.empty(n_report, np.int64), np.empty(n_report)
+    i_keep = i_rep = 0
+    for k in range(n_old):
+        if report[k]:
+            x_rep[i_rep], id_rep[i_rep], raw_rep[i_rep] = x[k], counts[k, 0], raw[k]
+            i_rep += 1
+        if keep[k]:
+            x_out[i_keep], P_out[i_keep], counts_out[i_keep], raw_out[i_keep] = x[k], P[k], counts[k], raw[k]
+            i_keep += 1
+    k = n_old
+    for d in range(n_det):
+        if not born[d]:
+            continue
+        x_out[i_keep, :7] = z[d]
+        P_out[i_keep] = P0
+        counts_out[i_keep, 0], counts_out[i_keep, 1], counts_out[i_keep, 2] = next_id, 1, 1
+        raw_out[i_keep] = z_raw[d]
+        next_id += 1
+        if report[k]:
+            x_rep[i_rep], id_rep[i_rep], raw_rep[i_rep] = x_out[i_keep], counts_out[i_keep, 0], z_raw[d]
+            i_rep += 1
+        i_keep += 1
+        k += 1
+    return x_rep, id_rep, raw_rep, x_out, P_out, counts_out, raw_out
