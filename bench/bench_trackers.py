@@ -12,6 +12,7 @@ once beforehand, so the figure excludes detection, file I/O and evaluation.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 
@@ -54,12 +55,19 @@ def prepare(detector_name: str = "pointrcnn",
 
 
 def parse_tracker(item: str) -> tuple[str, dict]:
-    """``"pdfmht:hypotheses=10,genuity=false"`` → ``("pdfmht", {"hypotheses": 10, "genuity": "false"})``."""
+    """``"pdfmht:hypotheses=10,genuity=false"`` → ``("pdfmht", {"hypotheses": 10, "genuity": "false"})``.
+
+    A value is converted to the type of the tracker's params field of that name (``preset=2022`` stays the
+    string ``"2022"`` for AB3DMOT, whose presets are strings), as the Hydra schema would.
+    """
     name, _, options = item.partition(":")
+    spec = build_registry().get("tracker", name)
+    types = {f.name: f.type for f in dataclasses.fields(spec.params)}
     values: dict = {}
     for option in filter(None, options.split(",")):
         key, _, value = option.partition("=")
-        values[key] = int(value) if value.isdigit() else value
+        declared = str(types.get(key, ""))
+        values[key] = int(value) if value.isdigit() and "str" not in declared else value
     return name, values
 
 

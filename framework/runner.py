@@ -31,7 +31,6 @@ from framework.kitti.layout import KittiTrackingRoot, resolve_scenes
 from framework.kitti.poses import ego_poses_path, load_ego_poses
 from framework.plugins import PluginSpec, Registry, build_registry
 from framework.provenance import data_provenance
-from framework.reports.plots import four_panel
 from framework.timing import CompileClock, CompileNotice, Stopwatch
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
 
@@ -439,6 +438,8 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
     atomic_write_text(out / "curves.csv", curves.to_csv(index=False))
     atomic_write_text(out / "prediction_curves.csv", pred_curves.to_csv(index=False))
     label = f"{trk_spec.name}{'-' + settings.variant if settings.variant else ''}"
+    from framework.reports.plots import four_panel  # matplotlib: imported when the figure is drawn, not at start-up
+
     four_panel({label: (curves, pred_curves)}, out / "four_panel.png",
                title=f"{det_spec.name}: {detector.provenance}")
     return metrics
