@@ -94,8 +94,7 @@ class SingleHypothesis:
 
     def reported(self, cutoff: float) -> NDArray:
         """Alive slots with existence·genuity above ``cutoff``."""
-        s = self.slots
-        return np.flatnonzero(s.alive & (s.reported_score > cutoff))
+        return self.slots.reported_slots(cutoff)
 
     def update(self, z: Measurements, obj_vis: NDArray, range_bias: NDArray | None = None
                ) -> tuple[NDArray, NDArray]:

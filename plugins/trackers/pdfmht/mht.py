@@ -71,9 +71,7 @@ class MurtyMHT:
 
     def reported(self, cutoff: float) -> NDArray:
         """Slots of the best hypothesis whose existence·genuity passes the report cutoff."""
-        s = self.slots
-        best = self.hypotheses.members[self.hypotheses.best]
-        return np.flatnonzero(best & s.alive & (s.reported_score > cutoff))
+        return self.slots.reported_slots(cutoff, self.hypotheses.members[self.hypotheses.best])
 
     def update(self, z: Measurements, obj_vis: NDArray, range_bias: NDArray | None = None
                ) -> tuple[NDArray, NDArray]:

@@ -124,6 +124,32 @@ def predict_ahead(mean: FloatArray, cov: FloatArray, future_ego: FloatArray, dt:
 
 
 @njit(cache=True)
+def predict_rows_ahead(mean: FloatArray, cov: FloatArray, rows: np.ndarray, future_ego: FloatArray,
+                       heading_scale: float, dt: float, q2dt: FloatArray, damping_variance: float) -> FloatArray:
+    """``(n, 5)`` boxes of objects ``rows`` predicted through ``future_ego`` (copies; the state is not touched).
+
+    The heading row and column of each copied covariance are scaled by ``heading_scale`` first (so the
+    heading variance by its square), then :func:`predict_ahead`; half sizes are reported as absolute values.
+    """
+    n = rows.shape[0]
+    m = np.empty((n, 7))
+    p = np.empty((n, 7, 7))
+    for a in range(n):
+        m[a] = mean[rows[a]]
+        p[a] = cov[rows[a]]
+        for j in range(7):
+            p[a, 2, j] *= heading_scale
+        for i in range(7):
+            p[a, i, 2] *= heading_scale
+    predict_ahead(m, p, future_ego, dt, q2dt, damping_variance)
+    out = np.empty((n, 5))
+    for a in range(n):
+        for j in range(5):
+            out[a, j] = abs(m[a, j]) if j >= 3 else m[a, j]
+    return out
+
+
+@njit(cache=True)
 def peak_nll_of_doubled_noise(r: FloatArray) -> FloatArray:
     """NLL at the peak of a Gaussian with covariance 2R, per detection (the "new or false" density)."""
     out = np.empty(r.shape[0])

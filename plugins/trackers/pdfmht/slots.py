@@ -10,16 +10,54 @@ Fields: ``mean (K, 7)`` and ``cov (K, 7, 7)`` (SPEC §1.2), ``label`` (0 = not y
 existence ``exist``, ``genuity``, ``detectability``, the score statistics ``count``, ``score_rms``,
 ``stationary`` (SPEC §1.5), the camera range ``bias`` (fusion, SPEC §5.1) and one detectability chain
 per laser in ``lasers`` (fusion, SPEC §5.3). ``next_label`` is the sequence's label counter.
+
+The per-frame reads of the report (:meth:`Slots.reported_slots`, :meth:`Slots.report_rows`) are numba
+kernels: one call each instead of a chain of numpy masks and fancy-index copies (issue 17).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 #: The per-slot array fields and the value of a free slot.
 FIELDS = {"exist": 0.0, "genuity": 1.0, "detectability": 1.0, "count": 0.0, "score_rms": 1.0, "stationary": 1.0,
           "bias": 1.0}
+
+_NO_MEMBER = np.zeros(0, np.bool_)
+
+
+@njit(cache=True)
+def _select(exist: NDArray, genuity: NDArray, cutoff: float, member: NDArray, use_member: bool) -> NDArray:
+    """Slots (ascending) with existence > 0 and existence·genuity > ``cutoff`` (and ``member``, if used)."""
+    n = 0
+    for k in range(exist.shape[0]):
+        if exist[k] > 0 and exist[k] * genuity[k] > cutoff and (not use_member or member[k]):
+            n += 1
+    out = np.empty(n, np.int64)
+    n = 0
+    for k in range(exist.shape[0]):
+        if exist[k] > 0 and exist[k] * genuity[k] > cutoff and (not use_member or member[k]):
+            out[n] = k
+            n += 1
+    return out
+
+
+@njit(cache=True)
+def _report_rows(label: NDArray, mean: NDArray, exist: NDArray, genuity: NDArray, rows: NDArray, next_label: int,
+                 ids: NDArray, bev: NDArray, score: NDArray) -> int:
+    """Label the unlabelled ``rows`` in order from ``next_label``; fill their ids, boxes and r·g; the next label."""
+    for i in range(rows.shape[0]):
+        k = rows[i]
+        if label[k] == 0:
+            label[k] = next_label
+            next_label += 1
+        ids[i] = label[k]
+        for j in range(5):
+            bev[i, j] = mean[k, j]
+        score[i] = exist[k] * genuity[k]
+    return next_label
 
 
 class Slots:
@@ -54,6 +92,20 @@ class Slots:
     def reported_score(self) -> NDArray[np.float64]:
         """P(exists and genuine) of every slot."""
         return self.exist * self.genuity
+
+    def reported_slots(self, cutoff: float, member: NDArray | None = None) -> NDArray:
+        """Alive slots with existence·genuity above ``cutoff`` (and in ``member (K,)`` if given), ascending."""
+        if member is None:
+            return _select(self.exist, self.genuity, cutoff, _NO_MEMBER, False)
+        return _select(self.exist, self.genuity, cutoff, member, True)
+
+    def report_rows(self, rows: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """(labels, boxes ``(n, 5)``, existence·genuity) of ``rows``; unlabelled rows get the next labels, in order."""
+        n = len(rows)
+        ids, bev, score = np.empty(n, np.int64), np.empty((n, 5)), np.empty(n)
+        self.next_label = _report_rows(self.label, self.mean, self.exist, self.genuity, rows, self.next_label,
+                                       ids, bev, score)
+        return ids, bev, score
 
     def kill(self, slots: NDArray) -> None:
         """Free ``slots``."""

@@ -68,7 +68,7 @@ from plugins.trackers.pdfmht import motion
 from plugins.trackers.pdfmht.association import Association, SingleHypothesis
 from plugins.trackers.pdfmht.camera import CameraBatch, CameraUpdate, FrameView, SensorUpdate
 from plugins.trackers.pdfmht.integrator import Integrator
-from plugins.trackers.pdfmht.localisation import match_probability
+from plugins.trackers.pdfmht.localisation import slot_match_probability
 from plugins.trackers.pdfmht.mht import MurtyMHT
 from plugins.trackers.pdfmht.multisensor import Fusion, split_batches
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
@@ -267,33 +267,29 @@ class PDFMHT(Tracker):
 
     # ------------------------------------------------------------------ output
     def report(self, inputs: FrameInputs) -> TrackEstimates:
-        """Step 7: objects above the report cutoff, labelled when first reported, and their predictions."""
+        """Step 7: objects above the report cutoff, labelled when first reported, and their predictions.
+
+        The records are built with ``trusted`` (no copy, no check): every array is made here, and the
+        runner checks the estimates once at the plugin boundary.
+        """
         p, s = self.params, self.slots
         reported = self.association.reported(p.report_cutoff)
-        unlabelled = reported[s.label[reported] == 0]
-        s.label[unlabelled] = np.arange(s.next_label, s.next_label + len(unlabelled))
-        s.next_label += len(unlabelled)
-        boxes = Boxes(s.mean[reported, :5])
-        score = s.reported_score[reported]
+        ids, bev, score = s.report_rows(reported)
         if p.report_score == "localised":  # × P(within match distance), issue 15; the reported set is unchanged
-            score = score * match_probability(s.mean[reported, 2], s.cov[reported, :2, :2],
-                                              p.report_match_along, p.report_match_across)
+            score = score * slot_match_probability(s.mean[:, 2], s.cov, reported, p.report_match_along,
+                                                   p.report_match_across)
         elif p.report_score != "existence":
             raise ConfigError(f"tracker.report_score must be existence or localised; got {p.report_score!r}")
         predicted = {}
         horizon = inputs.horizon  # eval.prediction_frames: the horizon is set in one place
         if horizon > 0 and len(inputs.future_ego) >= horizon:
             predicted[horizon] = self.predict_ahead(reported, inputs.future_ego[:horizon])
-        return TrackEstimates(inputs.frame, s.label[reported], boxes, score, predicted)
+        return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev), score, predicted)
 
     def predict_ahead(self, slots: NDArray, future_ego: NDArray) -> Boxes:
         """Each object's box ``len(future_ego)`` frames ahead, in that frame (SPEC §1.8 prediction mode)."""
         p = self.params
-        mean = self.slots.mean[slots].copy()
-        cov = self.slots.cov[slots].copy()
         scale = math.sqrt(p.prediction_heading_variance_scale)
-        cov[:, 2, :] *= scale
-        cov[:, :, 2] *= scale
-        motion.predict_ahead(mean, cov, np.ascontiguousarray(future_ego), p.dt, self.q2dt, p.turn_damping_variance)
-        mean[:, 3:5] = np.abs(mean[:, 3:5])
-        return Boxes(mean[:, :5])
+        return Boxes.trusted(motion.predict_rows_ahead(self.slots.mean, self.slots.cov, slots,
+                                                       np.ascontiguousarray(future_ego), scale, p.dt, self.q2dt,
+                                                       p.turn_damping_variance))
