@@ -32,7 +32,7 @@ from plugins.trackers.pdfmht.slots import Slots
 
 @njit(cache=True)
 def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rms: NDArray, stationary: NDArray,
-                    x: NDArray, y: NDArray, speed: NDArray, survival: float, false_survival: float, slope: float,
+                    mean: NDArray, survival: float, false_survival: float, slope: float,
                     inner: NDArray, outer: NDArray, stationary_speed: float, min_stationary: float, a: float,
                     d_star: float) -> None:
     """:meth:`Integrator.predict` for every live slot, in place (SPEC §1.5 prediction steps 1–5).
@@ -47,6 +47,7 @@ def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rm
         r = exist[k]
         if r <= 0.0:
             continue
+        x, y, speed = mean[k, 0], mean[k, 1], mean[k, 5]
         if ratio_false < 1.0:  # Bayes over "genuine or false": r·g keeps only the genuine survival s
             g_old = genuity[k]
             surv = g_old * survival + (1.0 - g_old) * false_survival
@@ -55,11 +56,11 @@ def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rm
             rms[k] = rms[k] / max(rms[k] + (1.0 - rms[k]) * ratio_false, 1e-12)
         else:
             r *= survival
-        if not (inner[0] <= x[k] <= inner[1] and abs(y[k]) <= slope * x[k] + inner[2]):
+        if not (inner[0] <= x <= inner[1] and abs(y) <= slope * x + inner[2]):
             r *= 0.5
-        if not (outer[0] <= x[k] <= outer[1] and abs(y[k]) <= slope * x[k] + outer[2]):
+        if not (outer[0] <= x <= outer[1] and abs(y) <= slope * x + outer[2]):
             r = 0.0
-        s = max(min(stationary[k], stationary_speed / max(abs(speed[k]), stationary_speed)), min_stationary)
+        s = max(min(stationary[k], stationary_speed / max(abs(speed), stationary_speed)), min_stationary)
         m = rms[k]
         g = m / max(m + (1.0 - m) * s, 1e-12)
         # Keep P(exists ∧ genuine) for uncertain objects: multiply the existence odds by g_old / g_new.
@@ -129,10 +130,8 @@ class Integrator:
         """
         p = self.params
         a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
-        _predict_kernel(s.exist, s.genuity, s.detectability, s.score_rms, s.stationary,
-                        np.ascontiguousarray(s.mean[:, 0]), np.ascontiguousarray(s.mean[:, 1]),
-                        np.ascontiguousarray(s.mean[:, 5]),
-                        p.survival, min(p.false_survival, p.survival), p.roi_slope, np.asarray(p.roi_inner, np.float64),
+        _predict_kernel(s.exist, s.genuity, s.detectability, s.score_rms, s.stationary, s.mean, p.survival,
+                        min(p.false_survival, p.survival), p.roi_slope, np.asarray(p.roi_inner, np.float64),
                         np.asarray(p.roi_outer, np.float64), p.stationary_speed, p.min_stationaryness, a,
                         p.detectability_steady_state)
 

@@ -285,6 +285,37 @@ def kill_invalid(mean: FloatArray, cov: FloatArray, exist: FloatArray) -> None:
             exist[k] = 0.0
 
 
+@njit(cache=True)
+def predict_slots(mean: FloatArray, cov: FloatArray, exist: FloatArray, ego: FloatArray, dt: float, q2dt: FloatArray,
+                  damping_variance: float) -> None:
+    """:func:`reorient` then :func:`predict` of every live slot (existence > 0), in one call (issue 17)."""
+    alive = exist > 0
+    reorient(mean, cov, alive, ego)
+    predict(mean, cov, alive, dt, q2dt, damping_variance)
+
+
+@njit(cache=True)
+def check_slots(mean: FloatArray, cov: FloatArray, exist: FloatArray, recycle_std: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`kill_invalid`, then (live slots ascending, ``(K,)`` live slots whose :func:`position_spread` >
+    ``recycle_std``): the objects to keep and those too uncertain to track, in one call (issue 17)."""
+    kill_invalid(mean, cov, exist)
+    spread = position_spread(cov)
+    recycle = np.zeros(exist.shape[0], np.bool_)
+    n = 0
+    for k in range(exist.shape[0]):
+        if exist[k] > 0:
+            n += 1
+            recycle[k] = spread[k] > recycle_std
+    live = np.empty(n, np.int64)
+    n = 0
+    for k in range(exist.shape[0]):
+        if exist[k] > 0:
+            live[n] = k
+            n += 1
+    return live, recycle
+
+
 def scale_position(mean: FloatArray, cov: FloatArray, scale: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Copies of ``mean (K, 7)``, ``cov (K, 7, 7)`` with the position multiplied by ``scale (K,)``.
 

@@ -182,6 +182,14 @@ def _lookup_kernel(xy: NDArray, occ: NDArray, geometry: NDArray, outer: float, o
 
 
 @njit(cache=True)
+def _observe_kernel(occ: NDArray, v: NDArray) -> None:
+    """occ ← occ·(1 − v), tile by tile (one call instead of two numpy passes)."""
+    for i in range(occ.shape[0]):
+        for j in range(occ.shape[1]):
+            occ[i, j] *= 1.0 - v[i, j]
+
+
+@njit(cache=True)
 def _add_mass_kernel(occ: NDArray, centre: NDArray, probs: NDArray, mass: NDArray) -> None:
     """occ[window_k] += probs[k] · mass[k] for the 5 × 5 window around ``centre[k]``, clipped."""
     nx, ny = occ.shape
@@ -307,7 +315,7 @@ class OccupancyGrid:
         v = np.asarray(tile_visibility, dtype=np.float64)
         if v.shape != self._occ.shape:
             raise ValueError(f"tile visibility must have shape {self._occ.shape}; got {v.shape}")
-        self._occ *= 1.0 - v
+        _observe_kernel(self._occ, v)
 
     def assign(self, values: ArrayLike) -> None:
         """Overwrite every tile (the fused tracker's laser grid applies its own evidence rule, SPEC §5.3)."""

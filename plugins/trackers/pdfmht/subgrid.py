@@ -143,15 +143,17 @@ def _rotate_back(table: NDArray, c: float, s: float, out: NDArray) -> None:
 
 @njit(cache=True, error_model="numpy")
 def _subgrid_kernel(
-    mean: NDArray, cov: NDArray, x0: float, y0: float, tile: float, centre: NDArray, probs: NDArray
+    mean: NDArray, cov: NDArray, rows: NDArray, x0: float, y0: float, tile: float, centre: NDArray, probs: NDArray
 ) -> None:
-    """Fill ``centre (K, 2)`` and ``probs (K, 5, 5)`` for every Gaussian."""
+    """Fill ``centre (n, 2)``, ``probs (n, 5, 5)`` of the Gaussians ``rows`` of ``mean (K, 2+)``, ``cov (K, 2+, 2+)``.
+    """
     # axis masses and the principal-frame table carry a one-cell zero border, so the bilinear
     # back-rotation needs no bounds checks: a source index lies within mid ± 2√2 ⊂ (−1, 5)
     mx_ = np.zeros(SUBGRID + 2)
     my_ = np.zeros(SUBGRID + 2)
     table = np.zeros((SUBGRID + 2, SUBGRID + 2))
-    for k in range(mean.shape[0]):
+    for row in range(rows.shape[0]):
+        k = rows[row]
         mx = mean[k, 0]
         my = mean[k, 1]
         vx = cov[k, 0, 0]
@@ -159,8 +161,8 @@ def _subgrid_kernel(
         cxy = 0.5 * (cov[k, 0, 1] + cov[k, 1, 0])
         ci = math.floor((mx - x0) / tile)
         cj = math.floor((my - y0) / tile)
-        centre[k, 0] = ci
-        centre[k, 1] = cj
+        centre[row, 0] = ci
+        centre[row, 1] = cj
         c, s, std1, std2 = _principal_axes(vx, vy, cxy)
         # window geometry (metres): lower corner and centre
         lo_x = x0 + tile * (ci - _HALF)
@@ -183,7 +185,7 @@ def _subgrid_kernel(
             for a in range(1, SUBGRID + 1):
                 for b in range(1, SUBGRID + 1):
                     table[a, b] = 1.0 / (SUBGRID * SUBGRID)
-        _rotate_back(table, c, s, probs[k])
+        _rotate_back(table, c, s, probs[row])
 
 
 def gaussian_to_subgrid(mean: ArrayLike, cov: ArrayLike, spec: GridSpec) -> tuple[IntArray, FloatArray]:
@@ -214,12 +216,23 @@ def gaussian_to_subgrid(mean: ArrayLike, cov: ArrayLike, spec: GridSpec) -> tupl
     centre = np.empty((len(mean), 2), dtype=np.int64)
     probs = np.empty((len(mean), SUBGRID, SUBGRID))
     if len(mean):
-        _subgrid_kernel(mean, cov, float(spec.x0), float(spec.y0), float(spec.tile), centre, probs)
+        _subgrid_kernel(mean, cov, np.arange(len(mean)), float(spec.x0), float(spec.y0), float(spec.tile), centre,
+                        probs)
+    return centre, probs
+
+
+def slot_subgrid(mean: NDArray, cov: NDArray, rows: NDArray, spec: GridSpec) -> tuple[IntArray, FloatArray]:
+    """:func:`gaussian_to_subgrid` of the objects ``rows`` of the tracker's ``mean (K, 7)`` and ``cov (K, 7, 7)``,
+    read in place (no copies of the x-y blocks; issue 17)."""
+    centre = np.empty((len(rows), 2), dtype=np.int64)
+    probs = np.empty((len(rows), SUBGRID, SUBGRID))
+    if len(rows):
+        _subgrid_kernel(mean, cov, rows, float(spec.x0), float(spec.y0), float(spec.tile), centre, probs)
     return centre, probs
 
 
 @njit(cache=True)
-def _visibility_kernel(centre: NDArray, probs: NDArray, vis: NDArray, out: NDArray) -> None:
+def _visibility_kernel(centre: NDArray, probs: NDArray, vis: NDArray, rows: NDArray, out: NDArray) -> None:
     nx, ny = vis.shape
     for k in range(centre.shape[0]):
         acc = 0.0
@@ -231,7 +244,7 @@ def _visibility_kernel(centre: NDArray, probs: NDArray, vis: NDArray, out: NDArr
                 jj = centre[k, 1] + b - _HALF
                 if 0 <= jj < ny:
                     acc += probs[k, a, b] * vis[ii, jj]
-        out[k] = min(1.0, acc)
+        out[rows[k]] = min(1.0, acc)
 
 
 def object_visibility(centre_idx: ArrayLike, probs: ArrayLike, tile_visibility: ArrayLike) -> FloatArray:
@@ -247,5 +260,15 @@ def object_visibility(centre_idx: ArrayLike, probs: ArrayLike, tile_visibility: 
         raise ValueError(f"object_visibility: centres {centre.shape}, probs {probs.shape}, tiles {vis.shape}")
     out = np.empty(len(centre))
     if len(centre):
-        _visibility_kernel(centre, probs, vis, out)
+        _visibility_kernel(centre, probs, vis, np.arange(len(centre)), out)
+    return out
+
+
+def slot_visibility(centre: IntArray, probs: FloatArray, tile_visibility: FloatArray, rows: NDArray,
+                    capacity: int) -> FloatArray:
+    """``(capacity,)``: :func:`object_visibility` of the objects ``rows`` (of :func:`slot_subgrid`) at their slots,
+    0 elsewhere."""
+    out = np.zeros(capacity)
+    if len(rows):
+        _visibility_kernel(centre, probs, tile_visibility, rows, out)
     return out

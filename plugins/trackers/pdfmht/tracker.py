@@ -74,7 +74,7 @@ from plugins.trackers.pdfmht.multisensor import Fusion, split_batches
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
-from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, object_visibility
+from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, slot_subgrid, slot_visibility
 from plugins.trackers.pdfmht.visibility import constant_visibility, track_visibility
 
 VISIBILITY_MODES = ("tracks", "constant", "lidar")
@@ -165,7 +165,9 @@ class PDFMHT(Tracker):
         """Forget all objects, labels and the occupancy map."""
         self.slots.reset()
         self.calibration = None if info is None else info.calibration
-        self._tile_visibility = constant_visibility(self.spec, self.params.constant_visibility)
+        self._constant_visibility = constant_visibility(self.spec, self.params.constant_visibility)
+        self._constant_visibility.flags.writeable = False  # returned every frame with visibility=constant
+        self._tile_visibility = self._constant_visibility
         self.occupancy.reset()
         self.association.reset(self.params.n_objects)
         if self.fusion is not None:
@@ -200,31 +202,30 @@ class PDFMHT(Tracker):
         """Steps 1–3 of SPEC §1.8: ego motion, prediction, occupancy prediction, visibility."""
         p, s = self.params, self.slots
         # 1. ego motion and prediction
-        motion.reorient(s.mean, s.cov, s.alive, inputs.ego_from_previous)
-        motion.predict(s.mean, s.cov, s.alive, p.dt, self.q2dt, p.turn_damping_variance)
+        motion.predict_slots(s.mean, s.cov, s.exist, np.ascontiguousarray(inputs.ego_from_previous, np.float64),
+                             p.dt, self.q2dt, p.turn_damping_variance)
         self.rules.predict(s)
-        motion.kill_invalid(s.mean, s.cov, s.exist)
-        alive = s.alive
-        recycle = alive & (motion.position_spread(s.cov) > p.recycle_std)
+        live, recycle = motion.check_slots(s.mean, s.cov, s.exist, p.recycle_std)
 
         # 2. occupancy prediction
         self.occupancy.reorient(inputs.ego_from_previous)
         self.occupancy.predict()
 
         # 3. visibility
-        tile_vis = self.tile_visibility(inputs, alive & ~recycle)
+        tile_vis = self.tile_visibility(inputs, live, recycle)
         self._tile_visibility = tile_vis
         if inputs.tile_mask is not None:  # undetected tiles give no negative information (SPEC §6)
             tile_vis = tile_vis * inputs.tile_mask
-        live = np.flatnonzero(alive)
-        centre, probs = gaussian_to_subgrid(s.mean[live, :2], s.cov[live, :2, :2], self.spec)
-        return FrameView(live, recycle, tile_vis, centre, probs, self.object_visibility(live, centre, probs, tile_vis))
+        centre, probs = slot_subgrid(s.mean, s.cov, live, self.spec)
+        return FrameView(live, recycle, tile_vis, centre, probs,
+                         slot_visibility(centre, probs, tile_vis, live, self.params.n_objects))
 
-    def tile_visibility(self, inputs: FrameInputs, kept: NDArray) -> NDArray:
-        """Step 3: the tile visibility of ``tracker.visibility``; ``kept`` are the objects that may cast shadows."""
+    def tile_visibility(self, inputs: FrameInputs, live: NDArray, recycle: NDArray) -> NDArray:
+        """Step 3: the tile visibility of ``tracker.visibility``; the ``live`` slots not to ``recycle`` may cast
+        shadows."""
         p, s = self.params, self.slots
         if p.visibility == "constant":
-            return constant_visibility(self.spec, p.constant_visibility)
+            return self._constant_visibility
         if p.visibility == "lidar":
             if inputs.lidar is None or self.calibration is None:
                 raise ConfigError("tracker.visibility=lidar needs lidar sweeps: set dataset.lidar=real or "
@@ -232,15 +233,11 @@ class PDFMHT(Tracker):
             from framework.lidar.occlusion import lidar_visibility  # numba-heavy: load on demand
 
             return lidar_visibility(self.spec, inputs.lidar, self.calibration)[0]
+        kept = s.alive & ~recycle
         occluders = self.association.occluders(kept & (s.exist > 0.01))  # fainter shadows change nothing visible
-        live = np.flatnonzero(occluders)
-        return track_visibility(self.spec, s.mean[live, :5], s.exist[live], p.constant_visibility, p.min_visibility)
-
-    def object_visibility(self, live: NDArray, centre: NDArray, probs: NDArray, tile_vis: NDArray) -> NDArray:
-        """``(n_objects,)`` probability that each live object is in view under tile visibility ``tile_vis``."""
-        obj_vis = np.zeros(self.params.n_objects)
-        obj_vis[live] = object_visibility(centre, probs, tile_vis)
-        return obj_vis
+        shadows = np.flatnonzero(occluders)
+        return track_visibility(self.spec, s.mean[shadows, :5], s.exist[shadows], p.constant_visibility,
+                                p.min_visibility)
 
     # ------------------------------------------------------------------ track-before-detect
     def detection_priorities(self) -> NDArray:
