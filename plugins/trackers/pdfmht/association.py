@@ -12,11 +12,12 @@ from __future__ import annotations
 from typing import NamedTuple, Protocol
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from plugins.trackers.pdfmht import motion
-from plugins.trackers.pdfmht.integrator import Integrator
+from plugins.trackers.pdfmht.integrator import Integrator, miss_odd
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
 
@@ -47,27 +48,50 @@ class Association(Protocol):
         """Slots to report: alive, existence·genuity above ``cutoff``."""
 
 
+@njit(cache=True)
+def _cost_kernel(mean: NDArray, cov: NDArray, rows: NDArray, bev: NDArray, noise: NDArray, exist: NDArray,
+                 detectability: NDArray, obj_vis: NDArray, log_new_mass: NDArray, gate2: float, flip_tolerance: float,
+                 flip_cost: float, offset: float) -> tuple[NDArray, NDArray]:
+    """(cost, gated) of :func:`association_cost` from the "new or false" log-mass: one pass over the pairs.
+
+    Each term is computed as before the fusion (issue 17), in the same order: nll + A_i, then + the new term
+    log(mass) − peak NLL + offset; gated pairs get :data:`.motion.GATED`.
+    """
+    n, m = rows.shape[0], bev.shape[0]
+    nll_new = motion.peak_nll_of_doubled_noise(noise)
+    new = np.empty(m)
+    for b in range(m):
+        new[b] = log_new_mass[b] - nll_new[b] + offset
+    cost = np.empty((n, m))
+    gated = np.empty((n, m), np.bool_)
+    d = np.empty(5)
+    for a in range(n):
+        k = rows[a]
+        miss = miss_odd(exist[k], detectability[k], obj_vis[k])
+        for b in range(m):
+            nll = motion.pair_nll(mean, cov, k, bev, noise, b, d, gate2, flip_tolerance, flip_cost)
+            gated[a, b] = nll >= motion.GATED
+            cost[a, b] = motion.GATED if gated[a, b] else nll + miss + new[b]
+    return cost, gated
+
+
 def association_cost(s: Slots, rules: Integrator, rows: NDArray, z: Measurements, obj_vis: NDArray,
                      range_bias: NDArray | None = None) -> tuple[NDArray, NDArray]:
     """Association cost of SPEC §1.7 (relative to "missed" and "new or false") of objects ``rows``, and gated pairs.
 
     ``range_bias (n_objects,)``: the camera's multiplicative range bias per object (fusion,
     SPEC §5.1): the object is compared with a detection as if it stood at b·(x, y).
+    The logarithm of the new mass stays numpy's (its vectorised log differs in the last bit from the C
+    library's that numba calls); everything else is one kernel (:func:`_cost_kernel`).
     """
     p = rules.params
     mean, cov = s.mean, s.cov
     if range_bias is not None:
         mean, cov = motion.scale_position(mean, cov, range_bias)
-    nll = motion.nll_matrix(mean, cov, rows, z.bev, z.noise, p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost)
-    miss = rules.miss_odds(s, rows, obj_vis[rows])
     q = p.exist_object_ratio
     new_mass = q * z.occupancy * (1.0 if p.genuity else z.probability) + (1.0 - q)
-    nll_new = motion.peak_nll_of_doubled_noise(z.noise)
-    new = np.log(new_mass) - nll_new + p.match_nll_offset
-    gated = nll >= motion.GATED
-    cost = nll + miss[:, None] + new[None, :]
-    cost[gated] = motion.GATED
-    return cost, gated
+    return _cost_kernel(mean, cov, rows, z.bev, z.noise, s.exist, s.detectability, obj_vis, np.log(new_mass),
+                        p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost, p.match_nll_offset)
 
 
 def best_pairs(cost: NDArray) -> tuple[NDArray, NDArray]:

@@ -73,14 +73,20 @@ def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rm
 
 
 @njit(cache=True)
+def miss_odd(r: float, d: float, v: float) -> float:
+    """A of the association cost, one object (existence r, detectability d, visibility v): see Integrator.miss_odds.
+    """
+    rd = r * d
+    if rd <= 0.0:
+        return 25.0
+    return min(max(-math.log(rd / max(1.0 - rd * v, 1e-300)), -25.0), 25.0)
+
+
+@njit(cache=True)
 def _miss_odds_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, visibility: NDArray) -> NDArray:
     out = np.empty(slots.shape[0])
     for a in range(slots.shape[0]):
-        rd = exist[slots[a]] * detectability[slots[a]]
-        if rd <= 0.0:
-            out[a] = 25.0
-            continue
-        out[a] = min(max(-math.log(rd / max(1.0 - rd * visibility[a], 1e-300)), -25.0), 25.0)
+        out[a] = miss_odd(exist[slots[a]], detectability[slots[a]], visibility[a])
     return out
 
 

@@ -201,6 +201,25 @@ def _angle_residual(d: float, tolerance: float) -> tuple[float, bool]:
 
 
 @njit(cache=True)
+def pair_nll(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, d: FloatArray,
+             gate2: float, flip_tolerance: float, flip_cost: float) -> float:
+    """NLL of detection ``z[b]`` (noise ``r[b]``) for object slot ``k``, or :data:`GATED`; ``d (5,)`` is scratch."""
+    for i in range(5):
+        d[i] = z[b, i] - mean[k, i]
+    d[2], flipped = _angle_residual(d[2], flip_tolerance)
+    for i in range(5):
+        if d[i] * d[i] > gate2 * (cov[k, i, i] + r[b, i, i]):
+            return GATED
+    s = cov[k, :5, :5] + r[b]
+    chol = np.linalg.cholesky(s)
+    y = np.linalg.solve(chol, d)
+    logdet = 0.0
+    for i in range(5):
+        logdet += 2.0 * math.log(chol[i, i])
+    return 0.5 * (np.dot(y, y) + logdet + 5.0 * LOG_2PI + (flip_cost if flipped else 0.0))
+
+
+@njit(cache=True)
 def nll_matrix(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r: FloatArray,
                gate2: float, flip_tolerance: float, flip_cost: float) -> FloatArray:
     """Negative log-likelihood of each detection for each object in ``rows`` (SPEC §1.3).
@@ -211,27 +230,8 @@ def nll_matrix(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArra
     out = np.empty((n, m))
     d = np.empty(5)
     for a in range(n):
-        k = rows[a]
         for b in range(m):
-            gated = False
-            flipped = False
-            for i in range(5):
-                d[i] = z[b, i] - mean[k, i]
-            d[2], flipped = _angle_residual(d[2], flip_tolerance)
-            for i in range(5):
-                if d[i] * d[i] > gate2 * (cov[k, i, i] + r[b, i, i]):
-                    gated = True
-                    break
-            if gated:
-                out[a, b] = GATED
-                continue
-            s = cov[k, :5, :5] + r[b]
-            chol = np.linalg.cholesky(s)
-            y = np.linalg.solve(chol, d)
-            logdet = 0.0
-            for i in range(5):
-                logdet += 2.0 * math.log(chol[i, i])
-            out[a, b] = 0.5 * (np.dot(y, y) + logdet + 5.0 * LOG_2PI + (flip_cost if flipped else 0.0))
+            out[a, b] = pair_nll(mean, cov, rows[a], z, r, b, d, gate2, flip_tolerance, flip_cost)
     return out
 
 
