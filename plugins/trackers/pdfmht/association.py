@@ -103,6 +103,21 @@ def best_pairs(cost: NDArray) -> tuple[NDArray, NDArray]:
     return rows[good], cols[good]
 
 
+@njit(cache=True)
+def _split(rows: NDArray, pair_rows: NDArray, pair_cols: NDArray, n_cols: int) -> tuple[NDArray, NDArray, NDArray]:
+    """(matched slots, missed slots, unmatched detection columns) of an assignment of ``rows``, in one call."""
+    matched = np.empty(pair_rows.shape[0], np.int64)
+    is_missed = np.ones(rows.shape[0], np.bool_)
+    is_new = np.ones(n_cols, np.bool_)
+    for a in range(pair_rows.shape[0]):
+        matched[a] = rows[pair_rows[a]]
+        is_missed[pair_rows[a]] = False
+        is_new[pair_cols[a]] = False
+    missed = rows[is_missed]
+    new = np.flatnonzero(is_new)
+    return matched, missed, new
+
+
 class SingleHypothesis:
     """The paper's single-hypothesis association (SPEC §1.7): one best assignment per frame."""
 
@@ -131,13 +146,7 @@ class SingleHypothesis:
         rows = np.flatnonzero(s.alive)
         cost, _ = association_cost(s, rules, rows, z, obj_vis, range_bias)
         pair_rows, pair_cols = best_pairs(cost)
-        matched_slots = rows[pair_rows]
-        is_missed = np.ones(len(rows), bool)
-        is_missed[pair_rows] = False
-        missed_slots = rows[is_missed]
-        is_new = np.ones(len(z.bev), bool)
-        is_new[pair_cols] = False
-        new_cols = np.flatnonzero(is_new)
+        matched_slots, missed_slots, new_cols = _split(rows, pair_rows, pair_cols, len(z.bev))
 
         # Matched and missed updates (existing slots, in place).
         match_weights = None

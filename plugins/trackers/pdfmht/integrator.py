@@ -93,10 +93,14 @@ def _miss_odds_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, vi
 @njit(cache=True)
 def _matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, count: NDArray, rms: NDArray,
                     stationary: NDArray, slots: NDArray, probability: NDArray, use_genuity: bool,
-                    window: int) -> None:
+                    window: int, weights: NDArray) -> None:
+    """:meth:`Integrator.matched` in place; ``weights`` gets each slot's prune weight from its prior genuity."""
     for a in range(slots.shape[0]):
         k = slots[a]
-        p = probability[a] if use_genuity else 1.0
+        g, q = genuity[k], probability[a]
+        den = g * q + (1 - g) * (1 - q)
+        weights[a] = g * q / (den if not den < 1e-12 else 1e-12)  # np.maximum(den, 1e-12), NaN kept
+        p = q if use_genuity else 1.0
         n, m = count[k], rms[k]
         if n < window:  # running RMS of the scores, then an exponential 0.9 / 0.1 average
             m = math.sqrt((m * m * n + p * p) / (n + 1.0))
@@ -107,6 +111,21 @@ def _matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, co
         exist[k] = 1.0  # single-hypothesis conditioning on the association (SPEC §7.5)
         detectability[k] = 1.0
         count[k] = n + 1.0
+
+
+@njit(cache=True)
+def _born_kernel(exist: NDArray, genuity: NDArray, rms: NDArray, detectability: NDArray, count: NDArray,
+                 stationary: NDArray, slots: NDArray, existence: NDArray, probability: NDArray,
+                 use_genuity: bool) -> None:
+    """:meth:`Integrator.born` in place."""
+    for a in range(slots.shape[0]):
+        k = slots[a]
+        exist[k] = existence[a]
+        genuity[k] = probability[a] if use_genuity else 1.0
+        rms[k] = probability[a] if use_genuity else 1.0
+        detectability[k] = 1.0
+        count[k] = 1.0
+        stationary[k] = 1.0
 
 
 @njit(cache=True)
@@ -157,9 +176,10 @@ class Integrator:
         this update: the weight is the posterior genuity odds given this detection, so computing it
         from the already-updated genuity counted the detection's score twice (issue 15).
         """
-        weights = self.prune_weight_match(s, slots, probability)
+        weights = np.empty(len(slots))  # prune_weight_match, computed in the kernel before each update
         _matched_kernel(s.exist, s.genuity, s.detectability, s.count, s.score_rms, s.stationary,
-                        slots, probability, self.params.genuity, self.params.rms_window)
+                        slots, np.ascontiguousarray(probability, np.float64), self.params.genuity,
+                        self.params.rms_window, weights)
         return weights
 
     def missed(self, s: Slots, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None) -> None:
@@ -178,13 +198,9 @@ class Integrator:
 
     def born(self, s: Slots, slots: NDArray, existence: NDArray, probability: NDArray) -> None:
         """Start objects in ``slots`` (existence from :meth:`new_existence`)."""
-        genuine = self.params.genuity
-        s.exist[slots] = existence
-        s.genuity[slots] = probability if genuine else 1.0
-        s.score_rms[slots] = probability if genuine else 1.0
-        s.detectability[slots] = 1.0
-        s.count[slots] = 1.0
-        s.stationary[slots] = 1.0
+        _born_kernel(s.exist, s.genuity, s.score_rms, s.detectability, s.count, s.stationary, slots,
+                     np.ascontiguousarray(existence, np.float64), np.ascontiguousarray(probability, np.float64),
+                     self.params.genuity)
 
     def prune_weight_match(self, s: Slots, slots: NDArray, probability: NDArray) -> NDArray:
         """Pruning weight of a matched object (SPEC §1.7): posterior genuity of the match, from the prior genuity
