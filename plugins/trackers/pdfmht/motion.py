@@ -69,6 +69,7 @@ def predict(mean: FloatArray, cov: FloatArray, alive: np.ndarray, dt: float, q2d
     plus the second-order term, process noise, the backward-motion flip, then the turn-rate
     damping pseudo-measurement ω = 0 applied as a full Kalman update.
     """
+    col = np.empty(7)  # scratch: column 6 of the covariance before the damping update
     for k in range(mean.shape[0]):
         if not alive[k]:
             continue
@@ -105,7 +106,8 @@ def predict(mean: FloatArray, cov: FloatArray, alive: np.ndarray, dt: float, q2d
         # Turn-rate damping: pseudo-measurement ω = 0 with variance `damping_variance`.
         gain_den = p[6, 6] + damping_variance
         innovation = -mean[k, 6]
-        col = p[:, 6].copy()
+        for i in range(7):
+            col[i] = p[i, 6]
         for i in range(7):
             mean[k, i] += col[i] / gain_den * innovation
             for j in range(7):
