@@ -143,7 +143,7 @@ class SingleHypothesis:
         measurement z/b with noise R/b² (the same likelihood as comparing b·x with z).
         """
         p, s, rules = self.params, self.slots, self.rules
-        rows = np.flatnonzero(s.alive)
+        rows = s.live_slots()
         cost, _ = association_cost(s, rules, rows, z, obj_vis, range_bias)
         pair_rows, pair_cols = best_pairs(cost)
         matched_slots, missed_slots, new_cols = _split(rows, pair_rows, pair_cols, len(z.bev))
@@ -159,9 +159,11 @@ class SingleHypothesis:
         if len(missed_slots):
             rules.missed(s, missed_slots, obj_vis[missed_slots])
         new_exist = rules.new_existence(z.occupancy[new_cols], z.probability[new_cols])
-        new_cols, new_exist = self._prune(new_cols, new_exist, z.probability, matched_slots, missed_slots,
-                                          match_weights)
-        free = np.flatnonzero(~s.alive)
+        free = s.free_slots()
+        if len(new_cols) > len(free):
+            new_cols, new_exist = self._prune(new_cols, new_exist, z.probability, matched_slots, missed_slots,
+                                              match_weights)
+            free = s.free_slots()
         slots = free[: len(new_cols)]
         if len(slots):
             self._birth(slots, z, new_cols, new_exist)
@@ -171,8 +173,7 @@ class SingleHypothesis:
                missed_slots: NDArray, match_weights: NDArray | None) -> tuple[NDArray, NDArray]:
         """When the new objects do not fit in the free slots, keep the ``n_objects`` of highest weight (SPEC §1.7)."""
         p, s = self.params, self.slots
-        free = np.flatnonzero(~s.alive)
-        if len(new_cols) <= len(free):
+        if len(new_cols) <= len(s.free_slots()):
             return new_cols, new_exist
         weights_new = new_exist * probability[new_cols]
         weights_old = np.zeros(p.n_objects)

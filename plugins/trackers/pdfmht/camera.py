@@ -101,7 +101,7 @@ class CameraUpdate:
         keep = in_check_tiles(bev, check_tiles_of(self.check, inputs), self.spec.x0, self.spec.y0, self.spec.tile)
         if not keep.all():
             bev, probability, noise = bev[keep], probability[keep], noise[keep]
-        return Measurements(bev, probability, noise, self.occupancy.occupancy_at(bev[:, :2]))
+        return Measurements(bev, probability, noise, self.occupancy.occupancy_at(bev))
 
     def observe_and_recycle(self, view: FrameView) -> None:
         """Step 5: negative information o ← o·(1 − v), then recycled objects' mass back into the grid."""

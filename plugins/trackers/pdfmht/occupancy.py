@@ -297,10 +297,14 @@ class OccupancyGrid:
     def occupancy_at(self, xy: ArrayLike) -> FloatArray:
         """``(N,)`` occupancy of the tiles holding BEV positions ``xy (N, 2)``; ``outer`` off the grid.
 
+        ``xy`` may have more columns (boxes ``(N, 5)``): only x and y are read, so no copy is made.
+
         Used to tag detections with the predicted occupancy of their tile (SPEC §1.6 step 5), which
         sets the existence prior of the object a detection would start.
         """
-        xy = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+        xy = np.ascontiguousarray(xy, dtype=np.float64)
+        if xy.ndim != 2 or xy.shape[1] < 2:
+            xy = xy.reshape(-1, 2)
         out = np.empty(len(xy))
         _lookup_kernel(xy, self._occ, self._geometry, float(self.params.outer), out)
         return out

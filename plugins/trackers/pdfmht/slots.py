@@ -45,6 +45,22 @@ def _select(exist: NDArray, genuity: NDArray, cutoff: float, member: NDArray, us
 
 
 @njit(cache=True)
+def _where_alive(exist: NDArray, alive: bool) -> NDArray:
+    """Slots (ascending) with existence > 0 (``alive``) or not."""
+    n = 0
+    for k in range(exist.shape[0]):
+        if (exist[k] > 0) == alive:
+            n += 1
+    out = np.empty(n, np.int64)
+    n = 0
+    for k in range(exist.shape[0]):
+        if (exist[k] > 0) == alive:
+            out[n] = k
+            n += 1
+    return out
+
+
+@njit(cache=True)
 def _report_rows(label: NDArray, mean: NDArray, exist: NDArray, genuity: NDArray, rows: NDArray, next_label: int,
                  ids: NDArray, bev: NDArray, score: NDArray) -> int:
     """Label the unlabelled ``rows`` in order from ``next_label``; fill their ids, boxes and r·g; the next label."""
@@ -92,6 +108,14 @@ class Slots:
     def reported_score(self) -> NDArray[np.float64]:
         """P(exists and genuine) of every slot."""
         return self.exist * self.genuity
+
+    def live_slots(self) -> NDArray:
+        """Slots holding an object, ascending (``np.flatnonzero(alive)`` in one call)."""
+        return _where_alive(self.exist, True)
+
+    def free_slots(self) -> NDArray:
+        """Free slots, ascending."""
+        return _where_alive(self.exist, False)
 
     def reported_slots(self, cutoff: float, member: NDArray | None = None) -> NDArray:
         """Alive slots with existence·genuity above ``cutoff`` (and in ``member (K,)`` if given), ascending."""
