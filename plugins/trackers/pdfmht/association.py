@@ -158,6 +158,8 @@ class SingleHypothesis:
             match_weights = rules.matched(s, matched_slots, z.probability[pair_cols])
         if len(missed_slots):
             rules.missed(s, missed_slots, obj_vis[missed_slots])
+        if len(new_cols) == 0:  # every detection matched: no birth, no pruning
+            return matched_slots, pair_cols
         new_exist = rules.new_existence(z.occupancy[new_cols], z.probability[new_cols])
         free = s.free_slots()
         if len(new_cols) > len(free):
