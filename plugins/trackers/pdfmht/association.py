@@ -151,10 +151,11 @@ class SingleHypothesis:
         # Matched and missed updates (existing slots, in place).
         match_weights = None
         if len(matched_slots):
-            bev, r = z.bev[pair_cols], z.noise[pair_cols]
             if range_bias is not None:
-                bev, r = motion.unscale_measurement(bev, r, range_bias[matched_slots])
-            motion.update(s.mean, s.cov, matched_slots, bev, r, p.flip_tolerance)
+                bev, r = motion.unscale_measurement(z.bev[pair_cols], z.noise[pair_cols], range_bias[matched_slots])
+                motion.update(s.mean, s.cov, matched_slots, bev, r, p.flip_tolerance)
+            else:
+                motion.update_pairs(s.mean, s.cov, matched_slots, pair_cols, z.bev, z.noise, p.flip_tolerance)
             match_weights = rules.matched(s, matched_slots, z.probability[pair_cols])
         if len(missed_slots):
             rules.missed(s, missed_slots, obj_vis[missed_slots])

@@ -238,35 +238,50 @@ def nll_matrix(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArra
 
 
 @njit(cache=True)
+def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, d: FloatArray,
+                flip_tolerance: float) -> None:
+    """Kalman update of object slot ``k`` with detection ``z[b]`` (noise ``r[b]``); ``d (5,)`` is scratch."""
+    p = cov[k]
+    for i in range(5):
+        d[i] = z[b, i] - mean[k, i]
+    dth = (d[2] + math.pi) % TWO_PI - math.pi
+    if dth > math.pi - flip_tolerance:
+        dth -= math.pi
+    elif dth < -math.pi + flip_tolerance:
+        dth += math.pi
+    d[2] = dth
+    top = np.ascontiguousarray(p[:5, :])  # H P
+    s = top[:, :5] + r[b]
+    gain = np.ascontiguousarray(np.linalg.solve(s, top).T)  # (7, 5) = P Hᵀ S⁻¹ (S symmetric)
+    mean[k] += gain @ d
+    cov[k] = p - gain @ top
+    cov[k] = 0.5 * (cov[k] + cov[k].T)
+    for i in (3, 4):  # a negative half size: take its absolute value and flip its correlations
+        if mean[k, i] < 0:
+            mean[k, i] = -mean[k, i]
+            for j in range(7):
+                if j != i:
+                    cov[k, i, j] = -cov[k, i, j]
+                    cov[k, j, i] = -cov[k, j, i]
+    mean[k, 2] = _wrap(mean[k, 2])
+
+
+@njit(cache=True)
 def update(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r: FloatArray,
            flip_tolerance: float) -> None:
     """Kalman update of object ``rows[i]`` with detection ``z[i]`` (H = [I5 0]), in place (SPEC §1.3)."""
     d = np.empty(5)
     for a in range(rows.shape[0]):
-        k = rows[a]
-        p = cov[k]
-        for i in range(5):
-            d[i] = z[a, i] - mean[k, i]
-        dth = (d[2] + math.pi) % TWO_PI - math.pi
-        if dth > math.pi - flip_tolerance:
-            dth -= math.pi
-        elif dth < -math.pi + flip_tolerance:
-            dth += math.pi
-        d[2] = dth
-        top = np.ascontiguousarray(p[:5, :])  # H P
-        s = top[:, :5] + r[a]
-        gain = np.ascontiguousarray(np.linalg.solve(s, top).T)  # (7, 5) = P Hᵀ S⁻¹ (S symmetric)
-        mean[k] += gain @ d
-        cov[k] = p - gain @ top
-        cov[k] = 0.5 * (cov[k] + cov[k].T)
-        for i in (3, 4):  # a negative half size: take its absolute value and flip its correlations
-            if mean[k, i] < 0:
-                mean[k, i] = -mean[k, i]
-                for j in range(7):
-                    if j != i:
-                        cov[k, i, j] = -cov[k, i, j]
-                        cov[k, j, i] = -cov[k, j, i]
-        mean[k, 2] = _wrap(mean[k, 2])
+        _update_one(mean, cov, rows[a], z, r, a, d, flip_tolerance)
+
+
+@njit(cache=True)
+def update_pairs(mean: FloatArray, cov: FloatArray, rows: np.ndarray, cols: np.ndarray, z: FloatArray, r: FloatArray,
+                 flip_tolerance: float) -> None:
+    """:func:`update` of object ``rows[i]`` with detection ``z[cols[i]]``, reading the detections in place."""
+    d = np.empty(5)
+    for a in range(rows.shape[0]):
+        _update_one(mean, cov, rows[a], z, r, cols[a], d, flip_tolerance)
 
 
 @njit(cache=True)
