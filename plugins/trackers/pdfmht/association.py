@@ -12,11 +12,12 @@ from __future__ import annotations
 from typing import NamedTuple, Protocol
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from plugins.trackers.pdfmht import motion
-from plugins.trackers.pdfmht.integrator import Integrator
+from plugins.trackers.pdfmht.integrator import Integrator, miss_odd
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
 
@@ -47,27 +48,50 @@ class Association(Protocol):
         """Slots to report: alive, existence·genuity above ``cutoff``."""
 
 
+@njit(cache=True)
+def _cost_kernel(mean: NDArray, cov: NDArray, rows: NDArray, bev: NDArray, noise: NDArray, exist: NDArray,
+                 detectability: NDArray, obj_vis: NDArray, log_new_mass: NDArray, gate2: float, flip_tolerance: float,
+                 flip_cost: float, offset: float) -> tuple[NDArray, NDArray]:
+    """(cost, gated) of :func:`association_cost` from the "new or false" log-mass: one pass over the pairs.
+
+    Each term is computed as before the fusion (issue 17), in the same order: nll + A_i, then + the new term
+    log(mass) − peak NLL + offset; gated pairs get :data:`.motion.GATED`.
+    """
+    n, m = rows.shape[0], bev.shape[0]
+    nll_new = motion.peak_nll_of_doubled_noise(noise)
+    new = np.empty(m)
+    for b in range(m):
+        new[b] = log_new_mass[b] - nll_new[b] + offset
+    cost = np.empty((n, m))
+    gated = np.empty((n, m), np.bool_)
+    d = np.empty(5)
+    for a in range(n):
+        k = rows[a]
+        miss = miss_odd(exist[k], detectability[k], obj_vis[k])
+        for b in range(m):
+            nll = motion.pair_nll(mean, cov, k, bev, noise, b, d, gate2, flip_tolerance, flip_cost)
+            gated[a, b] = nll >= motion.GATED
+            cost[a, b] = motion.GATED if gated[a, b] else nll + miss + new[b]
+    return cost, gated
+
+
 def association_cost(s: Slots, rules: Integrator, rows: NDArray, z: Measurements, obj_vis: NDArray,
                      range_bias: NDArray | None = None) -> tuple[NDArray, NDArray]:
     """Association cost of SPEC §1.7 (relative to "missed" and "new or false") of objects ``rows``, and gated pairs.
 
     ``range_bias (n_objects,)``: the camera's multiplicative range bias per object (fusion,
     SPEC §5.1): the object is compared with a detection as if it stood at b·(x, y).
+    The logarithm of the new mass stays numpy's (its vectorised log differs in the last bit from the C
+    library's that numba calls); everything else is one kernel (:func:`_cost_kernel`).
     """
     p = rules.params
     mean, cov = s.mean, s.cov
     if range_bias is not None:
         mean, cov = motion.scale_position(mean, cov, range_bias)
-    nll = motion.nll_matrix(mean, cov, rows, z.bev, z.noise, p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost)
-    miss = rules.miss_odds(s, rows, obj_vis[rows])
     q = p.exist_object_ratio
     new_mass = q * z.occupancy * (1.0 if p.genuity else z.probability) + (1.0 - q)
-    nll_new = motion.peak_nll_of_doubled_noise(z.noise)
-    new = np.log(new_mass) - nll_new + p.match_nll_offset
-    gated = nll >= motion.GATED
-    cost = nll + miss[:, None] + new[None, :]
-    cost[gated] = motion.GATED
-    return cost, gated
+    return _cost_kernel(mean, cov, rows, z.bev, z.noise, s.exist, s.detectability, obj_vis, np.log(new_mass),
+                        p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost, p.match_nll_offset)
 
 
 def best_pairs(cost: NDArray) -> tuple[NDArray, NDArray]:
@@ -77,6 +101,21 @@ def best_pairs(cost: NDArray) -> tuple[NDArray, NDArray]:
     rows, cols = linear_sum_assignment(np.minimum(cost, 0.0))
     good = cost[rows, cols] < 0
     return rows[good], cols[good]
+
+
+@njit(cache=True)
+def _split(rows: NDArray, pair_rows: NDArray, pair_cols: NDArray, n_cols: int) -> tuple[NDArray, NDArray, NDArray]:
+    """(matched slots, missed slots, unmatched detection columns) of an assignment of ``rows``, in one call."""
+    matched = np.empty(pair_rows.shape[0], np.int64)
+    is_missed = np.ones(rows.shape[0], np.bool_)
+    is_new = np.ones(n_cols, np.bool_)
+    for a in range(pair_rows.shape[0]):
+        matched[a] = rows[pair_rows[a]]
+        is_missed[pair_rows[a]] = False
+        is_new[pair_cols[a]] = False
+    missed = rows[is_missed]
+    new = np.flatnonzero(is_new)
+    return matched, missed, new
 
 
 class SingleHypothesis:
@@ -94,8 +133,7 @@ class SingleHypothesis:
 
     def reported(self, cutoff: float) -> NDArray:
         """Alive slots with existence·genuity above ``cutoff``."""
-        s = self.slots
-        return np.flatnonzero(s.alive & (s.reported_score > cutoff))
+        return self.slots.reported_slots(cutoff)
 
     def update(self, z: Measurements, obj_vis: NDArray, range_bias: NDArray | None = None
                ) -> tuple[NDArray, NDArray]:
@@ -105,31 +143,30 @@ class SingleHypothesis:
         measurement z/b with noise R/b² (the same likelihood as comparing b·x with z).
         """
         p, s, rules = self.params, self.slots, self.rules
-        rows = np.flatnonzero(s.alive)
+        rows = s.live_slots()
         cost, _ = association_cost(s, rules, rows, z, obj_vis, range_bias)
         pair_rows, pair_cols = best_pairs(cost)
-        matched_slots = rows[pair_rows]
-        is_missed = np.ones(len(rows), bool)
-        is_missed[pair_rows] = False
-        missed_slots = rows[is_missed]
-        is_new = np.ones(len(z.bev), bool)
-        is_new[pair_cols] = False
-        new_cols = np.flatnonzero(is_new)
+        matched_slots, missed_slots, new_cols = _split(rows, pair_rows, pair_cols, len(z.bev))
 
         # Matched and missed updates (existing slots, in place).
         match_weights = None
         if len(matched_slots):
-            bev, r = z.bev[pair_cols], z.noise[pair_cols]
             if range_bias is not None:
-                bev, r = motion.unscale_measurement(bev, r, range_bias[matched_slots])
-            motion.update(s.mean, s.cov, matched_slots, bev, r, p.flip_tolerance)
+                bev, r = motion.unscale_measurement(z.bev[pair_cols], z.noise[pair_cols], range_bias[matched_slots])
+                motion.update(s.mean, s.cov, matched_slots, bev, r, p.flip_tolerance)
+            else:
+                motion.update_pairs(s.mean, s.cov, matched_slots, pair_cols, z.bev, z.noise, p.flip_tolerance)
             match_weights = rules.matched(s, matched_slots, z.probability[pair_cols])
         if len(missed_slots):
             rules.missed(s, missed_slots, obj_vis[missed_slots])
+        if len(new_cols) == 0:  # every detection matched: no birth, no pruning
+            return matched_slots, pair_cols
         new_exist = rules.new_existence(z.occupancy[new_cols], z.probability[new_cols])
-        new_cols, new_exist = self._prune(new_cols, new_exist, z.probability, matched_slots, missed_slots,
-                                          match_weights)
-        free = np.flatnonzero(~s.alive)
+        free = s.free_slots()
+        if len(new_cols) > len(free):
+            new_cols, new_exist = self._prune(new_cols, new_exist, z.probability, matched_slots, missed_slots,
+                                              match_weights)
+            free = s.free_slots()
         slots = free[: len(new_cols)]
         if len(slots):
             self._birth(slots, z, new_cols, new_exist)
@@ -139,8 +176,7 @@ class SingleHypothesis:
                missed_slots: NDArray, match_weights: NDArray | None) -> tuple[NDArray, NDArray]:
         """When the new objects do not fit in the free slots, keep the ``n_objects`` of highest weight (SPEC §1.7)."""
         p, s = self.params, self.slots
-        free = np.flatnonzero(~s.alive)
-        if len(new_cols) <= len(free):
+        if len(new_cols) <= len(s.free_slots()):
             return new_cols, new_exist
         weights_new = new_exist * probability[new_cols]
         weights_old = np.zeros(p.n_objects)

@@ -32,7 +32,7 @@ from plugins.trackers.pdfmht.slots import Slots
 
 @njit(cache=True)
 def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rms: NDArray, stationary: NDArray,
-                    x: NDArray, y: NDArray, speed: NDArray, survival: float, false_survival: float, slope: float,
+                    mean: NDArray, survival: float, false_survival: float, slope: float,
                     inner: NDArray, outer: NDArray, stationary_speed: float, min_stationary: float, a: float,
                     d_star: float) -> None:
     """:meth:`Integrator.predict` for every live slot, in place (SPEC §1.5 prediction steps 1–5).
@@ -47,6 +47,7 @@ def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rm
         r = exist[k]
         if r <= 0.0:
             continue
+        x, y, speed = mean[k, 0], mean[k, 1], mean[k, 5]
         if ratio_false < 1.0:  # Bayes over "genuine or false": r·g keeps only the genuine survival s
             g_old = genuity[k]
             surv = g_old * survival + (1.0 - g_old) * false_survival
@@ -55,11 +56,11 @@ def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rm
             rms[k] = rms[k] / max(rms[k] + (1.0 - rms[k]) * ratio_false, 1e-12)
         else:
             r *= survival
-        if not (inner[0] <= x[k] <= inner[1] and abs(y[k]) <= slope * x[k] + inner[2]):
+        if not (inner[0] <= x <= inner[1] and abs(y) <= slope * x + inner[2]):
             r *= 0.5
-        if not (outer[0] <= x[k] <= outer[1] and abs(y[k]) <= slope * x[k] + outer[2]):
+        if not (outer[0] <= x <= outer[1] and abs(y) <= slope * x + outer[2]):
             r = 0.0
-        s = max(min(stationary[k], stationary_speed / max(abs(speed[k]), stationary_speed)), min_stationary)
+        s = max(min(stationary[k], stationary_speed / max(abs(speed), stationary_speed)), min_stationary)
         m = rms[k]
         g = m / max(m + (1.0 - m) * s, 1e-12)
         # Keep P(exists ∧ genuine) for uncertain objects: multiply the existence odds by g_old / g_new.
@@ -72,24 +73,34 @@ def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rm
 
 
 @njit(cache=True)
+def miss_odd(r: float, d: float, v: float) -> float:
+    """A of the association cost, one object (existence r, detectability d, visibility v): see Integrator.miss_odds.
+    """
+    rd = r * d
+    if rd <= 0.0:
+        return 25.0
+    return min(max(-math.log(rd / max(1.0 - rd * v, 1e-300)), -25.0), 25.0)
+
+
+@njit(cache=True)
 def _miss_odds_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, visibility: NDArray) -> NDArray:
     out = np.empty(slots.shape[0])
     for a in range(slots.shape[0]):
-        rd = exist[slots[a]] * detectability[slots[a]]
-        if rd <= 0.0:
-            out[a] = 25.0
-            continue
-        out[a] = min(max(-math.log(rd / max(1.0 - rd * visibility[a], 1e-300)), -25.0), 25.0)
+        out[a] = miss_odd(exist[slots[a]], detectability[slots[a]], visibility[a])
     return out
 
 
 @njit(cache=True)
 def _matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, count: NDArray, rms: NDArray,
                     stationary: NDArray, slots: NDArray, probability: NDArray, use_genuity: bool,
-                    window: int) -> None:
+                    window: int, weights: NDArray) -> None:
+    """:meth:`Integrator.matched` in place; ``weights`` gets each slot's prune weight from its prior genuity."""
     for a in range(slots.shape[0]):
         k = slots[a]
-        p = probability[a] if use_genuity else 1.0
+        g, q = genuity[k], probability[a]
+        den = g * q + (1 - g) * (1 - q)
+        weights[a] = g * q / (den if not den < 1e-12 else 1e-12)  # np.maximum(den, 1e-12), NaN kept
+        p = q if use_genuity else 1.0
         n, m = count[k], rms[k]
         if n < window:  # running RMS of the scores, then an exponential 0.9 / 0.1 average
             m = math.sqrt((m * m * n + p * p) / (n + 1.0))
@@ -100,6 +111,21 @@ def _matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, co
         exist[k] = 1.0  # single-hypothesis conditioning on the association (SPEC §7.5)
         detectability[k] = 1.0
         count[k] = n + 1.0
+
+
+@njit(cache=True)
+def _born_kernel(exist: NDArray, genuity: NDArray, rms: NDArray, detectability: NDArray, count: NDArray,
+                 stationary: NDArray, slots: NDArray, existence: NDArray, probability: NDArray,
+                 use_genuity: bool) -> None:
+    """:meth:`Integrator.born` in place."""
+    for a in range(slots.shape[0]):
+        k = slots[a]
+        exist[k] = existence[a]
+        genuity[k] = probability[a] if use_genuity else 1.0
+        rms[k] = probability[a] if use_genuity else 1.0
+        detectability[k] = 1.0
+        count[k] = 1.0
+        stationary[k] = 1.0
 
 
 @njit(cache=True)
@@ -129,10 +155,8 @@ class Integrator:
         """
         p = self.params
         a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
-        _predict_kernel(s.exist, s.genuity, s.detectability, s.score_rms, s.stationary,
-                        np.ascontiguousarray(s.mean[:, 0]), np.ascontiguousarray(s.mean[:, 1]),
-                        np.ascontiguousarray(s.mean[:, 5]),
-                        p.survival, min(p.false_survival, p.survival), p.roi_slope, np.asarray(p.roi_inner, np.float64),
+        _predict_kernel(s.exist, s.genuity, s.detectability, s.score_rms, s.stationary, s.mean, p.survival,
+                        min(p.false_survival, p.survival), p.roi_slope, np.asarray(p.roi_inner, np.float64),
                         np.asarray(p.roi_outer, np.float64), p.stationary_speed, p.min_stationaryness, a,
                         p.detectability_steady_state)
 
@@ -152,9 +176,10 @@ class Integrator:
         this update: the weight is the posterior genuity odds given this detection, so computing it
         from the already-updated genuity counted the detection's score twice (issue 15).
         """
-        weights = self.prune_weight_match(s, slots, probability)
+        weights = np.empty(len(slots))  # prune_weight_match, computed in the kernel before each update
         _matched_kernel(s.exist, s.genuity, s.detectability, s.count, s.score_rms, s.stationary,
-                        slots, probability, self.params.genuity, self.params.rms_window)
+                        slots, np.ascontiguousarray(probability, np.float64), self.params.genuity,
+                        self.params.rms_window, weights)
         return weights
 
     def missed(self, s: Slots, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None) -> None:
@@ -173,13 +198,9 @@ class Integrator:
 
     def born(self, s: Slots, slots: NDArray, existence: NDArray, probability: NDArray) -> None:
         """Start objects in ``slots`` (existence from :meth:`new_existence`)."""
-        genuine = self.params.genuity
-        s.exist[slots] = existence
-        s.genuity[slots] = probability if genuine else 1.0
-        s.score_rms[slots] = probability if genuine else 1.0
-        s.detectability[slots] = 1.0
-        s.count[slots] = 1.0
-        s.stationary[slots] = 1.0
+        _born_kernel(s.exist, s.genuity, s.score_rms, s.detectability, s.count, s.stationary, slots,
+                     np.ascontiguousarray(existence, np.float64), np.ascontiguousarray(probability, np.float64),
+                     self.params.genuity)
 
     def prune_weight_match(self, s: Slots, slots: NDArray, probability: NDArray) -> NDArray:
         """Pruning weight of a matched object (SPEC §1.7): posterior genuity of the match, from the prior genuity

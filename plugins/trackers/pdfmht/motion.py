@@ -69,6 +69,7 @@ def predict(mean: FloatArray, cov: FloatArray, alive: np.ndarray, dt: float, q2d
     plus the second-order term, process noise, the backward-motion flip, then the turn-rate
     damping pseudo-measurement ω = 0 applied as a full Kalman update.
     """
+    col = np.empty(7)  # scratch: column 6 of the covariance before the damping update
     for k in range(mean.shape[0]):
         if not alive[k]:
             continue
@@ -105,7 +106,8 @@ def predict(mean: FloatArray, cov: FloatArray, alive: np.ndarray, dt: float, q2d
         # Turn-rate damping: pseudo-measurement ω = 0 with variance `damping_variance`.
         gain_den = p[6, 6] + damping_variance
         innovation = -mean[k, 6]
-        col = p[:, 6].copy()
+        for i in range(7):
+            col[i] = p[i, 6]
         for i in range(7):
             mean[k, i] += col[i] / gain_den * innovation
             for j in range(7):
@@ -121,6 +123,32 @@ def predict_ahead(mean: FloatArray, cov: FloatArray, future_ego: FloatArray, dt:
     for h in range(future_ego.shape[0]):
         predict(mean, cov, alive, dt, q2dt, damping_variance)
         reorient(mean, cov, alive, future_ego[h])
+
+
+@njit(cache=True)
+def predict_rows_ahead(mean: FloatArray, cov: FloatArray, rows: np.ndarray, future_ego: FloatArray,
+                       heading_scale: float, dt: float, q2dt: FloatArray, damping_variance: float) -> FloatArray:
+    """``(n, 5)`` boxes of objects ``rows`` predicted through ``future_ego`` (copies; the state is not touched).
+
+    The heading row and column of each copied covariance are scaled by ``heading_scale`` first (so the
+    heading variance by its square), then :func:`predict_ahead`; half sizes are reported as absolute values.
+    """
+    n = rows.shape[0]
+    m = np.empty((n, 7))
+    p = np.empty((n, 7, 7))
+    for a in range(n):
+        m[a] = mean[rows[a]]
+        p[a] = cov[rows[a]]
+        for j in range(7):
+            p[a, 2, j] *= heading_scale
+        for i in range(7):
+            p[a, i, 2] *= heading_scale
+    predict_ahead(m, p, future_ego, dt, q2dt, damping_variance)
+    out = np.empty((n, 5))
+    for a in range(n):
+        for j in range(5):
+            out[a, j] = abs(m[a, j]) if j >= 3 else m[a, j]
+    return out
 
 
 @njit(cache=True)
@@ -175,6 +203,25 @@ def _angle_residual(d: float, tolerance: float) -> tuple[float, bool]:
 
 
 @njit(cache=True)
+def pair_nll(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, d: FloatArray,
+             gate2: float, flip_tolerance: float, flip_cost: float) -> float:
+    """NLL of detection ``z[b]`` (noise ``r[b]``) for object slot ``k``, or :data:`GATED`; ``d (5,)`` is scratch."""
+    for i in range(5):
+        d[i] = z[b, i] - mean[k, i]
+    d[2], flipped = _angle_residual(d[2], flip_tolerance)
+    for i in range(5):
+        if d[i] * d[i] > gate2 * (cov[k, i, i] + r[b, i, i]):
+            return GATED
+    s = cov[k, :5, :5] + r[b]
+    chol = np.linalg.cholesky(s)
+    y = np.linalg.solve(chol, d)
+    logdet = 0.0
+    for i in range(5):
+        logdet += 2.0 * math.log(chol[i, i])
+    return 0.5 * (np.dot(y, y) + logdet + 5.0 * LOG_2PI + (flip_cost if flipped else 0.0))
+
+
+@njit(cache=True)
 def nll_matrix(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r: FloatArray,
                gate2: float, flip_tolerance: float, flip_cost: float) -> FloatArray:
     """Negative log-likelihood of each detection for each object in ``rows`` (SPEC §1.3).
@@ -185,28 +232,38 @@ def nll_matrix(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArra
     out = np.empty((n, m))
     d = np.empty(5)
     for a in range(n):
-        k = rows[a]
         for b in range(m):
-            gated = False
-            flipped = False
-            for i in range(5):
-                d[i] = z[b, i] - mean[k, i]
-            d[2], flipped = _angle_residual(d[2], flip_tolerance)
-            for i in range(5):
-                if d[i] * d[i] > gate2 * (cov[k, i, i] + r[b, i, i]):
-                    gated = True
-                    break
-            if gated:
-                out[a, b] = GATED
-                continue
-            s = cov[k, :5, :5] + r[b]
-            chol = np.linalg.cholesky(s)
-            y = np.linalg.solve(chol, d)
-            logdet = 0.0
-            for i in range(5):
-                logdet += 2.0 * math.log(chol[i, i])
-            out[a, b] = 0.5 * (np.dot(y, y) + logdet + 5.0 * LOG_2PI + (flip_cost if flipped else 0.0))
+            out[a, b] = pair_nll(mean, cov, rows[a], z, r, b, d, gate2, flip_tolerance, flip_cost)
     return out
+
+
+@njit(cache=True)
+def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, d: FloatArray,
+                flip_tolerance: float) -> None:
+    """Kalman update of object slot ``k`` with detection ``z[b]`` (noise ``r[b]``); ``d (5,)`` is scratch."""
+    p = cov[k]
+    for i in range(5):
+        d[i] = z[b, i] - mean[k, i]
+    dth = (d[2] + math.pi) % TWO_PI - math.pi
+    if dth > math.pi - flip_tolerance:
+        dth -= math.pi
+    elif dth < -math.pi + flip_tolerance:
+        dth += math.pi
+    d[2] = dth
+    top = np.ascontiguousarray(p[:5, :])  # H P
+    s = top[:, :5] + r[b]
+    gain = np.ascontiguousarray(np.linalg.solve(s, top).T)  # (7, 5) = P Hᵀ S⁻¹ (S symmetric)
+    mean[k] += gain @ d
+    cov[k] = p - gain @ top
+    cov[k] = 0.5 * (cov[k] + cov[k].T)
+    for i in (3, 4):  # a negative half size: take its absolute value and flip its correlations
+        if mean[k, i] < 0:
+            mean[k, i] = -mean[k, i]
+            for j in range(7):
+                if j != i:
+                    cov[k, i, j] = -cov[k, i, j]
+                    cov[k, j, i] = -cov[k, j, i]
+    mean[k, 2] = _wrap(mean[k, 2])
 
 
 @njit(cache=True)
@@ -215,30 +272,16 @@ def update(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r
     """Kalman update of object ``rows[i]`` with detection ``z[i]`` (H = [I5 0]), in place (SPEC §1.3)."""
     d = np.empty(5)
     for a in range(rows.shape[0]):
-        k = rows[a]
-        p = cov[k]
-        for i in range(5):
-            d[i] = z[a, i] - mean[k, i]
-        dth = (d[2] + math.pi) % TWO_PI - math.pi
-        if dth > math.pi - flip_tolerance:
-            dth -= math.pi
-        elif dth < -math.pi + flip_tolerance:
-            dth += math.pi
-        d[2] = dth
-        top = np.ascontiguousarray(p[:5, :])  # H P
-        s = top[:, :5] + r[a]
-        gain = np.ascontiguousarray(np.linalg.solve(s, top).T)  # (7, 5) = P Hᵀ S⁻¹ (S symmetric)
-        mean[k] += gain @ d
-        cov[k] = p - gain @ top
-        cov[k] = 0.5 * (cov[k] + cov[k].T)
-        for i in (3, 4):  # a negative half size: take its absolute value and flip its correlations
-            if mean[k, i] < 0:
-                mean[k, i] = -mean[k, i]
-                for j in range(7):
-                    if j != i:
-                        cov[k, i, j] = -cov[k, i, j]
-                        cov[k, j, i] = -cov[k, j, i]
-        mean[k, 2] = _wrap(mean[k, 2])
+        _update_one(mean, cov, rows[a], z, r, a, d, flip_tolerance)
+
+
+@njit(cache=True)
+def update_pairs(mean: FloatArray, cov: FloatArray, rows: np.ndarray, cols: np.ndarray, z: FloatArray, r: FloatArray,
+                 flip_tolerance: float) -> None:
+    """:func:`update` of object ``rows[i]`` with detection ``z[cols[i]]``, reading the detections in place."""
+    d = np.empty(5)
+    for a in range(rows.shape[0]):
+        _update_one(mean, cov, rows[a], z, r, cols[a], d, flip_tolerance)
 
 
 @njit(cache=True)
@@ -257,6 +300,37 @@ def kill_invalid(mean: FloatArray, cov: FloatArray, exist: FloatArray) -> None:
                 bad = True
         if bad:
             exist[k] = 0.0
+
+
+@njit(cache=True)
+def predict_slots(mean: FloatArray, cov: FloatArray, exist: FloatArray, ego: FloatArray, dt: float, q2dt: FloatArray,
+                  damping_variance: float) -> None:
+    """:func:`reorient` then :func:`predict` of every live slot (existence > 0), in one call (issue 17)."""
+    alive = exist > 0
+    reorient(mean, cov, alive, ego)
+    predict(mean, cov, alive, dt, q2dt, damping_variance)
+
+
+@njit(cache=True)
+def check_slots(mean: FloatArray, cov: FloatArray, exist: FloatArray, recycle_std: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`kill_invalid`, then (live slots ascending, ``(K,)`` live slots whose :func:`position_spread` >
+    ``recycle_std``): the objects to keep and those too uncertain to track, in one call (issue 17)."""
+    kill_invalid(mean, cov, exist)
+    spread = position_spread(cov)
+    recycle = np.zeros(exist.shape[0], np.bool_)
+    n = 0
+    for k in range(exist.shape[0]):
+        if exist[k] > 0:
+            n += 1
+            recycle[k] = spread[k] > recycle_std
+    live = np.empty(n, np.int64)
+    n = 0
+    for k in range(exist.shape[0]):
+        if exist[k] > 0:
+            live[n] = k
+            n += 1
+    return live, recycle
 
 
 def scale_position(mean: FloatArray, cov: FloatArray, scale: FloatArray) -> tuple[FloatArray, FloatArray]:

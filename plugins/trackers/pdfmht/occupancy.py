@@ -182,6 +182,14 @@ def _lookup_kernel(xy: NDArray, occ: NDArray, geometry: NDArray, outer: float, o
 
 
 @njit(cache=True)
+def _observe_kernel(occ: NDArray, v: NDArray) -> None:
+    """occ ← occ·(1 − v), tile by tile (one call instead of two numpy passes)."""
+    for i in range(occ.shape[0]):
+        for j in range(occ.shape[1]):
+            occ[i, j] *= 1.0 - v[i, j]
+
+
+@njit(cache=True)
 def _add_mass_kernel(occ: NDArray, centre: NDArray, probs: NDArray, mass: NDArray) -> None:
     """occ[window_k] += probs[k] · mass[k] for the 5 × 5 window around ``centre[k]``, clipped."""
     nx, ny = occ.shape
@@ -289,10 +297,14 @@ class OccupancyGrid:
     def occupancy_at(self, xy: ArrayLike) -> FloatArray:
         """``(N,)`` occupancy of the tiles holding BEV positions ``xy (N, 2)``; ``outer`` off the grid.
 
+        ``xy`` may have more columns (boxes ``(N, 5)``): only x and y are read, so no copy is made.
+
         Used to tag detections with the predicted occupancy of their tile (SPEC §1.6 step 5), which
         sets the existence prior of the object a detection would start.
         """
-        xy = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+        xy = np.ascontiguousarray(xy, dtype=np.float64)
+        if xy.ndim != 2 or xy.shape[1] < 2:
+            xy = xy.reshape(-1, 2)
         out = np.empty(len(xy))
         _lookup_kernel(xy, self._occ, self._geometry, float(self.params.outer), out)
         return out
@@ -307,7 +319,7 @@ class OccupancyGrid:
         v = np.asarray(tile_visibility, dtype=np.float64)
         if v.shape != self._occ.shape:
             raise ValueError(f"tile visibility must have shape {self._occ.shape}; got {v.shape}")
-        self._occ *= 1.0 - v
+        _observe_kernel(self._occ, v)
 
     def assign(self, values: ArrayLike) -> None:
         """Overwrite every tile (the fused tracker's laser grid applies its own evidence rule, SPEC §5.3)."""

@@ -68,13 +68,13 @@ from plugins.trackers.pdfmht import motion
 from plugins.trackers.pdfmht.association import Association, SingleHypothesis
 from plugins.trackers.pdfmht.camera import CameraBatch, CameraUpdate, FrameView, SensorUpdate
 from plugins.trackers.pdfmht.integrator import Integrator
-from plugins.trackers.pdfmht.localisation import match_probability
+from plugins.trackers.pdfmht.localisation import slot_match_probability
 from plugins.trackers.pdfmht.mht import MurtyMHT
 from plugins.trackers.pdfmht.multisensor import Fusion, split_batches
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
-from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, object_visibility
+from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, slot_subgrid, slot_visibility
 from plugins.trackers.pdfmht.visibility import constant_visibility, track_visibility
 
 VISIBILITY_MODES = ("tracks", "constant", "lidar")
@@ -165,7 +165,9 @@ class PDFMHT(Tracker):
         """Forget all objects, labels and the occupancy map."""
         self.slots.reset()
         self.calibration = None if info is None else info.calibration
-        self._tile_visibility = constant_visibility(self.spec, self.params.constant_visibility)
+        self._constant_visibility = constant_visibility(self.spec, self.params.constant_visibility)
+        self._constant_visibility.flags.writeable = False  # returned every frame with visibility=constant
+        self._tile_visibility = self._constant_visibility
         self.occupancy.reset()
         self.association.reset(self.params.n_objects)
         if self.fusion is not None:
@@ -200,31 +202,30 @@ class PDFMHT(Tracker):
         """Steps 1–3 of SPEC §1.8: ego motion, prediction, occupancy prediction, visibility."""
         p, s = self.params, self.slots
         # 1. ego motion and prediction
-        motion.reorient(s.mean, s.cov, s.alive, inputs.ego_from_previous)
-        motion.predict(s.mean, s.cov, s.alive, p.dt, self.q2dt, p.turn_damping_variance)
+        motion.predict_slots(s.mean, s.cov, s.exist, np.ascontiguousarray(inputs.ego_from_previous, np.float64),
+                             p.dt, self.q2dt, p.turn_damping_variance)
         self.rules.predict(s)
-        motion.kill_invalid(s.mean, s.cov, s.exist)
-        alive = s.alive
-        recycle = alive & (motion.position_spread(s.cov) > p.recycle_std)
+        live, recycle = motion.check_slots(s.mean, s.cov, s.exist, p.recycle_std)
 
         # 2. occupancy prediction
         self.occupancy.reorient(inputs.ego_from_previous)
         self.occupancy.predict()
 
         # 3. visibility
-        tile_vis = self.tile_visibility(inputs, alive & ~recycle)
+        tile_vis = self.tile_visibility(inputs, live, recycle)
         self._tile_visibility = tile_vis
         if inputs.tile_mask is not None:  # undetected tiles give no negative information (SPEC §6)
             tile_vis = tile_vis * inputs.tile_mask
-        live = np.flatnonzero(alive)
-        centre, probs = gaussian_to_subgrid(s.mean[live, :2], s.cov[live, :2, :2], self.spec)
-        return FrameView(live, recycle, tile_vis, centre, probs, self.object_visibility(live, centre, probs, tile_vis))
+        centre, probs = slot_subgrid(s.mean, s.cov, live, self.spec)
+        return FrameView(live, recycle, tile_vis, centre, probs,
+                         slot_visibility(centre, probs, tile_vis, live, self.params.n_objects))
 
-    def tile_visibility(self, inputs: FrameInputs, kept: NDArray) -> NDArray:
-        """Step 3: the tile visibility of ``tracker.visibility``; ``kept`` are the objects that may cast shadows."""
+    def tile_visibility(self, inputs: FrameInputs, live: NDArray, recycle: NDArray) -> NDArray:
+        """Step 3: the tile visibility of ``tracker.visibility``; the ``live`` slots not to ``recycle`` may cast
+        shadows."""
         p, s = self.params, self.slots
         if p.visibility == "constant":
-            return constant_visibility(self.spec, p.constant_visibility)
+            return self._constant_visibility
         if p.visibility == "lidar":
             if inputs.lidar is None or self.calibration is None:
                 raise ConfigError("tracker.visibility=lidar needs lidar sweeps: set dataset.lidar=real or "
@@ -232,15 +233,11 @@ class PDFMHT(Tracker):
             from framework.lidar.occlusion import lidar_visibility  # numba-heavy: load on demand
 
             return lidar_visibility(self.spec, inputs.lidar, self.calibration)[0]
+        kept = s.alive & ~recycle
         occluders = self.association.occluders(kept & (s.exist > 0.01))  # fainter shadows change nothing visible
-        live = np.flatnonzero(occluders)
-        return track_visibility(self.spec, s.mean[live, :5], s.exist[live], p.constant_visibility, p.min_visibility)
-
-    def object_visibility(self, live: NDArray, centre: NDArray, probs: NDArray, tile_vis: NDArray) -> NDArray:
-        """``(n_objects,)`` probability that each live object is in view under tile visibility ``tile_vis``."""
-        obj_vis = np.zeros(self.params.n_objects)
-        obj_vis[live] = object_visibility(centre, probs, tile_vis)
-        return obj_vis
+        shadows = np.flatnonzero(occluders)
+        return track_visibility(self.spec, s.mean[shadows, :5], s.exist[shadows], p.constant_visibility,
+                                p.min_visibility)
 
     # ------------------------------------------------------------------ track-before-detect
     def detection_priorities(self) -> NDArray:
@@ -267,33 +264,29 @@ class PDFMHT(Tracker):
 
     # ------------------------------------------------------------------ output
     def report(self, inputs: FrameInputs) -> TrackEstimates:
-        """Step 7: objects above the report cutoff, labelled when first reported, and their predictions."""
+        """Step 7: objects above the report cutoff, labelled when first reported, and their predictions.
+
+        The records are built with ``trusted`` (no copy, no check): every array is made here, and the
+        runner checks the estimates once at the plugin boundary.
+        """
         p, s = self.params, self.slots
         reported = self.association.reported(p.report_cutoff)
-        unlabelled = reported[s.label[reported] == 0]
-        s.label[unlabelled] = np.arange(s.next_label, s.next_label + len(unlabelled))
-        s.next_label += len(unlabelled)
-        boxes = Boxes(s.mean[reported, :5])
-        score = s.reported_score[reported]
+        ids, bev, score = s.report_rows(reported)
         if p.report_score == "localised":  # × P(within match distance), issue 15; the reported set is unchanged
-            score = score * match_probability(s.mean[reported, 2], s.cov[reported, :2, :2],
-                                              p.report_match_along, p.report_match_across)
+            score = score * slot_match_probability(s.mean[:, 2], s.cov, reported, p.report_match_along,
+                                                   p.report_match_across)
         elif p.report_score != "existence":
             raise ConfigError(f"tracker.report_score must be existence or localised; got {p.report_score!r}")
         predicted = {}
         horizon = inputs.horizon  # eval.prediction_frames: the horizon is set in one place
         if horizon > 0 and len(inputs.future_ego) >= horizon:
             predicted[horizon] = self.predict_ahead(reported, inputs.future_ego[:horizon])
-        return TrackEstimates(inputs.frame, s.label[reported], boxes, score, predicted)
+        return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev), score, predicted)
 
     def predict_ahead(self, slots: NDArray, future_ego: NDArray) -> Boxes:
         """Each object's box ``len(future_ego)`` frames ahead, in that frame (SPEC §1.8 prediction mode)."""
         p = self.params
-        mean = self.slots.mean[slots].copy()
-        cov = self.slots.cov[slots].copy()
         scale = math.sqrt(p.prediction_heading_variance_scale)
-        cov[:, 2, :] *= scale
-        cov[:, :, 2] *= scale
-        motion.predict_ahead(mean, cov, np.ascontiguousarray(future_ego), p.dt, self.q2dt, p.turn_damping_variance)
-        mean[:, 3:5] = np.abs(mean[:, 3:5])
-        return Boxes(mean[:, :5])
+        return Boxes.trusted(motion.predict_rows_ahead(self.slots.mean, self.slots.cov, slots,
+                                                       np.ascontiguousarray(future_ego), scale, p.dt, self.q2dt,
+                                                       p.turn_damping_variance))
