@@ -37,7 +37,7 @@ with uncommitted changes (other than that file) is refused unless ``--allow-dirt
 whether the tree was dirty are recorded either way.
 
 ``--profile``: instead of the figures, a stage table per tracker — ``Tracker.step``'s callees, numba
-kernel time vs Python glue (``bench/profile.py``) — for ``--profile-trackers`` (default PDFMHT and
+kernel time vs Python glue (``bench/stage_profile.py``) — for ``--profile-trackers`` (default PDFMHT and
 AB3DMOT); printed, and written as JSON to ``--profile-out`` if given.
 """
 
@@ -62,8 +62,8 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "bench"
-# Run as a script, this file's directory comes first on sys.path, where bench/profile.py would shadow the
-# standard library's ``profile`` (which cProfile imports): put bench/ last instead.
+# Run as a script, this file's directory comes first on sys.path; bench/ goes last instead, so that no bench
+# script can shadow a standard-library or project module.
 sys.path[:] = [entry for entry in sys.path if Path(entry or ".").resolve() != BENCH] + [str(BENCH)]
 
 import machine  # noqa: E402  (bench/, found through the sys.path line above)
@@ -498,7 +498,7 @@ def run_part(part: str, args: argparse.Namespace, cores: int | None) -> dict[str
 
 def run_profile(args: argparse.Namespace) -> list[dict[str, Any]]:
     """``--profile``: the stage tables of the chosen trackers, printed (and written with ``--profile-out``)."""
-    profile = _import_bench_file("profile", "bench_profile")
+    profile = _import_bench_file("stage_profile", "bench_stage_profile")
     items = args.profile_trackers or list(profile.DEFAULT_PROFILED)
     log(f"profile: {', '.join(items)} over the paper scenes{' (30 frames each)' if args.quick else ''}")
     profiles = profile.profile_trackers(items, 30 if args.quick else None)

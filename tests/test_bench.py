@@ -147,7 +147,7 @@ def test_clean_figure_is_the_per_frame_minimum_summed() -> None:
 
 
 def test_profile_charges_a_kernel_to_the_stage_step_called() -> None:
-    profile = _load("profile")
+    profile = _load("stage_profile")
     seen = []
 
     def leaf() -> None:
@@ -174,7 +174,7 @@ def test_profile_charges_a_kernel_to_the_stage_step_called() -> None:
 def test_profile_wraps_project_dispatchers_only_while_profiling(monkeypatch: pytest.MonkeyPatch) -> None:
     import numba
 
-    profile = _load("profile")
+    profile = _load("stage_profile")
     module = ModuleType("framework._bench_profile_probe")
     module.add_one = numba.njit(lambda x: x + 1)  # type: ignore[attr-defined]
     module.add_one(1)  # compiled before the wrappers go in, as profile_tracker does
