@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import tracker_frames
 from bench_trackers import parse_tracker, prepare
 
 from framework.plugins import build_registry
@@ -32,25 +33,8 @@ HORIZON = 10
 
 
 def frame_times(name: str, values: dict, scenes: list, passes: int) -> np.ndarray:
-    """``(passes, frames)`` CPU nanoseconds of every ``step``; a fresh tracker each pass, warmed up first."""
-    spec = build_registry().get("tracker", name)
-    n_frames = sum(len(frames) for _, frames in scenes)
-    times = np.zeros((passes, n_frames), np.int64)
-    clock = time.process_time_ns
-    for p in range(passes):
-        tracker = spec.build(values)
-        tracker.start_sequence(scenes[0][0])
-        for inputs, batches in scenes[0][1][:3]:  # numba compilation / cache load outside the timing
-            tracker.step(inputs, batches)
-        i = 0
-        for info, frames in scenes:
-            tracker.start_sequence(info)
-            for inputs, batches in frames:
-                start = clock()
-                tracker.step(inputs, batches)
-                times[p, i] = clock() - start
-                i += 1
-    return times
+    """``(passes, frames)`` CPU nanoseconds of every ``step`` (:func:`tracker_frames.frame_times` on CPU time)."""
+    return tracker_frames.frame_times(name, values, scenes, passes, clock=time.process_time_ns)
 
 
 def profile(name: str, values: dict, scenes: list) -> None:

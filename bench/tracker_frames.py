@@ -22,6 +22,7 @@ import json
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +34,8 @@ import bench_trackers
 from framework.plugins import build_registry
 
 
-def frame_times(name: str, values: dict, scenes: list, passes: int) -> np.ndarray:
+def frame_times(name: str, values: dict, scenes: list, passes: int,
+                clock: Callable[[], int] = time.perf_counter_ns) -> np.ndarray:
     """``(passes, frames)`` nanoseconds of ``Tracker.step``, a fresh tracker per pass.
 
     The first frames of the first scene are stepped once before each pass, outside the timing, so
@@ -42,7 +44,6 @@ def frame_times(name: str, values: dict, scenes: list, passes: int) -> np.ndarra
     spec = build_registry().get("tracker", name)
     n_frames = sum(len(frames) for _, frames in scenes)
     times = np.zeros((passes, n_frames), np.int64)
-    clock = time.perf_counter_ns
     for p in range(passes):
         tracker = spec.build(values)
         warm_info, warm_frames = scenes[0]
