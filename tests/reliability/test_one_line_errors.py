@@ -77,7 +77,12 @@ def test_debug_true_shows_the_traceback(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_says_how_to_resume_and_exits_130(tmp_path: Path) -> None:
-    code = (f"import runpy, sys\nsys.argv = ['run.py', 'progress=false', 'results_dir={tmp_path}']\n"
+    # The run is held after its first scene (a 60 s sleep, which Ctrl-C interrupts) so that the signal lands
+    # mid-run however fast the machine and the trackers are: a whole run can finish within a second.
+    code = ("import runpy, sys, time\nimport framework.runner as runner\nscene = runner.run_scene\n"
+            "def held(*args, **kwargs):\n    out = scene(*args, **kwargs)\n    time.sleep(60)\n    return out\n"
+            "runner.run_scene = held\n"
+            f"sys.argv = ['run.py', 'progress=false', 'results_dir={tmp_path}']\n"
             f"runpy.run_path({str(REPO / 'run.py')!r}, run_name='__main__')")
     process = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, env=ENV, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
