@@ -55,19 +55,26 @@ def prepare(detector_name: str = "pointrcnn",
 
 
 def parse_tracker(item: str) -> tuple[str, dict]:
-    """``"pdfmht:hypotheses=10,genuity=false"`` → ``("pdfmht", {"hypotheses": 10, "genuity": "false"})``.
+    """``"pdfmht:hypotheses=10,genuity=false"`` → ``("pdfmht", {"hypotheses": 10, "genuity": False})``.
 
-    A value is converted to the type of the tracker's params field of that name (``preset=2022`` stays the
-    string ``"2022"`` for AB3DMOT, whose presets are strings), as the Hydra schema would.
+    A value takes the type of the tracker's params field of that name (``preset=2022`` stays the string
+    ``"2022"`` for AB3DMOT, whose presets are strings), as the Hydra schema would make it.
     """
     name, _, options = item.partition(":")
     spec = build_registry().get("tracker", name)
-    types = {f.name: f.type for f in dataclasses.fields(spec.params)}
+    types = {f.name: str(f.type) for f in dataclasses.fields(spec.params)}
     values: dict = {}
     for option in filter(None, options.split(",")):
         key, _, value = option.partition("=")
-        declared = str(types.get(key, ""))
-        values[key] = int(value) if value.isdigit() and "str" not in declared else value
+        declared = types.get(key, "")
+        if declared == "bool":
+            values[key] = value.lower() in ("true", "1", "yes")
+        elif declared == "int":
+            values[key] = int(value)
+        elif declared == "float":
+            values[key] = float(value)
+        else:
+            values[key] = value
     return name, values
 
 
