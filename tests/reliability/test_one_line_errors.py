@@ -77,20 +77,23 @@ def test_debug_true_shows_the_traceback(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_says_how_to_resume_and_exits_130(tmp_path: Path) -> None:
-    # The run is held after its first scene (a 60 s sleep, which Ctrl-C interrupts) so that the signal lands
-    # mid-run however fast the machine and the trackers are: a whole run can finish within a second.
-    code = ("import runpy, sys, time\nimport framework.runner as runner\nscene = runner.run_scene\n"
-            "def held(*args, **kwargs):\n    out = scene(*args, **kwargs)\n    time.sleep(60)\n    return out\n"
+    # The run is held after its first scene: it writes a marker, then sleeps 60 s (Ctrl-C interrupts the sleep).
+    # The signal is sent once the marker exists, so it lands mid-run however fast the run is (a whole run can end
+    # within a second) and however slow (a first run on a fresh clone compiles its numba kernels first).
+    held = tmp_path / "held"
+    code = ("import pathlib, runpy, sys, time\nimport framework.runner as runner\nscene = runner.run_scene\n"
+            "def held(*args, **kwargs):\n    out = scene(*args, **kwargs)\n"
+            f"    pathlib.Path({str(held)!r}).touch()\n    time.sleep(60)\n    return out\n"
             "runner.run_scene = held\n"
             f"sys.argv = ['run.py', 'progress=false', 'results_dir={tmp_path}']\n"
             f"runpy.run_path({str(REPO / 'run.py')!r}, run_name='__main__')")
     process = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, env=ENV, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600
     run_dir = tmp_path / "runs" / "pointrcnn" / "pdfmht"
-    while not list(run_dir.glob(".staging-*")) and time.monotonic() < deadline:  # the run has started
+    while not held.exists() and process.poll() is None and time.monotonic() < deadline:  # the run is held
         time.sleep(0.2)
-    time.sleep(1.0)
+    assert held.exists() and list(run_dir.glob(".staging-*")), "the run did not reach its first scene's end"
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 130, stderr
