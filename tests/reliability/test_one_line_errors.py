@@ -81,7 +81,9 @@ def test_ctrl_c_says_how_to_resume_and_exits_130(tmp_path: Path) -> None:
     # The signal is sent once the marker exists, so it lands mid-run however fast the run is (a whole run can end
     # within a second) and however slow (a first run on a fresh clone compiles its numba kernels first).
     held = tmp_path / "held"
-    code = ("import pathlib, runpy, sys, time\nimport framework.runner as runner\nscene = runner.run_scene\n"
+    # SIGINT's default handler is set explicitly: a child of a background job inherits SIGINT ignored.
+    code = ("import pathlib, runpy, signal, sys, time\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+            "import framework.runner as runner\nscene = runner.run_scene\n"
             "def held(*args, **kwargs):\n    out = scene(*args, **kwargs)\n"
             f"    pathlib.Path({str(held)!r}).touch()\n    time.sleep(60)\n    return out\n"
             "runner.run_scene = held\n"
