@@ -15,7 +15,9 @@ command line that sets the same values name the same run, and no override string
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import os
 import typing
 from collections.abc import Callable
@@ -120,12 +122,31 @@ def merge_values(base: dict, extra: Any) -> dict:
 
 
 def _yaml_of(path: Path) -> dict:
-    """A config file's values without its defaults list (``{}`` for a missing file)."""
+    """A config file's values without its defaults list (``{}`` for a missing file).
+
+    A fresh copy of a parse cached by the file's size and modification time: the paper table asks for the
+    baselines of 27 rows, each reading the same few files (an edited file is parsed again).
+    """
+    try:
+        stat = path.stat()
+    except OSError:
+        return {}
     if not path.is_file():
         return {}
+    return copy.deepcopy(_parsed_yaml(path, stat.st_mtime_ns, stat.st_size))
+
+
+@functools.lru_cache(maxsize=256)
+def _parsed_yaml(path: Path, mtime_ns: int, size: int) -> dict:
     values = yaml.safe_load(path.read_text()) or {}
     values.pop("defaults", None)
     return values
+
+
+@functools.lru_cache(maxsize=128)
+def _schema_values(params: type, name: str | None = None) -> dict:
+    """:func:`_schema_of`'s defaults as plain values (OmegaConf's structured configs are slow to build)."""
+    return OmegaConf.to_container(OmegaConf.structured(_schema_of(params, name)))
 
 
 def overrides_of(settings: dict[str, Any], base: dict[str, Any]) -> list[str]:
@@ -144,9 +165,9 @@ def baseline(registry: Registry, detector: str, tracker: str, choices: dict[str,
     top = _yaml_of(CONF_DIR / "config.yaml")
     out: dict[str, Any] = {"seed": top.get("seed", 0)}
     for kind, name, table in (("detector", detector, registry.detectors), ("tracker", tracker, registry.trackers)):
-        schema = OmegaConf.to_container(OmegaConf.structured(_schema(table[name]))) if name in table else {}
+        schema = copy.deepcopy(_schema_values(table[name].params, table[name].name)) if name in table else {}
         out[kind] = merge_values(schema, _yaml_of(CONF_DIR / kind / f"{name}.yaml"))
-    out["eval"] = merge_values(OmegaConf.to_container(OmegaConf.structured(_schema_of(EvalParams))),
+    out["eval"] = merge_values(copy.deepcopy(_schema_values(EvalParams)),
                          _yaml_of(CONF_DIR / "eval" / f"{choices.get('eval', 'paper')}.yaml"))
     out["dataset"] = _yaml_of(CONF_DIR / "dataset" / f"{choices.get('dataset', 'kitti')}.yaml")
     experiment = choices.get("experiment")

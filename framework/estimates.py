@@ -63,7 +63,8 @@ class EstimateTable:
                 continue
             frames.append(np.full(len(est), target, np.int64))
             ids.append(est.track_id)
-            boxes.append(Boxes(part.bev))  # heights are not evaluated (SPEC §2.3 uses 1.7 m on the ground)
+            # Rows of checked records; heights are not evaluated (SPEC §2.3 uses 1.7 m on the ground).
+            boxes.append(Boxes.trusted(part.bev))
             scores.append(est.score)
         if not frames:
             return EstimateTable(np.zeros(0, np.int64), np.zeros(0, np.int64), Boxes.empty(), np.zeros(0))

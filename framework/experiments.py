@@ -116,6 +116,23 @@ def _sweep_of(config: DictConfig) -> dict[str, str]:
     return sweep
 
 
+def _is_experiment(config: DictConfig, name: str) -> bool:
+    """Whether the grid was started with ``+experiment=<name>``."""
+    overrides = [str(o) for o in OmegaConf.select(config, "hydra.overrides.task") or []]
+    return any(o.lstrip("+") == f"experiment={name}" for o in overrides)
+
+
+def _prime_heldout(config: DictConfig) -> None:
+    """Re-score the held-out pairs this job completes, in this worker (best effort: the table's end redoes
+    what is missing, so a failure here only costs time)."""
+    from framework.reports.paper_table import prime_heldout
+
+    try:
+        prime_heldout(Path(str(config.hydra.runtime.output_dir)), Path(str(config.results_dir)))
+    except Exception as error:  # never lose a finished run to an optional speed-up
+        log.warning("held-out re-scoring deferred to the table (%s: %s)", type(error).__name__, error)
+
+
 class MultirunReport(Callback):
     """Runs done / to do while a grid runs; the paper table when the paper-table grid ends."""
 
@@ -146,20 +163,21 @@ class MultirunReport(Callback):
         status = getattr(getattr(job_return, "status", None), "name", "")
         failed = " FAILED (see its log)" if status == "FAILED" else ""
         print(f"multirun: run {done} of {total} done{failed} ({config.hydra.job.override_dirname})", flush=True)
+        if not failed and _is_experiment(config, "paper_table"):
+            _prime_heldout(config)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         seconds = time.perf_counter() - getattr(self, "_start", time.perf_counter())
         failed = failures_of_grid(Path(config.hydra.sweep.dir), grid_id())
         print(f"multirun: finished in {seconds:.0f} s, {len(failed)} failed run(s)", flush=True)
-        overrides = [str(o) for o in OmegaConf.select(config, "hydra.overrides.task") or []]
-        if any(o.lstrip("+") == "experiment=real_vs_sim" for o in overrides):
+        if _is_experiment(config, "real_vs_sim"):
             from framework.reports.real_vs_sim import to_markdown as real_vs_sim_markdown
             from framework.reports.real_vs_sim import write_real_vs_sim
 
             results_dir = Path(str(config.results_dir))
             print(real_vs_sim_markdown(write_real_vs_sim(results_dir)), flush=True)
             print(f"real vs simulated -> {results_dir / 'real_vs_sim' / 'scene0.md'} (.csv, figures)", flush=True)
-        if any(o.lstrip("+") == "experiment=paper_table" for o in overrides):
+        if _is_experiment(config, "paper_table"):
             from framework.reports.paper_table import to_markdown, write_paper_table
 
             results_dir = Path(str(config.results_dir))

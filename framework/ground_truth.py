@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.columns import frozen_column
+from framework.columns import frozen_column, read_only
 from framework.errors import RecordError
 from framework.types import Boxes, FloatArray, IntArray
 
@@ -63,7 +63,21 @@ class GroundTruth:
     def __len__(self) -> int:
         return len(self.track_id)
 
+    @classmethod
+    def trusted(cls, frame: int, track_id: IntArray, category: NDArray[np.int8], truncated: FloatArray,
+                occluded: IntArray, bbox2d: FloatArray, boxes: Boxes) -> GroundTruth:
+        """Ground truth around rows of arrays already checked as a whole (a label file's columns, another
+        record's rows): not copied or checked again, only made read-only. A file of 1,000 frames is then
+        checked once, not once per frame."""
+        out = object.__new__(cls)
+        for name, value in (("track_id", track_id), ("category", category), ("truncated", truncated),
+                            ("occluded", occluded), ("bbox2d", bbox2d)):
+            object.__setattr__(out, name, read_only(value))
+        object.__setattr__(out, "frame", frame)
+        object.__setattr__(out, "boxes", boxes)
+        return out
+
     def take(self, index: NDArray) -> GroundTruth:
-        """The rows ``index``."""
-        return GroundTruth(self.frame, self.track_id[index], self.category[index], self.truncated[index],
+        """The rows ``index`` (rows of checked ground truth: not checked again)."""
+        return GroundTruth.trusted(self.frame, self.track_id[index], self.category[index], self.truncated[index],
                            self.occluded[index], self.bbox2d[index], self.boxes.take(index))

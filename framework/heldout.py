@@ -83,6 +83,30 @@ def train_run_of(metrics: dict, runs: Sequence[tuple[Path, dict]]) -> tuple[Path
     return max(found, key=lambda run: _written_at(run[0])) if found else None
 
 
+def pairs_with(run_dir: Path, runs: Sequence[tuple[Path, dict]]) -> list[tuple[Path, float]]:
+    """The (test run, held-out threshold) pairs that the finished run ``run_dir`` completes.
+
+    A test run pairs with its latest train run (:func:`train_run_of`); a train run with every test run whose
+    latest train run it is. What :mod:`framework.reports.paper_table` will re-score, known as soon as both
+    runs of a pair exist, so a multirun can re-score in its parallel workers instead of at its serial end.
+    """
+    run_dir = Path(run_dir).resolve()
+    by_dir = {Path(d).resolve(): m for d, m in runs}
+    metrics = by_dir.get(run_dir)
+    if metrics is None:
+        return []
+    if not is_train_run(metrics):
+        found = train_run_of(metrics, runs)
+        return [] if found is None else [(run_dir, heldout_threshold(found[1]))]
+    pairs = []
+    for test_dir, test in by_dir.items():
+        if not is_train_run(test) and same_setting(test, metrics):
+            found = train_run_of(test, runs)
+            if found is not None and Path(found[0]).resolve() == run_dir:
+                pairs.append((test_dir, heldout_threshold(metrics)))
+    return pairs
+
+
 def heldout_threshold(train_metrics: dict) -> float:
     """The reporting threshold chosen on scenes 10–20: the train run's best threshold.
 

@@ -31,7 +31,7 @@ from framework.kitti.layout import KittiTrackingRoot, resolve_scenes
 from framework.kitti.poses import ego_poses_path, load_ego_poses
 from framework.plugins import PluginSpec, Registry, build_registry
 from framework.provenance import data_provenance
-from framework.timing import CompileClock, CompileNotice, Stopwatch
+from framework.timing import CompileClock, CompileNotice, StartupClock, Stopwatch
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
 
 log = logging.getLogger(__name__)
@@ -195,6 +195,7 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     detector.start_sequence(info)
     tracker.start_sequence(info)
     motions = scene_motions(info, first)
+    StartupClock.mark_first_frame()
     frames = range(first, end)
     bar = tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress)
     with clock.observed(CompileNotice(bar)):
@@ -427,9 +428,12 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
         "compile_seconds": clock.seconds,
         "compilations": clock.compilations,
         "evaluation_seconds": eval_watch.seconds,
+        "startup_seconds": StartupClock.take(),
         "timing_note": "tracker_fps times Tracker.step only (no detection, I/O or evaluation), first frame of "
                        "each scene excluded; numba compilation is measured apart (compile_seconds, every "
-                       "numba:compile event of the run) and subtracted from every timed section",
+                       "numba:compile event of the run) and subtracted from every timed section; "
+                       "startup_seconds is process start to the first frame (null for a later run of the "
+                       "same process, which paid no start-up)",
         "_detector": detector,
         "_pose_sources": pose_sources,
         "config": {"detector": settings.detector, "tracker": settings.tracker, "eval": settings.eval.__dict__,

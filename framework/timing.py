@@ -10,9 +10,11 @@ callees reports nested events). Timed sections subtract the compile time that fe
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 from numba.core import event
 
@@ -110,3 +112,42 @@ class CompileNotice:
             bar.bar_format = self.format
             bar.set_description_str(self.description, refresh=False)
             bar.unpause()
+
+
+def seconds_since_process_start() -> float | None:
+    """Wall seconds since this process started, from Linux's ``/proc`` (10 ms ticks); None elsewhere.
+
+    Why not a clock started by ``run.py``: the interpreter's own start-up and the imports before
+    ``run.py``'s first line are part of what a user waits for.
+    """
+    try:
+        after_name = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        start_ticks = int(after_name[19])  # field 22, starttime; fields after the name start at field 3
+        return time.clock_gettime(time.CLOCK_BOOTTIME) - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
+
+
+class StartupClock:
+    """Seconds from process start to the first frame of the first run in this process.
+
+    The first run of a process pays the imports, Hydra's config composition, plugin discovery and
+    numba's cache loads; later runs of a multirun in the same worker process do not, so their figure
+    is None (``metrics.json["startup_seconds"]`` is null) rather than a misleading small number.
+    """
+
+    _seconds: float | None = None
+    _marked = False
+
+    @classmethod
+    def mark_first_frame(cls) -> None:
+        """Note the time of the process's first frame (later calls do nothing)."""
+        if not cls._marked:
+            cls._marked = True
+            cls._seconds = seconds_since_process_start()
+
+    @classmethod
+    def take(cls) -> float | None:
+        """The start-up seconds, once: the run that paid them gets the figure, later runs get None."""
+        seconds, cls._seconds = cls._seconds, None
+        return seconds

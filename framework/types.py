@@ -103,8 +103,8 @@ class Boxes:
         return self.z is not None and self.half_height is not None
 
     def take(self, index: NDArray | slice) -> Boxes:
-        """Rows ``index`` of these boxes, as new boxes."""
-        return Boxes(
+        """Rows ``index`` of these boxes, as new boxes (rows of checked boxes are valid: not checked again)."""
+        return Boxes.trusted(
             self.bev[index],
             None if self.z is None else self.z[index],
             None if self.half_height is None else self.half_height[index],
@@ -121,10 +121,11 @@ class Boxes:
         """Stack several box sets (heights kept only if every part has them)."""
         if not parts:
             return Boxes.empty()
-        bev = np.concatenate([p.bev for p in parts])
+        bev = np.concatenate([p.bev for p in parts])  # rows of checked boxes: valid, so not checked again
         if all(p.has_height for p in parts):
-            return Boxes(bev, np.concatenate([p.z for p in parts]), np.concatenate([p.half_height for p in parts]))
-        return Boxes(bev)
+            return Boxes.trusted(bev, np.concatenate([p.z for p in parts]),
+                                 np.concatenate([p.half_height for p in parts]))
+        return Boxes.trusted(bev)
 
 
 @dataclass(frozen=True, slots=True)

@@ -58,7 +58,7 @@ def _standard_inputs(matches: list[FrameMatches], threshold: float) -> SequenceM
         gt_ids.append(m.gt_track_id)
         trk_ids.append(m.est_track_id[keep])
         sims.append(m.iou_scored[:, keep])
-    return SequenceMatches(gt_ids=gt_ids, tracker_ids=trk_ids, similarity=sims)
+    return SequenceMatches.from_arrays(gt_ids, trk_ids, sims)
 
 
 def operating_point_at(curves: Curves, n_gt: int, threshold: float) -> dict[str, float]:

@@ -174,9 +174,7 @@ def match_frame(gt: GroundTruth, est_boxes: Boxes, est_ids: NDArray, est_scores:
     gt_row = np.full(len(ids), -1, np.int64)
     match_iou = np.zeros(len(ids))
     if ok.any():
-        rows, cols = linear_sum_assignment(cost)
-        good = ok[rows, cols]
-        rows, cols = rows[good], cols[good]
+        rows, cols = _best_matches(ok, cost)
         gt_row[cols] = rows
         match_iou[cols] = iou[rows, cols]
     matched = gt_row >= 0
@@ -197,6 +195,22 @@ def match_frame(gt: GroundTruth, est_boxes: Boxes, est_ids: NDArray, est_scores:
         gt_track_id=gt.track_id[scored],
         iou_scored=iou[scored[relevant]],
     )
+
+
+def _best_matches(ok: NDArray[np.bool_], cost: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+    """The (GT row, estimate) pairs of the minimum-cost assignment that pass the IoU test ``ok``.
+
+    Most frames have no conflict: each GT overlaps at most one estimate and each estimate at most one
+    GT. Then every allowed pair has a strictly negative cost and the pairs form a matching, so every
+    optimal assignment contains all of them and nothing else that passes ``ok``: the allowed pairs *are*
+    the answer :func:`scipy.optimize.linear_sum_assignment` would give, without calling it. Any conflict
+    (or a zero cost, i.e. a zero score) goes to the solver.
+    """
+    if ok.sum(axis=0).max() <= 1 and ok.sum(axis=1).max() <= 1 and np.all(cost[ok] < 0.0):
+        return np.nonzero(ok)
+    rows, cols = linear_sum_assignment(cost)
+    good = ok[rows, cols]
+    return rows[good], cols[good]
 
 
 def match_sequence(labels: dict[int, GroundTruth], table: EstimateTable, frames: NDArray, calibration: Calibration,

@@ -117,14 +117,18 @@ def read_tracking_labels(path: str | Path) -> dict[int, GroundTruth]:
     starts = np.searchsorted(frame, np.arange(n_frames + 1))
     bev, z, half_height = boxes.bev, boxes.z, boxes.half_height
 
+    # Checked above as whole columns: each frame's record is a read-only slice of them, not a checked copy.
+    track_id, truncated, occluded, bbox2d = (np.ascontiguousarray(a, dtype) for a, dtype in (
+        (track_id, np.int64), (truncated, np.float64), (occluded, np.int64), (bbox2d, np.float64)))
+    category = np.ascontiguousarray(category, np.int8)
     out: dict[int, GroundTruth] = {}
     for f in range(n_frames):
         a, b = int(starts[f]), int(starts[f + 1])
         if a == b:
             out[f] = _empty(f)
             continue
-        out[f] = GroundTruth(f, track_id[a:b], category[a:b], truncated[a:b], occluded[a:b], bbox2d[a:b],
-                             Boxes(bev[a:b], z[a:b], half_height[a:b]))
+        out[f] = GroundTruth.trusted(f, track_id[a:b], category[a:b], truncated[a:b], occluded[a:b], bbox2d[a:b],
+                                     Boxes.trusted(bev[a:b], z[a:b], half_height[a:b]))
     return out
 
 

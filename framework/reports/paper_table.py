@@ -303,6 +303,21 @@ def _scene0_rows(results_dir: Path, detector: str, tracker: str, variant: str, n
     return out
 
 
+def prime_heldout(run_dir: Path, results_dir: Path) -> int:
+    """Re-score now the held-out pairs that the finished run ``run_dir`` completes; the number re-scored.
+
+    Called by each job of ``+experiment=paper_table`` as it ends (:mod:`framework.experiments`), in the
+    launcher's parallel workers, so that the table written at the grid's serial end finds every re-scoring
+    in the cache (:func:`framework.heldout.heldout_metrics`, keyed by the test run's ``metrics.json`` bytes
+    and the threshold: an entry that no longer matches is simply recomputed then).
+    """
+    runs = collect_runs(Path(results_dir))
+    pairs = heldout.pairs_with(run_dir, runs)
+    for test_dir, threshold in pairs:
+        heldout.heldout_metrics(test_dir, threshold, Path(results_dir) / "heldout")
+    return len(pairs)
+
+
 def write_paper_table(results_dir: Path) -> pd.DataFrame:
     """Write ``paper_table.md``, ``.csv``, ``.tex``, ``paper_differences.csv`` and the per-block figures."""
     results_dir = Path(results_dir)

@@ -46,6 +46,7 @@ the uncertainty of the run's fixed score threshold); read "supported" near the e
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -134,12 +135,21 @@ def bootstrap_weights(strata: NDArray, n_boot: int = N_BOOT, seed: int = SEED) -
     ``strata`` labels each unit (all equal: plain bootstrap over the units). Multinomial counts with equal
     probabilities are the same distribution as drawing indices with replacement, at a fraction of the memory.
     """
-    strata = np.asarray(strata)
+    strata = np.ascontiguousarray(strata, np.int64)
+    return _cached_weights(strata.tobytes(), n_boot, seed)
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_weights(strata_bytes: bytes, n_boot: int, seed: int) -> NDArray[np.int64]:
+    """:func:`bootstrap_weights`, drawn once per process for each (strata, n_boot, seed): a paper table asks
+    for the same units' weights once per run and metric (read-only, so no caller can spoil the cache)."""
+    strata = np.frombuffer(strata_bytes, np.int64)
     rng = np.random.default_rng(seed)
     weights = np.zeros((n_boot, len(strata)), np.int64)
     for stratum in dict.fromkeys(strata.tolist()):  # first-seen order: deterministic
         cols = np.flatnonzero(strata == stratum)
         weights[:, cols] = rng.multinomial(len(cols), np.full(len(cols), 1.0 / len(cols)), size=n_boot)
+    weights.flags.writeable = False
     return weights
 
 

@@ -87,15 +87,10 @@ class PointRCNN(Detector):
         bev = raw.boxes.bev
         keep = (prob > p.min_probability) & (bev[:, 0] < p.max_x) & (np.abs(bev[:, 1]) < p.max_abs_y)
         n = int(keep.sum())
-        return Detections(
-            frame=inputs.frame,
-            boxes=raw.boxes.take(keep),
-            score=raw.score[keep],
-            probability=prob[keep],
-            covariance=np.broadcast_to(self._covariance, (n, 5, 5)),
-            sensor="pointrcnn",
-            extras={"bbox2d": raw.bbox2d[keep]},
-        )
+        # Rows of the checked file arrays, new arrays made here: the runner checks the batch once.
+        return Detections.trusted(inputs.frame, raw.boxes.take(keep), raw.score[keep], prob[keep],
+                                  np.broadcast_to(self._covariance, (n, 5, 5)), "pointrcnn",
+                                  {"bbox2d": raw.bbox2d[keep]})
 
 
 @hookimpl

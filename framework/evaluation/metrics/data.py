@@ -17,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from framework.columns import read_only
 from framework.errors import RecordError
 
 FloatArray = NDArray[np.float64]
@@ -34,6 +35,22 @@ def _frozen_ids(values: object, name: str, frame: int) -> IntArray:
         raise RecordError(f"{name}[{frame}] repeats an id: {ids.tolist()}")
     ids.flags.writeable = False
     return ids
+
+
+def _check_unique_per_frame(per_frame: list[IntArray], name: str) -> None:
+    """Raise :class:`RecordError` naming the first frame of ``per_frame`` that repeats an id."""
+    for t, ids in enumerate(per_frame):
+        if ids.ndim != 1 or ids.dtype != np.int64:
+            raise RecordError(f"{name}[{t}] must be a 1-D int64 array; got {ids.dtype} of shape {ids.shape}")
+    if not per_frame:
+        return
+    frame = np.repeat(np.arange(len(per_frame)), [len(ids) for ids in per_frame])
+    ids = np.concatenate(per_frame)
+    order = np.lexsort((ids, frame))
+    same = (frame[order][1:] == frame[order][:-1]) & (ids[order][1:] == ids[order][:-1])
+    if same.any():
+        t = int(frame[order][1:][same][0])
+        raise RecordError(f"{name}[{t}] repeats an id: {per_frame[t].tolist()}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +100,34 @@ class SequenceMatches:
         object.__setattr__(self, "gt_ids", gt)
         object.__setattr__(self, "tracker_ids", trk)
         object.__setattr__(self, "similarity", sims)
+
+    @classmethod
+    def from_arrays(cls, gt_ids: list[IntArray], tracker_ids: list[IntArray],
+                    similarity: list[FloatArray]) -> SequenceMatches:
+        """The same checks as the constructor, done once over the whole sequence instead of frame by frame.
+
+        For the evaluation's own per-frame arrays (int64 ids, float64 similarities, made by the matcher and
+        not written afterwards): they are not copied, only made read-only. Repeated ids and similarities
+        outside [0, 1] still raise :class:`~framework.errors.RecordError`, naming the first bad frame.
+        """
+        n = len(gt_ids)
+        if len(tracker_ids) != n or len(similarity) != n:
+            raise RecordError(f"gt_ids, tracker_ids and similarity need one entry per frame; got {n}, "
+                              f"{len(tracker_ids)} and {len(similarity)}")
+        for name, per_frame in (("gt_ids", gt_ids), ("tracker_ids", tracker_ids)):
+            _check_unique_per_frame(per_frame, name)
+        for t, (g, k, sim) in enumerate(zip(gt_ids, tracker_ids, similarity, strict=True)):
+            if sim.shape != (len(g), len(k)):
+                raise RecordError(f"similarity[{t}] must have shape {(len(g), len(k))}; got {sim.shape}")
+        flat = np.concatenate([s.reshape(-1) for s in similarity]) if n else np.zeros(0)
+        if not np.all((flat >= 0) & (flat <= 1)):  # NaN fails both comparisons
+            bad = next(t for t, s in enumerate(similarity) if not np.all((s >= 0) & (s <= 1)))
+            raise RecordError(f"similarity[{bad}] must be finite and lie in [0, 1]")
+        out = object.__new__(cls)
+        object.__setattr__(out, "gt_ids", [read_only(a) for a in gt_ids])
+        object.__setattr__(out, "tracker_ids", [read_only(a) for a in tracker_ids])
+        object.__setattr__(out, "similarity", [read_only(a) for a in similarity])
+        return out
 
     @property
     def num_frames(self) -> int:
