@@ -174,7 +174,7 @@ def match_frame(gt: GroundTruth, est_boxes: Boxes, est_ids: NDArray, est_scores:
     gt_row = np.full(len(ids), -1, np.int64)
     match_iou = np.zeros(len(ids))
     if ok.any():
-        rows, cols = _best_matches(ok, cost)
+        rows, cols = best_matches(ok, cost)
         gt_row[cols] = rows
         match_iou[cols] = iou[rows, cols]
     matched = gt_row >= 0
@@ -197,7 +197,7 @@ def match_frame(gt: GroundTruth, est_boxes: Boxes, est_ids: NDArray, est_scores:
     )
 
 
-def _best_matches(ok: NDArray[np.bool_], cost: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+def best_matches(ok: NDArray[np.bool_], cost: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
     """The (GT row, estimate) pairs of the minimum-cost assignment that pass the IoU test ``ok``.
 
     Most frames have no conflict: each GT overlaps at most one estimate and each estimate at most one
@@ -215,27 +215,123 @@ def _best_matches(ok: NDArray[np.bool_], cost: NDArray[np.float64]) -> tuple[NDA
 
 def match_sequence(labels: dict[int, GroundTruth], table: EstimateTable, frames: NDArray, calibration: Calibration,
                    params: EvalParams, iou_threshold: float) -> list[FrameMatches]:
-    """:func:`match_frame` for every frame in ``frames`` (missing label frames count as empty).
+    """:func:`match_frame` for every frame in ``frames`` (missing label frames count as empty), in one pass.
 
     The image filter runs once over the whole table (:func:`image_filter` is row by row, so the masks are
-    those of :func:`keep_estimates` frame by frame); only the DontCare test is per frame.
+    those of :func:`keep_estimates` frame by frame); the DontCare test, the IoU and the forced assignments of
+    every frame run in one kernel (:func:`framework.evaluation.match_kernel.match_sequence_kernel`, the same
+    arithmetic as :func:`match_frame`); only frames with a real choice go to the solver (:func:`best_matches`).
+    The records are those of :func:`match_frame`, bit for bit (``tests/evaluation/test_sequence_matching.py``).
     """
+    from framework.evaluation.match_kernel import match_sequence_kernel
+
+    frames = np.asarray(frames, np.int64)
+    gt = _flat_ground_truth(labels, frames)
+    scored, ignored = scored_and_ignored(gt.truth, params)
+    dontcare = gt.truth.category == DONTCARE
+    dc_start = _offsets(dontcare, gt.start)
+    est = _frame_sorted_estimates(table, frames)
+    keep = np.zeros(0, bool)
+    clipped, clipped_area = np.zeros((0, 4)), np.zeros(0)
+    if est.n:
+        keep, clipped, clipped_area = image_filter(est.bev, calibration, params)
+    gt_row, match_iou, conflict, iou_start, flat_iou, relevant_index = match_sequence_kernel(
+        gt.truth.boxes.bev, gt.start, scored, ignored, np.ascontiguousarray(gt.truth.bbox2d[dontcare]),
+        dc_start, est.bev, est.start, keep, est.score, clipped, clipped_area,
+        float(params.dontcare_overlap), float(iou_threshold))
+    relevant = relevant_index >= 0
+    rel_scored = scored[relevant]  # per relevant GT row, frame by frame
+    rel_start = _offsets(relevant, gt.start)
+    for f in np.flatnonzero(conflict):  # a real choice: the solver, as match_frame
+        e = est.start[f] + np.flatnonzero(keep[est.start[f]:est.start[f + 1]])
+        iou = flat_iou[iou_start[f]:iou_start[f + 1]].reshape(-1, len(e))
+        weight = np.where(rel_scored[rel_start[f]:rel_start[f + 1]], 2.0, 1.0)
+        ok = iou > iou_threshold
+        rows, cols = best_matches(ok, np.where(ok, -est.score[e][None, :] * weight[:, None], 0.0))
+        gt_row[e[cols]] = rows
+        match_iou[e[cols]] = iou[rows, cols]
+    return _frame_records(frames, gt, scored, rel_scored, rel_start, est, keep, gt_row, match_iou, iou_start,
+                          flat_iou)
+
+
+@dataclass(frozen=True)
+class _FlatTruth:
+    truth: GroundTruth  #: every frame's rows, frame by frame (file order within a frame)
+    start: NDArray[np.int64]  #: rows of frame k: start[k]:start[k + 1]
+
+
+def _flat_ground_truth(labels: dict[int, GroundTruth], frames: NDArray[np.int64]) -> _FlatTruth:
+    parts = [labels.get(int(f)) for f in frames.tolist()]
+    parts = [p for p in parts if p is not None and len(p)]
+    counts = np.array([len(labels[int(f)]) if int(f) in labels else 0 for f in frames.tolist()], np.int64)
+    start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    if not parts:
+        return _FlatTruth(empty_ground_truth(-1), start)
+    cat = np.concatenate
+    truth = GroundTruth.trusted(-1, cat([p.track_id for p in parts]), cat([p.category for p in parts]),
+                                cat([p.truncated for p in parts]), cat([p.occluded for p in parts]),
+                                cat([p.bbox2d for p in parts]), Boxes.trusted(cat([p.boxes.bev for p in parts])))
+    return _FlatTruth(truth, start)
+
+
+@dataclass(frozen=True)
+class _SortedEstimates:
+    start: NDArray[np.int64]  #: rows of frame k: start[k]:start[k + 1] (table order within a frame)
+    bev: NDArray[np.float64]
+    score: NDArray[np.float64]
+    track_id: NDArray[np.int64]
+
+    @property
+    def n(self) -> int:
+        return int(self.start[-1])
+
+
+def _frame_sorted_estimates(table: EstimateTable, frames: NDArray[np.int64]) -> _SortedEstimates:
     order = np.argsort(table.frame, kind="stable")
-    sorted_frames = table.frame[order]
-    sorted_bev = table.boxes.bev[order]
-    if len(order):
-        keep_all, clipped, clipped_area = image_filter(sorted_bev, calibration, params)
-    bounds = np.searchsorted(sorted_frames, np.stack([frames, np.asarray(frames) + 1], axis=1))
+    lo = np.searchsorted(table.frame[order], frames, side="left")
+    hi = np.searchsorted(table.frame[order], frames, side="right")
+    counts = hi - lo
+    start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    rows = order[np.repeat(lo - start[:-1], counts) + np.arange(start[-1])] if start[-1] else order[:0]
+    return _SortedEstimates(start, np.ascontiguousarray(table.boxes.bev[rows]),
+                            np.ascontiguousarray(table.score[rows], np.float64),
+                            np.ascontiguousarray(table.track_id[rows], np.int64))
+
+
+def _offsets(mask: NDArray[np.bool_], start: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Where each frame's ``True`` rows of ``mask`` start among all ``True`` rows (frames cut by ``start``)."""
+    return np.concatenate([[0], np.cumsum(mask)]).astype(np.int64)[start]
+
+
+def _frame_records(frames: NDArray, gt: _FlatTruth, scored: NDArray, rel_scored: NDArray, rel_start: NDArray,
+                   est: _SortedEstimates, keep: NDArray, gt_row: NDArray, match_iou: NDArray, iou_start: NDArray,
+                   flat_iou: NDArray) -> list[FrameMatches]:
+    """Cut the sequence-wide results into :class:`FrameMatches` (views of shared arrays, no per-frame work)."""
+    kept = np.flatnonzero(keep)
+    kept_start = _offsets(keep, est.start)
+    frame_of = np.repeat(np.arange(len(frames)), np.diff(kept_start))
+    row = gt_row[kept]  # among the frame's relevant GT, -1 for none
+    matched = row >= 0
+    rel_global = rel_start[frame_of] + np.maximum(row, 0)
+    is_tp = np.zeros(len(kept), bool)
+    is_tp[matched] = rel_scored[rel_global[matched]]
+    scored_before = np.concatenate([[0], np.cumsum(rel_scored)]).astype(np.int64)
+    # The matched GT's position among its frame's scored GT (what the identity metrics index).
+    est_gt_row = np.full(len(kept), -1, np.int64)
+    est_gt_row[is_tp] = scored_before[rel_global[is_tp]] - scored_before[rel_start[frame_of[is_tp]]]
+    ids, scores, ious = est.track_id[kept], est.score[kept], match_iou[kept]
+    ignored = matched & ~is_tp
+    gt_scored_ids = gt.truth.track_id[scored]
+    scored_start = _offsets(scored, gt.start)
     out = []
-    for frame, (lo, hi) in zip(frames, bounds.tolist(), strict=True):
-        rows = order[lo:hi]
-        gt = labels.get(int(frame)) or empty_ground_truth(int(frame))
-        keep = keep_all[lo:hi] if hi > lo else np.zeros(0, bool)
-        dontcare = gt.bbox2d[gt.category == DONTCARE]
-        if len(dontcare) and np.any(keep):
-            keep = keep & ~inside_dontcare(clipped[lo:hi], clipped_area[lo:hi], dontcare, params.dontcare_overlap)
-        out.append(match_frame(gt, Boxes.trusted(sorted_bev[lo:hi]), table.track_id[rows], table.score[rows],
-                               calibration, params, iou_threshold, keep))
+    for f, frame in enumerate(frames.tolist()):
+        a, b = kept_start[f], kept_start[f + 1]
+        r0, r1 = rel_start[f], rel_start[f + 1]
+        iou = flat_iou[iou_start[f]:iou_start[f + 1]].reshape(r1 - r0, b - a)
+        out.append(FrameMatches(
+            frame=frame, est_track_id=ids[a:b], est_score=scores[a:b], est_gt_row=est_gt_row[a:b],
+            est_iou=ious[a:b], est_is_tp=is_tp[a:b], est_is_ignored=ignored[a:b],
+            gt_track_id=gt_scored_ids[scored_start[f]:scored_start[f + 1]], iou_scored=iou[rel_scored[r0:r1]]))
     return out
 
 
