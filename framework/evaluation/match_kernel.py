@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from framework.geometry.iou import _IOU, _overlap_kernel
+from framework.geometry.iou import bev_iou_kernel
 
 
 @njit(cache=True)
@@ -42,6 +42,57 @@ def _inside_dontcare(clipped: NDArray, area: NDArray, rows: NDArray, dontcare: N
 
 
 @njit(cache=True)
+def _forced(iou: NDArray, weights: NDArray, scores: NDArray, iou_threshold: float) -> bool:
+    """Whether the assignment is forced: each row and column with at most one overlap, every overlapping
+    pair with a negative cost (what ``best_matches`` tests before skipping the solver)."""
+    n_rel, n_kept = iou.shape
+    for i in range(n_rel):
+        count = 0
+        for j in range(n_kept):
+            if iou[i, j] > iou_threshold:
+                count += 1
+                if not -scores[j] * weights[i] < 0.0:
+                    return False
+        if count > 1:
+            return False
+    for j in range(n_kept):
+        count = 0
+        for i in range(n_rel):
+            if iou[i, j] > iou_threshold:
+                count += 1
+        if count > 1:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _frame_sizes(gt_start: NDArray, gt_scored: NDArray, gt_ignored: NDArray, dc_box: NDArray, dc_start: NDArray,
+                 est_start: NDArray, est_keep: NDArray, clipped: NDArray, clipped_area: NDArray,
+                 dontcare_overlap: float) -> tuple[NDArray, NDArray, NDArray]:
+    """Apply the DontCare test to ``est_keep``; each GT row's index among its frame's relevant rows (-1: not
+    relevant), each frame's number of kept estimates and the offsets of the frames' IoU blocks."""
+    n_frames = len(gt_start) - 1
+    relevant_index = np.full(len(gt_scored), -1, np.int64)
+    kept_count = np.zeros(n_frames, np.int64)
+    iou_start = np.zeros(n_frames + 1, np.int64)
+    for f in range(n_frames):
+        e_lo, e_hi = est_start[f], est_start[f + 1]
+        if dc_start[f + 1] > dc_start[f] and e_hi > e_lo:
+            _inside_dontcare(clipped, clipped_area, np.arange(e_lo, e_hi), dc_box, dc_start[f], dc_start[f + 1],
+                             dontcare_overlap, est_keep)
+        n_rel = 0
+        for g in range(gt_start[f], gt_start[f + 1]):
+            if gt_scored[g] or gt_ignored[g]:
+                relevant_index[g] = n_rel
+                n_rel += 1
+        for e in range(e_lo, e_hi):
+            if est_keep[e]:
+                kept_count[f] += 1
+        iou_start[f + 1] = iou_start[f] + n_rel * kept_count[f]
+    return relevant_index, kept_count, iou_start
+
+
+@njit(cache=True)
 def match_sequence_kernel(gt_bev: NDArray, gt_start: NDArray, gt_scored: NDArray, gt_ignored: NDArray,
                           dc_box: NDArray, dc_start: NDArray, est_bev: NDArray, est_start: NDArray,
                           est_keep: NDArray, est_score: NDArray, clipped: NDArray, clipped_area: NDArray,
@@ -56,42 +107,20 @@ def match_sequence_kernel(gt_bev: NDArray, gt_start: NDArray, gt_scored: NDArray
     (relevant GT × kept estimates of each frame, row-major); and per GT row its index among the frame's
     relevant rows (-1 if not relevant).
     """
+    relevant_index, kept_count, iou_start = _frame_sizes(gt_start, gt_scored, gt_ignored, dc_box, dc_start,
+                                                         est_start, est_keep, clipped, clipped_area, dontcare_overlap)
     n_frames = len(gt_start) - 1
-    n_est = est_bev.shape[0]
-    gt_row = np.full(n_est, -1, np.int64)
-    match_iou = np.zeros(n_est)
+    gt_row = np.full(est_bev.shape[0], -1, np.int64)
+    match_iou = np.zeros(est_bev.shape[0])
     conflict = np.zeros(n_frames, np.bool_)
-    iou_start = np.zeros(n_frames + 1, np.int64)
-    relevant_index = np.full(gt_bev.shape[0], -1, np.int64)
-    sizes = np.zeros(n_frames, np.int64)
-    kept_count = np.zeros(n_frames, np.int64)
-    for f in range(n_frames):
-        e_lo, e_hi = est_start[f], est_start[f + 1]
-        if dc_start[f + 1] > dc_start[f] and e_hi > e_lo:
-            _inside_dontcare(clipped, clipped_area, np.arange(e_lo, e_hi), dc_box, dc_start[f], dc_start[f + 1],
-                             dontcare_overlap, est_keep)
-        n_rel = 0
-        for g in range(gt_start[f], gt_start[f + 1]):
-            if gt_scored[g] or gt_ignored[g]:
-                relevant_index[g] = n_rel
-                n_rel += 1
-        n_kept = 0
-        for e in range(e_lo, e_hi):
-            if est_keep[e]:
-                n_kept += 1
-        kept_count[f] = n_kept
-        sizes[f] = n_rel * n_kept
-        iou_start[f + 1] = iou_start[f] + sizes[f]
     flat = np.zeros(iou_start[n_frames])
     for f in range(n_frames):
         n_kept = kept_count[f]
-        if sizes[f] == 0:
+        if iou_start[f + 1] == iou_start[f]:
             continue
-        n_rel = sizes[f] // n_kept
-        rel = np.empty((n_rel, 5))
-        kept = np.empty((n_kept, 5))
-        kept_rows = np.empty(n_kept, np.int64)
-        weights = np.empty(n_rel)
+        n_rel = (iou_start[f + 1] - iou_start[f]) // n_kept
+        rel, weights = np.empty((n_rel, 5)), np.empty(n_rel)
+        kept, kept_rows = np.empty((n_kept, 5)), np.empty(n_kept, np.int64)
         for g in range(gt_start[f], gt_start[f + 1]):
             r = relevant_index[g]
             if r >= 0:
@@ -100,34 +129,11 @@ def match_sequence_kernel(gt_bev: NDArray, gt_start: NDArray, gt_scored: NDArray
         k = 0
         for e in range(est_start[f], est_start[f + 1]):
             if est_keep[e]:
-                kept[k] = est_bev[e]
-                kept_rows[k] = e
+                kept[k], kept_rows[k] = est_bev[e], e
                 k += 1
-        iou = _overlap_kernel(rel, np.zeros(n_rel), np.full(n_rel, 0.5), kept, np.zeros(n_kept),
-                              np.full(n_kept, 0.5), _IOU, False)
-        base = iou_start[f]
-        for i in range(n_rel):
-            for j in range(n_kept):
-                flat[base + i * n_kept + j] = iou[i, j]
-        # Forced assignment: each row and column with at most one overlap, every overlapping cost < 0.
-        forced = True
-        for i in range(n_rel):
-            count = 0
-            for j in range(n_kept):
-                if iou[i, j] > iou_threshold:
-                    count += 1
-                    if not -est_score[kept_rows[j]] * weights[i] < 0.0:
-                        forced = False
-            if count > 1:
-                forced = False
-        for j in range(n_kept):
-            count = 0
-            for i in range(n_rel):
-                if iou[i, j] > iou_threshold:
-                    count += 1
-            if count > 1:
-                forced = False
-        if not forced:
+        iou = bev_iou_kernel(rel, kept)
+        flat[iou_start[f]:iou_start[f + 1]] = iou.ravel()
+        if not _forced(iou, weights, est_score[kept_rows], iou_threshold):
             conflict[f] = True
             continue
         for i in range(n_rel):

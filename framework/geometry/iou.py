@@ -247,6 +247,16 @@ def _overlap_kernel(a: NDArray, az: NDArray, ahh: NDArray, b: NDArray, bz: NDArr
     return out
 
 
+@njit(cache=True)
+def bev_iou_kernel(a: NDArray, b: NDArray) -> NDArray:
+    """:func:`bev_iou_matrix` for numba code: contiguous ``(N, 5)`` and ``(M, 5)`` float64 boxes, no checks.
+
+    The same kernel and arguments as :func:`bev_iou_matrix`, so the same bits.
+    """
+    return _overlap_kernel(a, np.zeros(a.shape[0]), np.full(a.shape[0], 0.5), b, np.zeros(b.shape[0]),
+                           np.full(b.shape[0], 0.5), _IOU, False)
+
+
 def _unit_prisms(bev: NDArray) -> tuple[NDArray, NDArray, NDArray]:
     """``bev`` with ``z = 0`` and ``half_height = 0.5``: 3-D overlap of these is the BEV overlap."""
     return bev, np.zeros(len(bev)), np.full(len(bev), 0.5)

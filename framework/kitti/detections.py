@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from framework.errors import InputError, RecordError
+from framework.kitti.parse_cache import parsed
 from framework.kitti.parsing import MAX_FRAME, read_text, split_lines
 from framework.types import Boxes
 
@@ -145,8 +146,12 @@ def read_sequence_csv(path: str | Path, keep_types: Sequence[int] = (2,)) -> dic
         Missing or empty file, a line without 15 comma-separated numbers, a non-number or NaN/inf,
         a non-integer frame or type, or negative box sizes.
     """
-    path = Path(path)
-    lines = split_lines(path, read_text(path), (15,), CSV_COLUMNS, _CSV_DESCRIPTION, separator=",")
+    return parsed(path, _parse_sequence_csv, tuple(int(t) for t in keep_types))
+
+
+def _parse_sequence_csv(path: Path, text: str, keep_types: tuple[int, ...]) -> dict[int, RawDetections]:
+    """:func:`read_sequence_csv` of the file's text (cached by content in :mod:`framework.kitti.parse_cache`)."""
+    lines = split_lines(path, text, (15,), CSV_COLUMNS, _CSV_DESCRIPTION, separator=",")
     values = lines.floats(range(15))
     frame = lines.integers(values[:, 0], 0, minimum=0, maximum=MAX_FRAME)
     kind = lines.integers(values[:, 1], 1)

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from framework.ground_truth import CATEGORY_CODES, DONTCARE, GroundTruth
-from framework.kitti.parsing import MAX_FRAME, Lines, read_text, split_lines
+from framework.kitti.parse_cache import parsed
+from framework.kitti.parsing import MAX_FRAME, Lines, split_lines
 from framework.types import Boxes
 
 #: The 17 label_02 columns (an 18th ``score`` column, as in tracker output, is tolerated and ignored).
@@ -89,8 +90,12 @@ def read_tracking_labels(path: str | Path) -> dict[int, GroundTruth]:
         non-integer frame/track id/occlusion, an unknown type, negative box sizes on a real object, or
         a track id given twice in one frame (reported on the second line).
     """
-    path = Path(path)
-    lines = split_lines(path, read_text(path), (17, 18), LABEL_COLUMNS, _DESCRIPTION)
+    return parsed(path, _parse_labels)
+
+
+def _parse_labels(path: Path, text: str) -> dict[int, GroundTruth]:
+    """:func:`read_tracking_labels` of the file's text (cached by content in :mod:`framework.kitti.parse_cache`)."""
+    lines = split_lines(path, text, (17, 18), LABEL_COLUMNS, _DESCRIPTION)
     numbers = lines.floats([0, 1, *range(3, 17)])  # every column but the type
     frame = lines.integers(numbers[:, 0], 0, minimum=0, maximum=MAX_FRAME)
     track_id = lines.integers(numbers[:, 1], 1, minimum=-1)

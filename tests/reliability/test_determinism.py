@@ -22,7 +22,7 @@ from framework.lidar.simulator import SimulatorParams, simulate_tracking_frame
 
 #: Wall-clock figures: the only keys allowed to differ between two identical runs.
 TIMING_KEYS = ("tracker_seconds", "tracker_fps", "detector_ms_per_frame", "compile_seconds", "compilations",
-               "evaluation_seconds")  # compilations: numba compiles or loads its cache, machine state
+               "evaluation_seconds", "startup_seconds")  # compilations: numba compiles or loads its cache
 
 
 def _run(results: Path, *overrides: str) -> None:
