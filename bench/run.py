@@ -19,6 +19,7 @@ Parts (``--only name[,name]``):
   written tables (``python -m framework.evaluation``'s ``rescore``: reading tables and labels plus
   ``score_scenes``), wall and CPU seconds; the run is produced first with ``run.py`` if it has no
   ``metrics.json``.
+* ``startup``: ``run.py --help`` and start-up to the first frame of a short run (``bench/part_startup.py``).
 * ``simulator``: simulated lidar sweeps/s (``bench_lidar``; its kernels are serial).
 * ``block``: wall time of the PointRCNN block of the paper table (4 runs) with 1 and with 2 jobs,
   with ``--block-command`` (the Hydra multirun, default) or, when that command fails or is given as
@@ -44,19 +45,13 @@ AB3DMOT); printed, and written as JSON to ``--profile-out`` if given.
 from __future__ import annotations
 
 import argparse
-import importlib
-import importlib.util
 import json
-import os
 import shlex
-import statistics
-import subprocess
 import sys
 import tempfile
 import time
 import traceback
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -67,26 +62,30 @@ BENCH = ROOT / "bench"
 sys.path[:] = [entry for entry in sys.path if Path(entry or ".").resolve() != BENCH] + [str(BENCH)]
 
 import machine  # noqa: E402  (bench/, found through the sys.path line above)
+from bench_output import figure_note, format_table  # noqa: E402, F401  (figure_note: re-exported for tests)
+from bench_util import (  # noqa: E402
+    RUN_PY,
+    _import_bench,
+    _import_bench_file,
+    _run_checked,
+    elapsed,
+    error_text,
+    log,
+    summary,
+)
+from part_block import (  # noqa: E402, F401  (re-exported: the tests and --help read them here)
+    BLOCK_RUNS,
+    DEFAULT_BLOCK_COMMAND,
+    bench_block_part,
+    block_command_argv,
+    fallback_run_argv,
+)
+from part_startup import bench_startup_part  # noqa: E402
 
 from framework.io import atomic_write_json  # noqa: E402
 
-RUN_PY = ROOT / "run.py"
-PARTS = ("trackers", "voxeljones", "evaluation", "simulator", "block")
+PARTS = ("trackers", "voxeljones", "evaluation", "startup", "simulator", "block")
 
-#: The paper-table block as one Hydra multirun (``conf/experiment/paper_table.yaml``). Split with
-#: shlex; ``{python}``, ``{n_jobs}`` and ``{results_dir}`` are filled in per token.
-DEFAULT_BLOCK_COMMAND = ("{python} run.py +experiment=paper_table '+row=glob(pointrcnn-*)' hydra/launcher=joblib "
-                         "hydra.launcher.n_jobs={n_jobs} force=true results_dir={results_dir}")
-#: The same block as separate runs (the fallback): overrides after ``detector=pointrcnn``.
-BLOCK_RUNS: tuple[tuple[str, ...], ...] = (
-    ("tracker=pdfmht",),
-    ("tracker=pdfmht", "tracker.detectability=false"),
-    ("tracker=pdfmht", "tracker.genuity=false"),
-    ("tracker=ab3dmot",),
-)
-BLOCK_JOBS = (1, 2)
-#: --quick: one short scene instead of the paper scenes (the same override the experiment tests use).
-QUICK_BLOCK_OVERRIDES = ('dataset.scenes=["0:0-40"]',)
 DEFAULT_OUT = BENCH / "results.json"
 EVALUATION_RUN = ROOT / "results" / "runs" / "pointrcnn" / "pdfmht"
 LIDAR_CACHE = ROOT / "results" / "cache" / "lidar"
@@ -94,63 +93,6 @@ TRACKER_PASSES = 9
 #: Environment of the one-core subprocesses (trackers, VoxelJones).
 ONE_CORE_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                 "MKL_NUM_THREADS": "1"}
-_STARTED = time.perf_counter()
-
-
-def log(message: str) -> None:
-    """Progress on stderr (stdout carries only the final table, so it can be redirected cleanly)."""
-    print(f"[{time.perf_counter() - _STARTED:7.1f}s] {message}", file=sys.stderr, flush=True)
-
-
-def summary(values: list[float]) -> dict[str, Any]:
-    """Median, min, max and repeat count of a figure, keeping every value (the spread is part of the figure)."""
-    return {"median": statistics.median(values), "min": min(values), "max": max(values), "repeats": len(values),
-            "values": list(values)}
-
-
-def error_text(error: BaseException) -> str:
-    """One line for the table and the JSON."""
-    return f"{type(error).__name__}: {error}".strip()
-
-
-def _import_bench(name: str) -> Any:
-    """Import a sibling bench script; ``bench/`` is appended to ``sys.path``, never put first, so that
-    ``import run`` elsewhere in the process still finds the project's ``run.py``."""
-    if str(BENCH) not in sys.path:
-        sys.path.append(str(BENCH))
-    return importlib.import_module(name)
-
-
-def _import_bench_file(stem: str, as_name: str) -> Any:
-    """Import ``bench/<stem>.py`` under ``as_name`` (``profile`` is also a standard-library module)."""
-    if as_name in sys.modules:
-        return sys.modules[as_name]
-    spec = importlib.util.spec_from_file_location(as_name, BENCH / f"{stem}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[as_name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def _subprocess_env(extra: dict[str, str] | None = None) -> dict[str, str]:
-    """The child environment: Agg backend for the runs' figures (no display), plus ``extra``."""
-    return {**os.environ, "MPLBACKEND": "Agg", **(extra or {})}
-
-
-def _tail(text: str, lines: int = 6) -> str:
-    """The last non-empty lines of a child's output (progress bars redraw with ``\\r``: keep the last draw)."""
-    kept = [line.rsplit("\r", 1)[-1] for line in text.splitlines() if line.strip()]
-    return "\n".join(kept[-lines:])
-
-
-def _run_checked(argv: list[str], timeout: float, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    """Run a child in the project root; a non-zero exit raises with the tail of its stderr."""
-    result = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout,
-                            env=_subprocess_env(env))
-    if result.returncode != 0:
-        raise RuntimeError(f"exit {result.returncode}: {shlex.join(argv)}\n{_tail(result.stderr or result.stdout)}")
-    return result
 
 
 # --------------------------------------------------------------------------------------------- parts
@@ -254,180 +196,17 @@ def bench_simulator_part(args: argparse.Namespace) -> dict[str, Any]:
             "note": "frame 0 simulated once first (compilation, static world) outside the timing"}
 
 
-def block_command_argv(template: str, n_jobs: int, results_dir: Path, quick: bool) -> list[str]:
-    """The block command as argv: ``template`` split with shlex, placeholders filled per token
-    (so a temporary path with spaces stays one argument), quick-mode overrides appended."""
-    argv = [token.format(python=sys.executable, n_jobs=n_jobs, results_dir=results_dir)
-            for token in shlex.split(template)]
-    return argv + list(QUICK_BLOCK_OVERRIDES if quick else ())
-
-
-def fallback_run_argv(overrides: tuple[str, ...], results_dir: Path, force: bool, quick: bool) -> list[str]:
-    """One run of the block as its own ``python run.py`` command."""
-    return [sys.executable, str(RUN_PY), "detector=pointrcnn", *overrides, f"results_dir={results_dir}",
-            *(["force=true"] if force else []), *(QUICK_BLOCK_OVERRIDES if quick else ())]
-
-
-def run_accepts_force(timeout: float) -> bool:
-    """Whether ``run.py`` has a ``force`` key: only Hydra's "Could not override 'force'" says no.
-
-    Any other failure (a broken run.py) answers yes, so the real runs fail with the real error.
-    """
-    result = subprocess.run([sys.executable, str(RUN_PY), "force=true", "--cfg", "job"], cwd=ROOT,
-                            capture_output=True, text=True, timeout=timeout, env=_subprocess_env())
-    return not (result.returncode != 0 and "Could not override 'force'" in result.stderr + result.stdout)
-
-
-def count_metrics(results_dir: Path) -> int:
-    """How many runs finished under ``results_dir`` (``metrics.json`` is written last)."""
-    return len(list((results_dir / "runs").rglob("metrics.json")))
-
-
-def time_block_command(template: str, n_jobs: int, timeout: float, quick: bool) -> tuple[float, int]:
-    """Wall seconds of the block command and how many runs it finished; raises if it failed or finished none."""
-    with tempfile.TemporaryDirectory(prefix="pb-bench-block-") as tmp:
-        argv = block_command_argv(template, n_jobs, Path(tmp), quick)
-        start = time.perf_counter()
-        _run_checked(argv, timeout)
-        seconds = time.perf_counter() - start
-        finished = count_metrics(Path(tmp))
-    if finished == 0:
-        raise RuntimeError(f"{shlex.join(argv)} exited 0 but finished no run")
-    return seconds, finished
-
-
-def time_block_fallback(n_jobs: int, force: bool, timeout: float, quick: bool) -> tuple[float, int]:
-    """Wall seconds of the 4 block runs as subprocesses, ``n_jobs`` at a time (all launched, then waited)."""
-    with tempfile.TemporaryDirectory(prefix="pb-bench-block-") as tmp:
-        results_dir = Path(tmp)
-
-        def one(overrides: tuple[str, ...]) -> None:
-            _run_checked(fallback_run_argv(overrides, results_dir, force, quick), timeout)
-            log(f"block: finished {' '.join(overrides)}")
-
-        start = time.perf_counter()
-        with ThreadPoolExecutor(max_workers=n_jobs) as pool:
-            futures = [pool.submit(one, overrides) for overrides in BLOCK_RUNS]
-            failures = [future.exception() for future in futures]
-        seconds = time.perf_counter() - start
-        finished = count_metrics(results_dir)
-    errors = [error_text(failure) for failure in failures if failure is not None]
-    if errors:
-        raise RuntimeError("; ".join(errors))
-    return seconds, finished
-
-
-def bench_block_part(args: argparse.Namespace) -> dict[str, Any]:
-    """Wall time of the PointRCNN paper-table block with 1 and 2 jobs.
-
-    The block command is tried once; if it fails, every measurement uses the fallback (one method
-    for all figures, so 1 and 2 jobs stay comparable) and the command's error is recorded.
-    """
-    out: dict[str, Any] = {"unit": "s (wall)", "figures": {}, "runs": len(BLOCK_RUNS)}
-    method = "command" if args.block_command else "fallback"
-    force = True
-    if args.block_command:
-        out["command"] = args.block_command
-    for n_jobs in BLOCK_JOBS:
-        label = f"{n_jobs} job{'s' if n_jobs > 1 else ''}"
-        seconds: list[float] = []
-        try:
-            for repeat in range(args.repeats):
-                log(f"block: {label}, repeat {repeat + 1}/{args.repeats} ({method})")
-                if method == "command":
-                    try:
-                        wall, finished = time_block_command(args.block_command, n_jobs, args.timeout, args.quick)
-                    except (RuntimeError, subprocess.TimeoutExpired) as error:
-                        if seconds or out["figures"]:  # it worked before: this is a real failure
-                            raise
-                        out["command_error"] = error_text(error)
-                        log(f"block: the block command failed, falling back to separate runs:\n{error}")
-                        method = "fallback"
-                if method == "fallback":
-                    if "force" not in out:
-                        force = run_accepts_force(args.timeout)
-                        out["force"] = force
-                        log(f"block: run.py {'accepts' if force else 'does not accept'} force=true")
-                    wall, finished = time_block_fallback(n_jobs, force, args.timeout, args.quick)
-                out["finished_runs"] = finished
-                seconds.append(wall)
-                log(f"block: {label}: {wall:.1f} s ({finished} runs)")
-            out["figures"][label] = summary(seconds)
-        except Exception as error:  # the 2-job figure is still worth having when the 1-job one failed
-            out["figures"][label] = {"error": error_text(error), **({"values": seconds} if seconds else {})}
-    out["method"] = method
-    if method == "fallback":
-        out["fallback_runs"] = [shlex.join(["python", "run.py", *fallback_run_argv(o, Path("<tmp>"), force,
-                                                                               args.quick)[2:]])
-                                for o in BLOCK_RUNS]
-    one, two = (out["figures"].get(f"{n} job{'s' if n > 1 else ''}", {}) for n in BLOCK_JOBS)
-    if "median" in one and "median" in two:
-        out["speedup_2_jobs"] = one["median"] / two["median"]
-    return out
-
-
 PART_FUNCTIONS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     "trackers": bench_trackers_part,
     "voxeljones": bench_voxeljones_part,
     "evaluation": bench_evaluation_part,
+    "startup": bench_startup_part,
     "simulator": bench_simulator_part,
     "block": bench_block_part,
 }
 
 
 # --------------------------------------------------------------------------------------------- output
-
-
-def _number(value: float) -> str:
-    """Three significant digits or so, whatever the magnitude (5599 frames/s and 0.21 s in one column)."""
-    if value >= 100:
-        return f"{value:,.0f}"
-    if value >= 10:
-        return f"{value:.1f}"
-    return f"{value:.2f}"
-
-
-def figure_note(figure: dict[str, Any]) -> str:
-    """What follows a figure's numbers in the table: its clean per-frame time, and NOISY."""
-    parts = []
-    if "clean_us_per_frame" in figure:
-        parts.append(f"clean {_number(figure['clean_us_per_frame'])} µs/frame")
-    if figure.get("noisy"):
-        parts.append("NOISY (load above the cores)")
-    return "  " + "; ".join(parts) if parts else ""
-
-
-def format_table(results: dict[str, Any]) -> str:
-    """The figures as a plain-text table: one line per figure, errors in place of numbers; after the numbers
-    the trackers' clean per-frame figure and ``NOISY`` where the load exceeded the cores."""
-    rows = [("part", "figure", "unit", "median", "min", "max", "n")]
-    notes = [""]
-    for part, data in results["parts"].items():
-        if "error" in data:
-            rows.append((part, "-", "-", f"ERROR {data['error'].splitlines()[0][:70]}", "", "", ""))
-            notes.append("")
-            continue
-        for name, figure in data["figures"].items():
-            if "error" in figure:
-                rows.append((part, name, data["unit"], f"ERROR {figure['error'].splitlines()[0][:70]}", "", "", ""))
-            else:
-                rows.append((part, name, data["unit"], _number(figure["median"]), _number(figure["min"]),
-                             _number(figure["max"]), str(figure["repeats"])))
-            notes.append(figure_note(figure))
-    widths = [max(len(row[i]) for row in rows if not row[3].startswith("ERROR") or i < 3) for i in range(7)]
-    lines = []
-    for row, note in zip(rows, notes, strict=True):
-        if row[3].startswith("ERROR"):
-            lines.append("  ".join(cell.ljust(w) for cell, w in zip(row[:3], widths[:3], strict=True)) + "  " + row[3])
-        else:
-            lines.append("  ".join(cell.ljust(w) if i < 3 else cell.rjust(w)
-                                   for i, (cell, w) in enumerate(zip(row, widths, strict=True))) + note)
-    lines.insert(1, "-" * len(lines[0]))
-    block = results["parts"].get("block", {})
-    if "speedup_2_jobs" in block:
-        how = "one Hydra multirun" if block["method"] == "command" else "separate run.py processes"
-        lines.append(f"block: 2 jobs vs 1: {block['speedup_2_jobs']:.2f}× speed-up of the median ({how})")
-    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------------- command line
@@ -531,7 +310,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         atomic_write_json(args.out, results)
     results["complete"] = True
     results["machine"]["load_average_at_end"] = machine.load_average()
-    results["elapsed_seconds"] = time.perf_counter() - _STARTED
+    results["elapsed_seconds"] = elapsed()
     atomic_write_json(args.out, results)
     log(f"done in {results['elapsed_seconds']:.0f} s -> {args.out}")
     facts = results["machine"]

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 
+from framework.assignment import linear_sum_assignment
 from framework.estimates import EstimateTable
 from framework.geometry.bev import project_to_image
 from framework.geometry.iou import bev_iou_matrix

@@ -41,8 +41,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 
+from framework.assignment import linear_sum_assignment
 from framework.evaluation.metrics.data import SequenceMatches, dense_ids
 from framework.evaluation.metrics.hota import ALPHAS, EPS
 from framework.evaluation.metrics.paper import Records

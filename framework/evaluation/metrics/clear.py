@@ -14,8 +14,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
+from framework.assignment import linear_sum_assignment
 from framework.evaluation.metrics.data import SequenceMatches, dense_ids
 
 #: Tolerance of the threshold tests, as in TrackEval (machine epsilon of float64).

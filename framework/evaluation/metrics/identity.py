@@ -11,8 +11,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
+from framework.assignment import linear_sum_assignment
 from framework.evaluation.metrics.data import SequenceMatches, dense_ids
 
 #: Integer fields, summed by :func:`combine_identity`.
