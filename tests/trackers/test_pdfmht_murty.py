@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from plugins.trackers.pdfmht import murty
 from plugins.trackers.pdfmht.murty import best_assignment, mht_k_best, murty_k_best
+from plugins.trackers.pdfmht.murty_search import k_best
 
 TOL = 1e-9
 
@@ -248,26 +248,16 @@ def test_mht_k_best_accepts_membership_masks() -> None:
     assert [(c, h, v.tolist()) for c, h, v in by_index] == [(c, h, v.tolist()) for c, h, v in by_mask]
 
 
-def test_mht_k_best_never_solves_hopeless_hypotheses(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_mht_k_best_never_solves_hopeless_hypotheses() -> None:
     # a prior hypothesis whose weight exceeds every cost in the answer must cost no solve at all
-    calls: list[tuple[int, int]] = []
-
-    def counting_lsa(matrix: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        calls.append(matrix.shape)
-        return linear_sum_assignment(matrix)
-
-    monkeypatch.setattr(murty, "linear_sum_assignment", counting_lsa)
     cost = random_cost(np.random.default_rng(13), 6, 6, 0.0, integer=False)
-    rows = np.arange(6)
-    murty_k_best(cost, 5)
-    alone = len(calls)
-    calls.clear()
-    result = mht_k_best(cost, [(0.0, rows), (1e3, rows), (np.inf, rows)], 5)
-    assert {h for _, h, _ in result} == {0}
-    assert len(calls) == alone
-    calls.clear()
-    murty_k_best(cost, 1)
-    assert len(calls) == 1  # the best matching alone: no Murty child is solved
+    rows = np.arange(6, dtype=np.int64)
+    alone = k_best(cost, rows, np.array([0, 6]), np.zeros(1), 5)[3]
+    three = np.concatenate([rows, rows, rows])
+    _, hyps, _, solved = k_best(cost, three, np.array([0, 6, 12, 18]), np.array([0.0, 1e3, np.inf]), 5)
+    assert set(hyps.tolist()) == {0}
+    assert solved == alone
+    assert k_best(cost, rows, np.array([0, 6]), np.zeros(1), 1)[3] == 1  # the best alone: no Murty child solved
 
 
 def test_mht_k_best_rejects_bad_hypotheses() -> None:
