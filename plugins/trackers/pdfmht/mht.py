@@ -26,7 +26,8 @@ from numpy.typing import NDArray
 from plugins.trackers.pdfmht import motion
 from plugins.trackers.pdfmht.association import Measurements, association_cost
 from plugins.trackers.pdfmht.integrator import Integrator
-from plugins.trackers.pdfmht.murty import mht_k_best
+from plugins.trackers.pdfmht.mht_kernels import children, first_distinct, priors
+from plugins.trackers.pdfmht.murty_search import k_best
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
 
@@ -84,27 +85,28 @@ class MurtyMHT:
         hyps.members &= alive[None, :]
         rows = np.flatnonzero(alive)
         cost, gated = association_cost(s, self.rules, rows, z, obj_vis)
-        cost = np.where(gated, np.inf, cost)
-        priors = self._priors(rows, obj_vis)
-        results = mht_k_best(cost, priors, hyps.n_hypotheses)
-        parent, det, membership = _children(results, priors, rows, len(z.bev))
-        costs = np.array([c for c, _, _ in results]) if results else np.zeros(1)
-        children, weight = self._update_children(parent, det, z, obj_vis)
-        self._prune_and_merge(children, weight, costs, membership)
+        cost[gated] = np.inf
+        member_rows, starts, weights = self._priors(rows, obj_vis)
+        costs, hyp, row_to_col, _ = k_best(cost, member_rows, starts, weights, hyps.n_hypotheses)
+        parent, det, membership = children(hyp, row_to_col, member_rows, starts, rows, self.params.n_objects,
+                                           len(z.bev))
+        if not len(costs):
+            costs = np.zeros(1)
+        new, weight = self._update_children(parent, det, z, obj_vis)
+        self._prune_and_merge(new, weight, costs, membership)
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
 
-    def _priors(self, rows: NDArray, obj_vis: NDArray) -> list[tuple[float, NDArray]]:
-        """Each prior hypothesis's cost plus the cost that all its objects are missed (step 1), and its rows."""
+    def _priors(self, rows: NDArray, obj_vis: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """Each prior hypothesis's rows and its cost plus the cost that all its objects are missed (step 1).
+
+        As :func:`.mht_kernels.priors`: (member rows, their start per hypothesis, weights).
+        """
         s, hyps = self.slots, self.hypotheses
         rd = s.exist[rows] * s.detectability[rows]
         all_missed = -np.log(np.maximum(1.0 - rd * obj_vis[rows], 1e-300))
         row_of_slot = np.full(self.params.n_objects, -1)
         row_of_slot[rows] = np.arange(len(rows))
-        priors = []
-        for h in range(len(hyps.cost)):
-            member_rows = row_of_slot[hyps.members[h]]
-            priors.append((float(hyps.cost[h] + all_missed[member_rows].sum()), member_rows))
-        return priors
+        return priors(hyps.members, row_of_slot, all_missed, hyps.cost)
 
     def _update_children(self, parent: NDArray, det: NDArray, z: Measurements, obj_vis: NDArray
                          ) -> tuple[Slots, NDArray]:
@@ -144,30 +146,7 @@ class MurtyMHT:
         members = np.zeros((len(costs), k), bool)
         members[:, : len(keep)] = membership[:, keep]
         # Merge hypotheses with identical membership (keep the cheapest).
-        order = np.argsort(costs, kind="stable")
-        _, first = np.unique(members[order], axis=0, return_index=True)
-        chosen = np.sort(order[first])
+        chosen = first_distinct(members, np.argsort(costs, kind="stable"))
         hyps.cost = costs[chosen] - costs[chosen].min()
         hyps.members = members[chosen]
 
-
-def _children(results: list, priors: list, rows: NDArray, n_detections: int) -> tuple[NDArray, NDArray, NDArray]:
-    """Distinct children (step 3): parent slot (−1 = new) and detection (−1 = missed) of each, and membership."""
-    keys: dict[tuple[int, int], int] = {}
-    child_members = []
-    for _, h, row_to_col in results:
-        members = []
-        assigned = np.zeros(n_detections, bool)
-        for r in priors[h][1]:
-            j = int(row_to_col[r])
-            if j >= 0:
-                assigned[j] = True
-            members.append(keys.setdefault((int(rows[r]), j), len(keys)))
-        for j in np.flatnonzero(~assigned):
-            members.append(keys.setdefault((-1, int(j)), len(keys)))
-        child_members.append(members)
-    key_array = np.array(list(keys), dtype=np.int64).reshape(-1, 2)
-    membership = np.zeros((len(results), len(keys)), bool)
-    for h, members in enumerate(child_members):
-        membership[h, members] = True
-    return key_array[:, 0], key_array[:, 1], membership
