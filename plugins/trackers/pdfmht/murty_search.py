@@ -179,6 +179,26 @@ def _ordered_before(cost: NDArray, hyp: NDArray, values: NDArray, x: int, y: int
 
 
 @njit(cache=True)
+def _pairable_rows(rows: NDArray, starts: NDArray, pairable: NDArray) -> tuple[NDArray, NDArray, int]:
+    """Each hypothesis's rows that have a finite entry, and the most any hypothesis has (at least 1).
+
+    A row with no finite entry can only miss in every subproblem: it is never live, never partitioned
+    and never paired, so the search can leave it out (its value stays −1) and stays small.
+    """
+    n_hyp = starts.size - 1
+    kept, kept_starts = np.empty(rows.size, np.int64), np.zeros(n_hyp + 1, np.int64)
+    width, p = 1, 0
+    for h in range(n_hyp):
+        for a in range(starts[h], starts[h + 1]):
+            if pairable[rows[a]]:
+                kept[p] = rows[a]
+                p += 1
+        kept_starts[h + 1] = p
+        width = max(width, p - kept_starts[h])
+    return kept[:p], kept_starts, width
+
+
+@njit(cache=True)
 def k_best(cost: NDArray[np.float64], rows: NDArray[np.int64], starts: NDArray[np.int64],
            weights: NDArray[np.float64], k: int) -> tuple[NDArray, NDArray, NDArray, int]:
     """The ``k`` best (hypothesis, matching) pairs of the lazy search (module docstring).
@@ -191,20 +211,22 @@ def k_best(cost: NDArray[np.float64], rows: NDArray[np.int64], starts: NDArray[n
     """
     n, m = cost.shape
     n_hyp = weights.size
-    width = 1
-    for h in range(n_hyp):
-        width = max(width, starts[h + 1] - starts[h])
     floor = np.zeros(n)
+    pairable = np.zeros(n, np.bool_)
     for i in range(n):
         for j in range(m):
             floor[i] = min(floor[i], cost[i, j])
+            pairable[i] |= cost[i, j] < np.inf
+    bounds = np.empty(n_hyp)  # over every row: a row that cannot pair adds 0.0, but it shapes numpy's summation
+    for h in range(n_hyp):
+        bounds[h] = weights[h] + gather_sum(floor, rows, starts[h], starts[h + 1] - starts[h])
+    rows, starts, width = _pairable_rows(rows, starts, pairable)
     cap = n_hyp + k * width + 1  # solves: the roots, plus at most `width` children per emitted solution
     heap, hk = np.empty((2 * cap, 4), np.int64), np.empty(2 * cap)
     size = 0
     for h in range(n_hyp):
-        bound = weights[h] + gather_sum(floor, rows, starts[h], starts[h + 1] - starts[h])
-        if np.isfinite(bound):
-            size = _push(heap, hk, size, bound, _ROOT, h, h, 0)
+        if np.isfinite(bounds[h]):
+            size = _push(heap, hk, size, bounds[h], _ROOT, h, h, 0)
     node_int = np.empty((cap, 5), np.int64)  # hypothesis, split rows, parent, banned row, banned value
     node_fixed = np.zeros((cap, width), np.bool_)
     node_values = np.empty((cap, width), np.int64)
