@@ -113,13 +113,13 @@ def _assign_live(cost: NDArray, rows: NDArray, r0: int, allowed: NDArray, miss_o
 
 
 @njit(cache=True)
-def _before(hk: NDArray, hkind: NDArray, hseq: NDArray, x: int, y: int) -> bool:
+def _before(hk: NDArray, heap: NDArray, x: int, y: int) -> bool:
     """Heap entry ``x`` pops before ``y``: (key, kind, seq) compared as a tuple."""
     if hk[x] != hk[y]:
         return hk[x] < hk[y]
-    if hkind[x] != hkind[y]:
-        return hkind[x] < hkind[y]
-    return hseq[x] < hseq[y]
+    if heap[x, 0] != heap[y, 0]:
+        return heap[x, 0] < heap[y, 0]
+    return heap[x, 1] < heap[y, 1]
 
 
 @njit(cache=True)
@@ -136,7 +136,7 @@ def _push(heap: NDArray, hk: NDArray, size: int, key: float, kind: int, seq: int
     heap[pos, 0], heap[pos, 1], heap[pos, 2], heap[pos, 3] = kind, seq, pa, pb
     while pos > 0:
         up = (pos - 1) // 2
-        if not _before(hk, heap[:, 0], heap[:, 1], pos, up):
+        if not _before(hk, heap, pos, up):
             break
         hk[pos], hk[up] = hk[up], hk[pos]
         _swap(heap, pos, up)
@@ -155,9 +155,9 @@ def _pop(heap: NDArray, hk: NDArray, size: int) -> int:
         child = 2 * pos + 1
         if child >= last:
             break
-        if child + 1 < last and _before(hk, heap[:, 0], heap[:, 1], child + 1, child):
+        if child + 1 < last and _before(hk, heap, child + 1, child):
             child += 1
-        if not _before(hk, heap[:, 0], heap[:, 1], child, pos):
+        if not _before(hk, heap, child, pos):
             break
         hk[pos], hk[child] = hk[child], hk[pos]
         _swap(heap, pos, child)
