@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from plugins.trackers.pdfmht.mht_kernels import children, first_distinct, priors
+from plugins.trackers.pdfmht.mht_kernels import children, first_distinct, merge, priors, prune_keep
 
 
 def _reference_children(results: list, member_rows: list, rows: NDArray, n_detections: int) -> tuple:
@@ -85,3 +85,27 @@ def test_first_distinct_equals_numpy_unique_merge() -> None:
         order = np.argsort(costs, kind="stable")
         _, first = np.unique(members[order], axis=0, return_index=True)
         assert first_distinct(members, order).tolist() == np.sort(order[first]).tolist()
+
+
+def test_prune_and_merge_kernels_equal_the_former_numpy() -> None:
+    rng = np.random.default_rng(10)
+    for _ in range(500):
+        n, n_hyp, k = int(rng.integers(0, 40)), int(rng.integers(1, 8)), int(rng.integers(1, 20))
+        weight = np.where(rng.random(n) < 0.3, 0.0, rng.integers(0, 4, n) / 4.0)  # ties and zeros
+        support = rng.integers(1, 3, n).astype(float)
+        exist = np.where(rng.random(n) < 0.2, 0.0, rng.random(n))
+        w = weight * support * (exist > 0)
+        expected = np.sort(np.argsort(-w, kind="stable")[:k])
+        expected = expected[w[expected] > 0]
+        keep = prune_keep(weight, support, exist, k)
+        assert keep.tolist() == expected.tolist()
+        membership = rng.random((n_hyp, n)) < 0.5
+        costs = rng.integers(0, 3, n_hyp).astype(float) + 0.5
+        members = np.zeros((n_hyp, k), bool)
+        members[:, : len(keep)] = membership[:, keep]
+        order = np.argsort(costs, kind="stable")
+        _, first = np.unique(members[order], axis=0, return_index=True)
+        chosen = np.sort(order[first])
+        got_cost, got_members = merge(membership, keep, costs, k)
+        assert got_cost.tolist() == (costs[chosen] - costs[chosen].min()).tolist()
+        assert got_members.tolist() == members[chosen].tolist()

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from plugins.trackers.pdfmht import motion
 from plugins.trackers.pdfmht.association import Measurements, association_cost
 from plugins.trackers.pdfmht.integrator import Integrator
-from plugins.trackers.pdfmht.mht_kernels import children, first_distinct, priors
+from plugins.trackers.pdfmht.mht_kernels import children, merge, priors, prune_keep
 from plugins.trackers.pdfmht.murty_search import k_best
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
@@ -139,14 +139,7 @@ class MurtyMHT:
         """Prune children to the slot capacity by weight × hypothesis support (SPEC §1.9), write them back, merge."""
         hyps, k = self.hypotheses, self.params.n_objects
         support = np.exp(-(costs - costs.min())) @ membership
-        weight = weight * support * (children.exist > 0)
-        keep = np.sort(np.argsort(-weight, kind="stable")[:k])
-        keep = keep[weight[keep] > 0]
+        keep = prune_keep(weight, support, children.exist, k)
         self.slots.assign(children.take(keep))
-        members = np.zeros((len(costs), k), bool)
-        members[:, : len(keep)] = membership[:, keep]
-        # Merge hypotheses with identical membership (keep the cheapest).
-        chosen = first_distinct(members, np.argsort(costs, kind="stable"))
-        hyps.cost = costs[chosen] - costs[chosen].min()
-        hyps.members = members[chosen]
+        hyps.cost, hyps.members = merge(membership, keep, costs, k)  # identical memberships: the cheapest stays
 

@@ -110,3 +110,44 @@ def first_distinct(members: NDArray[np.bool_], order: NDArray[np.int64]) -> NDAr
                     break
         keep[x] = not duplicate
     return np.flatnonzero(keep)
+
+
+@njit(cache=True)
+def prune_keep(weight: NDArray[np.float64], support: NDArray[np.float64], exist: NDArray[np.float64], k: int
+               ) -> NDArray[np.int64]:
+    """The children kept (step 4), ascending: the ``k`` of highest weight × support (alive only), ties by index, > 0."""
+    n = weight.size
+    score = np.empty(n)
+    for c in range(n):
+        score[c] = -(weight[c] * support[c] * (1.0 if exist[c] > 0 else 0.0))
+    top = np.sort(np.argsort(score, kind="mergesort")[:k])
+    n_kept = 0
+    for c in top:
+        n_kept += -score[c] > 0
+    kept = np.empty(n_kept, np.int64)
+    n_kept = 0
+    for c in top:
+        if -score[c] > 0:
+            kept[n_kept] = c
+            n_kept += 1
+    return kept
+
+
+@njit(cache=True)
+def merge(membership: NDArray[np.bool_], keep: NDArray[np.int64], costs: NDArray[np.float64], k: int
+          ) -> tuple[NDArray, NDArray]:
+    """Posterior hypotheses over the kept children in slots ``0..len(keep)``, identical ones merged (the cheapest
+    stays): (costs relative to the best, memberships ``(H', k)``)."""
+    n_hyp = costs.size
+    members = np.zeros((n_hyp, k), np.bool_)
+    for h in range(n_hyp):
+        for s in range(keep.size):
+            members[h, s] = membership[h, keep[s]]
+    chosen = first_distinct(members, np.argsort(costs, kind="mergesort"))
+    best = np.inf
+    for h in chosen:
+        best = min(best, costs[h])
+    out = np.empty(chosen.size)
+    for a in range(chosen.size):
+        out[a] = costs[chosen[a]] - best
+    return out, members[chosen]
