@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from plugins.trackers.pdfmht.mht_kernels import children, first_distinct, merge, priors, prune_keep
+from plugins.trackers.pdfmht.mht_kernels import children, first_distinct, merge, priors, prune_keep, split_children
 
 
 def _reference_children(results: list, member_rows: list, rows: NDArray, n_detections: int) -> tuple:
@@ -109,3 +109,15 @@ def test_prune_and_merge_kernels_equal_the_former_numpy() -> None:
         got_cost, got_members = merge(membership, keep, costs, k)
         assert got_cost.tolist() == (costs[chosen] - costs[chosen].min()).tolist()
         assert got_members.tolist() == members[chosen].tolist()
+
+
+def test_split_children_equals_the_former_masks() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n = int(rng.integers(0, 30))
+        parent, det = rng.integers(-1, 5, n), rng.integers(-1, 4, n)
+        source, matched, missed, new = split_children(parent, det)
+        assert source.tolist() == np.maximum(parent, 0).tolist()
+        assert matched.tolist() == np.flatnonzero((parent >= 0) & (det >= 0)).tolist()
+        assert missed.tolist() == np.flatnonzero((parent >= 0) & (det < 0)).tolist()
+        assert new.tolist() == np.flatnonzero(parent < 0).tolist()

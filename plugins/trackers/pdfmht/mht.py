@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from plugins.trackers.pdfmht import motion
 from plugins.trackers.pdfmht.association import Measurements, association_cost
 from plugins.trackers.pdfmht.integrator import Integrator
-from plugins.trackers.pdfmht.mht_kernels import children, merge, priors, prune_keep
+from plugins.trackers.pdfmht.mht_kernels import children, merge, priors, prune_keep, split_children
 from plugins.trackers.pdfmht.murty_search import k_best
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
@@ -112,27 +112,24 @@ class MurtyMHT:
                          ) -> tuple[Slots, NDArray]:
         """Every child computed from its parent (step 3), and its pruning weight before hypothesis support."""
         p, rules = self.params, self.rules
-        children = self.slots.take(np.maximum(parent, 0))
-        vis = obj_vis[np.maximum(parent, 0)]
-        matched = np.flatnonzero((parent >= 0) & (det >= 0))
-        missed = np.flatnonzero((parent >= 0) & (det < 0))
-        new = np.flatnonzero(parent < 0)
+        source, matched, missed, new = split_children(parent, det)
+        children = self.slots.take(source)
         weight = np.zeros(len(parent))
         if len(matched):
-            motion.update(children.mean, children.cov, matched, z.bev[det[matched]], z.noise[det[matched]],
-                          p.flip_tolerance)
+            motion.update_pairs(children.mean, children.cov, matched, det[matched], z.bev, z.noise, p.flip_tolerance)
             weight[matched] = rules.matched(children, matched, z.probability[det[matched]])
         if len(missed):
-            rules.missed(children, missed, vis[missed])
-        new_exist = rules.new_existence(z.occupancy[det[new]], z.probability[det[new]])
+            rules.missed(children, missed, obj_vis[parent[missed]])
+        new_det = det[new]
+        new_exist = rules.new_existence(z.occupancy[new_det], z.probability[new_det])
         if len(new):
-            motion.birth(children.mean, children.cov, new, z.bev[det[new]], z.noise[det[new]],
+            motion.birth(children.mean, children.cov, new, z.bev[new_det], z.noise[new_det],
                          p.new_speed_variance, p.new_turn_variance)
-            rules.born(children, new, new_exist, z.probability[det[new]])
+            rules.born(children, new, new_exist, z.probability[new_det])
             children.label[new] = np.arange(children.next_label, children.next_label + len(new))
             children.next_label += len(new)
         weight[missed] = children.reported_score[missed]
-        weight[new] = new_exist * z.probability[det[new]]
+        weight[new] = new_exist * z.probability[new_det]
         return children, weight
 
     def _prune_and_merge(self, children: Slots, weight: NDArray, costs: NDArray, membership: NDArray) -> None:

@@ -151,3 +151,27 @@ def merge(membership: NDArray[np.bool_], keep: NDArray[np.int64], costs: NDArray
     for a in range(chosen.size):
         out[a] = costs[chosen[a]] - best
     return out, members[chosen]
+
+
+@njit(cache=True)
+def split_children(parent: NDArray[np.int64], det: NDArray[np.int64]) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """(slot each child is copied from, matched, missed, new children), ascending; a new child copies slot 0."""
+    n = parent.size
+    source = np.empty(n, np.int64)
+    counts = np.zeros(3, np.int64)
+    kind = np.empty(n, np.int64)  # 0 matched, 1 missed, 2 new
+    for c in range(n):
+        source[c] = max(parent[c], 0)
+        kind[c] = 2 if parent[c] < 0 else (0 if det[c] >= 0 else 1)
+        counts[kind[c]] += 1
+    matched, missed, new = np.empty(counts[0], np.int64), np.empty(counts[1], np.int64), np.empty(counts[2], np.int64)
+    counts[:] = 0
+    for c in range(n):
+        if kind[c] == 0:
+            matched[counts[0]] = c
+        elif kind[c] == 1:
+            missed[counts[1]] = c
+        else:
+            new[counts[2]] = c
+        counts[kind[c]] += 1
+    return source, matched, missed, new
