@@ -11,7 +11,15 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from plugins.trackers.pdfmht.mht_kernels import children, first_distinct, merge, priors, prune_keep, split_children
+from plugins.trackers.pdfmht.mht_kernels import (
+    children,
+    first_distinct,
+    merge,
+    miss_probability,
+    priors,
+    prune_keep,
+    split_children,
+)
 
 
 def _reference_children(results: list, member_rows: list, rows: NDArray, n_detections: int) -> tuple:
@@ -121,3 +129,20 @@ def test_split_children_equals_the_former_masks() -> None:
         assert matched.tolist() == np.flatnonzero((parent >= 0) & (det >= 0)).tolist()
         assert missed.tolist() == np.flatnonzero((parent >= 0) & (det < 0)).tolist()
         assert new.tolist() == np.flatnonzero(parent < 0).tolist()
+
+
+def test_miss_probability_equals_the_former_numpy() -> None:
+    rng = np.random.default_rng(12)
+    for _ in range(100):
+        n = int(rng.integers(1, 30))
+        exist, detectability, vis = rng.random(n), rng.random(n), rng.random(n)
+        exist[rng.random(n) < 0.2] = 1.0
+        vis[rng.random(n) < 0.3] = 1.0
+        detectability[rng.random(n) < 0.3] = 1.0
+        rows = np.flatnonzero(rng.random(n) < 0.6)
+        survive, row_of_slot = miss_probability(exist, detectability, vis, rows)
+        rd = exist[rows] * detectability[rows]
+        assert survive.tolist() == np.maximum(1.0 - rd * vis[rows], 1e-300).tolist()
+        expected = np.full(n, -1)
+        expected[rows] = np.arange(len(rows))
+        assert row_of_slot.tolist() == expected.tolist()

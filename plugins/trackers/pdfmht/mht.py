@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from plugins.trackers.pdfmht import motion
 from plugins.trackers.pdfmht.association import Measurements, association_cost
 from plugins.trackers.pdfmht.integrator import Integrator
-from plugins.trackers.pdfmht.mht_kernels import children, merge, priors, prune_keep, split_children
+from plugins.trackers.pdfmht.mht_kernels import children, merge, miss_probability, priors, prune_keep, split_children
 from plugins.trackers.pdfmht.murty_search import k_best
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
@@ -102,11 +102,8 @@ class MurtyMHT:
         As :func:`.mht_kernels.priors`: (member rows, their start per hypothesis, weights).
         """
         s, hyps = self.slots, self.hypotheses
-        rd = s.exist[rows] * s.detectability[rows]
-        all_missed = -np.log(np.maximum(1.0 - rd * obj_vis[rows], 1e-300))
-        row_of_slot = np.full(self.params.n_objects, -1)
-        row_of_slot[rows] = np.arange(len(rows))
-        return priors(hyps.members, row_of_slot, all_missed, hyps.cost)
+        survive, row_of_slot = miss_probability(s.exist, s.detectability, obj_vis, rows)
+        return priors(hyps.members, row_of_slot, -np.log(survive), hyps.cost)  # numpy's log (see association_cost)
 
     def _update_children(self, parent: NDArray, det: NDArray, z: Measurements, obj_vis: NDArray
                          ) -> tuple[Slots, NDArray]:

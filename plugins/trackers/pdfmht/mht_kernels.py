@@ -16,6 +16,19 @@ from plugins.trackers.pdfmht.murty_sum import gather_sum
 
 
 @njit(cache=True)
+def miss_probability(exist: NDArray, detectability: NDArray, obj_vis: NDArray, rows: NDArray
+                     ) -> tuple[NDArray, NDArray]:
+    """P(object ``rows[a]`` is missed) = 1 − r·d·v (floored at 1e-300, for the log), and each slot's row (−1: none)."""
+    out = np.empty(rows.size)
+    row_of_slot = np.full(exist.size, -1, np.int64)
+    for a in range(rows.size):
+        k = rows[a]
+        out[a] = max(1.0 - exist[k] * detectability[k] * obj_vis[k], 1e-300)
+        row_of_slot[k] = a
+    return out, row_of_slot
+
+
+@njit(cache=True)
 def priors(members: NDArray[np.bool_], row_of_slot: NDArray[np.int64], all_missed: NDArray[np.float64],
            cost: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
     """Each prior hypothesis's rows and weight (step 1 of :mod:`.mht`): (rows, starts, weights).
