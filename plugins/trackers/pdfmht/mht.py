@@ -6,7 +6,8 @@ cost (negative log weight). Each frame:
 1. every prior hypothesis h gets the cost ``w_h + Σ_{i∈h} −log(1 − r_i·d_i·v_i)`` (the probability
    that all its objects are missed — the fusion code's "huge deal" term, needed because hypotheses
    holding different objects are compared; within one hypothesis it is a constant);
-2. Murty's k-best over all hypotheses jointly (:func:`.murty.mht_k_best`) on the single-hypothesis
+2. Murty's k-best over all hypotheses jointly (:func:`.murty.mht_k_best`; the tracker calls its compiled
+   search :func:`.murty_search.k_best` directly, its inputs being its own) on the single-hypothesis
    cost matrix of SPEC §1.7 gives the N best (prior hypothesis, association) pairs;
 3. every distinct child object — (slot, detection) updated, (slot, miss) missed, (new, detection)
    born — is computed once and shared by the posterior hypotheses that contain it;
@@ -16,6 +17,9 @@ cost (negative log weight). Each frame:
 The occupancy grid is shared by all hypotheses (as the authors'); track-based visibility uses the
 best hypothesis's objects. Reports come from the best hypothesis. Labels are given at birth (as v1)
 and inherited by every child, so a lineage keeps its label whichever hypothesis is best.
+
+The per-hypothesis loops of steps 1, 3 and 4 are numba kernels (:mod:`.mht_kernels`, issue 17): as Python
+loops they cost more than the filters they feed.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The compiled per-hypothesis loops of :mod:`.mht`: prior weights, distinct children, merging.
+"""The compiled per-hypothesis loops of :mod:`.mht`: prior weights, distinct children, pruning, merging.
 
 Why compiled: each is a loop over hypotheses (and their objects) that ran as Python code every frame,
 with a dictionary of children and a ``np.unique`` over rows; with ten hypotheses those loops cost more
