@@ -6,7 +6,8 @@ cost (negative log weight). Each frame:
 1. every prior hypothesis h gets the cost ``w_h + Σ_{i∈h} −log(1 − r_i·d_i·v_i)`` (the probability
    that all its objects are missed — the fusion code's "huge deal" term, needed because hypotheses
    holding different objects are compared; within one hypothesis it is a constant);
-2. Murty's k-best over all hypotheses jointly (:func:`.murty.mht_k_best`) on the single-hypothesis
+2. Murty's k-best over all hypotheses jointly (:func:`.murty.mht_k_best`; the tracker calls its compiled
+   search :func:`.murty_search.k_best` directly, its inputs being its own) on the single-hypothesis
    cost matrix of SPEC §1.7 gives the N best (prior hypothesis, association) pairs;
 3. every distinct child object — (slot, detection) updated, (slot, miss) missed, (new, detection)
    born — is computed once and shared by the posterior hypotheses that contain it;
@@ -16,6 +17,9 @@ cost (negative log weight). Each frame:
 The occupancy grid is shared by all hypotheses (as the authors'); track-based visibility uses the
 best hypothesis's objects. Reports come from the best hypothesis. Labels are given at birth (as v1)
 and inherited by every child, so a lineage keeps its label whichever hypothesis is best.
+
+The per-hypothesis loops of steps 1, 3 and 4 are numba kernels (:mod:`.mht_kernels`, issue 17): as Python
+loops they cost more than the filters they feed.
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ from numpy.typing import NDArray
 from plugins.trackers.pdfmht import motion
 from plugins.trackers.pdfmht.association import Measurements, association_cost
 from plugins.trackers.pdfmht.integrator import Integrator
-from plugins.trackers.pdfmht.murty import mht_k_best
+from plugins.trackers.pdfmht.mht_kernels import children, merge, miss_probability, priors, prune_keep, split_children
+from plugins.trackers.pdfmht.murty_search import k_best
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
 
@@ -84,90 +89,55 @@ class MurtyMHT:
         hyps.members &= alive[None, :]
         rows = np.flatnonzero(alive)
         cost, gated = association_cost(s, self.rules, rows, z, obj_vis)
-        cost = np.where(gated, np.inf, cost)
-        priors = self._priors(rows, obj_vis)
-        results = mht_k_best(cost, priors, hyps.n_hypotheses)
-        parent, det, membership = _children(results, priors, rows, len(z.bev))
-        costs = np.array([c for c, _, _ in results]) if results else np.zeros(1)
-        children, weight = self._update_children(parent, det, z, obj_vis)
-        self._prune_and_merge(children, weight, costs, membership)
+        cost[gated] = np.inf
+        member_rows, starts, weights = self._priors(rows, obj_vis)
+        costs, hyp, row_to_col, _ = k_best(cost, member_rows, starts, weights, hyps.n_hypotheses)
+        parent, det, membership = children(hyp, row_to_col, member_rows, starts, rows, self.params.n_objects,
+                                           len(z.bev))
+        if not len(costs):
+            costs = np.zeros(1)
+        new, weight = self._update_children(parent, det, z, obj_vis)
+        self._prune_and_merge(new, weight, costs, membership)
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
 
-    def _priors(self, rows: NDArray, obj_vis: NDArray) -> list[tuple[float, NDArray]]:
-        """Each prior hypothesis's cost plus the cost that all its objects are missed (step 1), and its rows."""
+    def _priors(self, rows: NDArray, obj_vis: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """Each prior hypothesis's rows and its cost plus the cost that all its objects are missed (step 1).
+
+        As :func:`.mht_kernels.priors`: (member rows, their start per hypothesis, weights).
+        """
         s, hyps = self.slots, self.hypotheses
-        rd = s.exist[rows] * s.detectability[rows]
-        all_missed = -np.log(np.maximum(1.0 - rd * obj_vis[rows], 1e-300))
-        row_of_slot = np.full(self.params.n_objects, -1)
-        row_of_slot[rows] = np.arange(len(rows))
-        priors = []
-        for h in range(len(hyps.cost)):
-            member_rows = row_of_slot[hyps.members[h]]
-            priors.append((float(hyps.cost[h] + all_missed[member_rows].sum()), member_rows))
-        return priors
+        survive, row_of_slot = miss_probability(s.exist, s.detectability, obj_vis, rows)
+        return priors(hyps.members, row_of_slot, -np.log(survive), hyps.cost)  # numpy's log (see association_cost)
 
     def _update_children(self, parent: NDArray, det: NDArray, z: Measurements, obj_vis: NDArray
                          ) -> tuple[Slots, NDArray]:
         """Every child computed from its parent (step 3), and its pruning weight before hypothesis support."""
         p, rules = self.params, self.rules
-        children = self.slots.take(np.maximum(parent, 0))
-        vis = obj_vis[np.maximum(parent, 0)]
-        matched = np.flatnonzero((parent >= 0) & (det >= 0))
-        missed = np.flatnonzero((parent >= 0) & (det < 0))
-        new = np.flatnonzero(parent < 0)
+        source, matched, missed, new = split_children(parent, det)
+        children = self.slots.take(source)
         weight = np.zeros(len(parent))
         if len(matched):
-            motion.update(children.mean, children.cov, matched, z.bev[det[matched]], z.noise[det[matched]],
-                          p.flip_tolerance)
+            motion.update_pairs(children.mean, children.cov, matched, det[matched], z.bev, z.noise, p.flip_tolerance)
             weight[matched] = rules.matched(children, matched, z.probability[det[matched]])
         if len(missed):
-            rules.missed(children, missed, vis[missed])
-        new_exist = rules.new_existence(z.occupancy[det[new]], z.probability[det[new]])
+            rules.missed(children, missed, obj_vis[parent[missed]])
+        new_det = det[new]
+        new_exist = rules.new_existence(z.occupancy[new_det], z.probability[new_det])
         if len(new):
-            motion.birth(children.mean, children.cov, new, z.bev[det[new]], z.noise[det[new]],
+            motion.birth(children.mean, children.cov, new, z.bev[new_det], z.noise[new_det],
                          p.new_speed_variance, p.new_turn_variance)
-            rules.born(children, new, new_exist, z.probability[det[new]])
+            rules.born(children, new, new_exist, z.probability[new_det])
             children.label[new] = np.arange(children.next_label, children.next_label + len(new))
             children.next_label += len(new)
         weight[missed] = children.reported_score[missed]
-        weight[new] = new_exist * z.probability[det[new]]
+        weight[new] = new_exist * z.probability[new_det]
         return children, weight
 
     def _prune_and_merge(self, children: Slots, weight: NDArray, costs: NDArray, membership: NDArray) -> None:
         """Prune children to the slot capacity by weight × hypothesis support (SPEC §1.9), write them back, merge."""
         hyps, k = self.hypotheses, self.params.n_objects
         support = np.exp(-(costs - costs.min())) @ membership
-        weight = weight * support * (children.exist > 0)
-        keep = np.sort(np.argsort(-weight, kind="stable")[:k])
-        keep = keep[weight[keep] > 0]
+        keep = prune_keep(weight, support, children.exist, k)
         self.slots.assign(children.take(keep))
-        members = np.zeros((len(costs), k), bool)
-        members[:, : len(keep)] = membership[:, keep]
-        # Merge hypotheses with identical membership (keep the cheapest).
-        order = np.argsort(costs, kind="stable")
-        _, first = np.unique(members[order], axis=0, return_index=True)
-        chosen = np.sort(order[first])
-        hyps.cost = costs[chosen] - costs[chosen].min()
-        hyps.members = members[chosen]
+        hyps.cost, hyps.members = merge(membership, keep, costs, k)  # identical memberships: the cheapest stays
 
-
-def _children(results: list, priors: list, rows: NDArray, n_detections: int) -> tuple[NDArray, NDArray, NDArray]:
-    """Distinct children (step 3): parent slot (−1 = new) and detection (−1 = missed) of each, and membership."""
-    keys: dict[tuple[int, int], int] = {}
-    child_members = []
-    for _, h, row_to_col in results:
-        members = []
-        assigned = np.zeros(n_detections, bool)
-        for r in priors[h][1]:
-            j = int(row_to_col[r])
-            if j >= 0:
-                assigned[j] = True
-            members.append(keys.setdefault((int(rows[r]), j), len(keys)))
-        for j in np.flatnonzero(~assigned):
-            members.append(keys.setdefault((-1, int(j)), len(keys)))
-        child_members.append(members)
-    key_array = np.array(list(keys), dtype=np.int64).reshape(-1, 2)
-    membership = np.zeros((len(results), len(keys)), bool)
-    for h, members in enumerate(child_members):
-        membership[h, members] = True
-    return key_array[:, 0], key_array[:, 1], membership
