@@ -34,8 +34,9 @@ dt = 1 frame, ``H = [I7 0]``, ``R = I7``, ``P0 = diag(10 ×7, 10000 ×3)``,
 7. delete tracks with ``time_since_update >= max_age``.
 
 The filter works on struct-of-arrays state: all means are one ``(K, 10)`` array, all covariances one
-``(K, 10, 10)`` array and the counters one ``(K, 4)`` integer table, predicted and updated in place by
-the numba kernels of :mod:`.ab3dmot_kernels` (the gain's linear solve stays in NumPy/LAPACK).
+``(K, 10, 10)`` array and the counters one ``(K, 4)`` integer table. A frame is two numba calls
+(:mod:`.ab3dmot_frame`, built from the kernels of :mod:`.ab3dmot_kernels`) around the assignment; the
+gain's linear solve is NumPy's own LAPACK call (:mod:`.numpy_gesv`).
 
 1-second prediction
 -------------------
@@ -104,50 +105,17 @@ from framework.api import (
     TrackEstimates,
     concatenate_batches,
     hookimpl,
-    positive_score,
     wrap_angle,
 )
-from framework.geometry.iou import giou3d_matrix, iou3d_matrix
-from plugins.trackers.ab3dmot_kernels import (
-    ahead_boxes,
-    birth_report_delete,
-    box_columns,
-    measurement_rows,
-    predict,
-    update_apply,
-    update_inputs,
-)
+from plugins.trackers.ab3dmot_frame import METRIC_CODES, frame_finish, frame_start
 from plugins.trackers.ab3dmot_settings import PRESETS, AB3DMOTParams, AB3DMOTSettings
-from plugins.trackers.ego_boxes import compose_motion, motion_yaw
 
 __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_assignment", "orientation_correction",
            "persistbench_trackers"]
 
-
-# Kalman filter constants (SPEC §3.1; identical in the 2022 class KF, SPEC §3.2).
-_DIM_X, _DIM_Z = 10, 7
-_THETA = 3
-_P0 = np.diag([10.0] * 7 + [10000.0] * 3)               # filterpy I10, velocity ×1000, then all ×10
-_Q = np.diag([1.0] * 7 + [0.01] * 3)                    # filterpy I10, velocity ×0.01
-# F = I10 with ones at (i, i + 7) (x += vx, y += vy, z += vz; dt = 1 frame), H = [I7 0] and R = I7 are
-# applied inside ab3dmot_kernels (predict, update_inputs, update_apply), bit-identical to the products.
-
-_NO_MOTION = np.eye(4)                                  # the unused ego step of a 2022 prediction
-
-# Columns of the integer track table AB3DMOT._counts.
-_ID, _HITS, _STREAK, _SINCE = 0, 1, 2, 3
-
-
-def _boxes_from_rows(rows: NDArray) -> Boxes:
-    """Boxes (centre height, half sizes) from state/measurement rows (:func:`.ab3dmot_kernels.box_columns`)."""
-    return Boxes.trusted(*box_columns(rows))
-
-
-def _measurements(boxes: Boxes) -> NDArray:
-    """``(N, 7)`` measurement rows ``[x, y, z_bottom, θ, l, w, h]`` (full sizes; see module notes)."""
-    if len(boxes) == 0:
-        return np.zeros((0, _DIM_Z))
-    return measurement_rows(boxes.bev, boxes.z, boxes.half_height)
+_DIM_X = 10
+_NO_PAIRS = np.zeros(0, np.int64)
+_NO_BOXES = (np.zeros((0, 5)), np.zeros(0), np.zeros(0))
 
 
 def orientation_correction(track_theta: NDArray, det_theta: NDArray) -> NDArray:
@@ -203,112 +171,61 @@ class AB3DMOT(Tracker):
 
     def __init__(self, params: AB3DMOTParams) -> None:
         self.settings = params.resolve()
+        self._metric = METRIC_CODES[self.settings.metric]
         self.start_sequence(None)
 
-    # ----------------------------------------------------------------------------------- state
     def start_sequence(self, info: SequenceInfo | None) -> None:
         """Forget every track; ids restart at 1 and ``frame_count`` at 0."""
         self._x = np.zeros((0, _DIM_X))             # means [x, y, z_bottom, θ, l, w, h, vx, vy, vz]
         self._P = np.zeros((0, _DIM_X, _DIM_X))     # covariances
         # Per track: internal id (output id = id + 1), all hits (the birth detection included),
         # consecutive hits (kept for fidelity; unused for output), time_since_update.
-        self._counts = np.zeros((0, 4), np.int64)   # columns _ID, _HITS, _STREAK, _SINCE
+        self._counts = np.zeros((0, 4), np.int64)   # columns id, hits, streak, time_since_update
         self._raw_score = np.zeros(0)               # raw score of the last matched detection
         self._next_id = 0
         self._frame_count = 0
 
-    # ------------------------------------------------------------------------------- the steps
-    def _predict(self) -> None:
-        """Constant-velocity prediction of every track at once, in place (:func:`.ab3dmot_kernels.predict`)."""
-        predict(self._x, self._P, _Q, self._counts[:, _STREAK], self._counts[:, _SINCE])
-
-    def _compensate_ego(self, ego_from_previous: NDArray) -> None:
-        """Move predicted positions into the current frame (2022); heading and velocity untouched."""
-        rotation, translation = ego_from_previous[:3, :3], ego_from_previous[:3, 3]
-        self._x[:, 0:3] = self._x[:, 0:3] @ rotation.T + translation
-
-    def _affinity(self, measurements: NDArray) -> NDArray:
-        """``(N_det, K)`` affinity of detections with predicted tracks."""
-        det_bev, det_z, det_hh = box_columns(measurements)
-        trk_bev, trk_z, trk_hh = box_columns(self._x)
-        metric = self.settings.metric
-        if metric == "iou_3d":
-            return iou3d_matrix(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh)
-        if metric == "giou_3d":
-            return giou3d_matrix(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh)
-        det_centre = np.column_stack([det_bev[:, :2], det_z])
-        trk_centre = np.column_stack([trk_bev[:, :2], trk_z])
-        return -np.linalg.norm(det_centre[:, None, :] - trk_centre[None, :, :], axis=-1)
-
-    def _associate(self, measurements: NDArray) -> tuple[NDArray, NDArray]:
-        """Matched (detection, track) index pairs, pairs below the threshold rejected."""
-        if len(measurements) == 0 or len(self._x) == 0:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        affinity = self._affinity(measurements)
-        threshold = self.settings.affinity_threshold
-        if self.settings.algorithm == "hungarian":
-            rows, cols = linear_sum_assignment(-affinity)
-        else:
-            rows, cols = greedy_assignment(affinity, threshold)
-        keep = affinity[rows, cols] >= threshold
-        return rows[keep].astype(np.int64), cols[keep].astype(np.int64)
-
-    def _update(self, tracks: NDArray, measurements: NDArray, raw_score: NDArray) -> None:
-        """Kalman update of the matched tracks, all at once (filterpy's Joseph-form covariance)."""
-        if len(tracks) == 0:
-            return
-        # Heading correction, S and H P, then the gain by LAPACK, then the mean and Joseph-form
-        # covariance update (x + K(z - Hx), (I - KH) P (I - KH)ᵀ + K Kᵀ; ab3dmot_kernels).
-        corrected, S, HP = update_inputs(self._x, self._P, tracks, measurements)
-        update_apply(self._x, self._P, tracks, measurements, corrected, np.linalg.solve(S, HP))
-        counts = self._counts
-        counts[tracks, _SINCE] = 0
-        counts[tracks, _HITS] += 1
-        counts[tracks, _STREAK] += 1
-        self._raw_score[tracks] = raw_score
-
-    def _predict_ahead(self, x: NDArray, inputs: FrameInputs) -> Boxes | None:
-        """Boxes of the states ``x`` ``inputs.horizon`` frames ahead, in that future frame (module notes)."""
-        horizon = inputs.horizon
-        known, motion = compose_motion(np.asarray(inputs.future_ego, dtype=np.float64), horizon)
-        if not known:
-            return None
-        # The filter's velocity is relative to the moving ego car without ego compensation: the kernel
-        # removes the apparent velocity u = p - T⁻¹p of a static point at p, or the true ego motion
-        # would be counted twice.
-        ego_relative = not self.settings.ego_compensation
-        back = np.linalg.inv(inputs.ego_from_previous) if ego_relative else _NO_MOTION
-        return Boxes.trusted(*ahead_boxes(x, horizon, back, ego_relative, motion, motion_yaw(motion)))
-
-    def _check_heights(self, detections: Sequence[Detections]) -> None:
-        for batch in detections:
-            if len(batch) and not batch.boxes.has_height:
+    def _detections(self, detections: Sequence[Detections]) -> tuple[tuple[NDArray, NDArray, NDArray], NDArray]:
+        """``((bev, z, half_height), raw scores)`` of all batches stacked; refused if a batch is BEV only."""
+        parts = [batch for batch in detections if len(batch)]
+        for batch in parts:
+            if not batch.boxes.has_height:
                 raise ConfigError(f"ab3dmot with metric {self.settings.metric} needs 3-D boxes; "
                                   f"detector {batch.sensor or '(unnamed)'} gives BEV only")
+        if not parts:
+            return _NO_BOXES, _NO_BOXES[1]
+        boxes, raw = (parts[0].boxes, parts[0].score) if len(parts) == 1 else concatenate_batches(parts)
+        return (boxes.bev, boxes.z, boxes.half_height), raw
+
+    def _assign(self, affinity: NDArray) -> tuple[NDArray, NDArray]:
+        """Assigned (detection, track) pairs, before the threshold: Hungarian on ``-affinity`` or greedy."""
+        if affinity.size == 0:
+            return _NO_PAIRS, _NO_PAIRS
+        if self.settings.algorithm == "hungarian":
+            return linear_sum_assignment(-affinity)
+        return greedy_assignment(affinity, self.settings.affinity_threshold)
 
     def step(self, inputs: FrameInputs, detections: Sequence[Detections]) -> TrackEstimates:
         """One AB3DMOT frame: predict, (2022) compensate ego motion, associate, update, birth, report, delete."""
-        self._check_heights(detections)
-        boxes, raw = concatenate_batches(detections)
-        measurements = _measurements(boxes)
-        self._frame_count += 1
-
-        self._predict()
-        if self.settings.ego_compensation and len(self._x):
-            self._compensate_ego(np.asarray(inputs.ego_from_previous, dtype=np.float64))
-        det_index, trk_index = self._associate(measurements)
-        self._update(trk_index, measurements[det_index], raw[det_index])
+        boxes, raw = self._detections(detections)
         s = self.settings
-        x, internal_id, raw_score, self._x, self._P, self._counts, self._raw_score = birth_report_delete(
-            self._x, self._P, self._counts, self._raw_score, measurements, raw, det_index, self._next_id, _P0,
-            self._frame_count <= s.min_hits, s.min_hits, s.max_age)
-        self._next_id += len(measurements) - len(det_index)        # one new track per unmatched detection
-        predicted = {}
-        ahead = self._predict_ahead(x, inputs)
-        if ahead is not None:
-            predicted[inputs.horizon] = ahead
-        return TrackEstimates.trusted(inputs.frame, internal_id + 1, _boxes_from_rows(x), positive_score(raw_score),
-                                      predicted)
+        self._frame_count += 1
+        ego = np.asarray(inputs.ego_from_previous, dtype=np.float64)
+        horizon = inputs.horizon
+        z, affinity, known, motion = frame_start(self._x, self._P, self._counts, *boxes, ego, s.ego_compensation,
+                                                 self._metric, np.asarray(inputs.future_ego, dtype=np.float64),
+                                                 horizon)
+        rows, cols = self._assign(affinity)
+        yaw = float(np.arctan2(motion[1, 0], motion[0, 0])) if known else 0.0   # NumPy's, as move_boxes
+        (ids, bev, z_centre, half_height, score, a_bev, a_z, a_hh,
+         self._x, self._P, self._counts, self._raw_score, self._next_id) = frame_finish(
+            self._x, self._P, self._counts, self._raw_score, z, raw, affinity, rows, cols, s.affinity_threshold,
+            self._next_id, self._frame_count <= s.min_hits, s.min_hits, s.max_age, not s.ego_compensation, ego,
+            horizon, known, motion, yaw)
+        # Without ego compensation (2019) the velocity is relative to the moving ego car: the prediction
+        # removes the apparent velocity of a static point, or the true ego motion would count twice.
+        predicted = {horizon: Boxes.trusted(a_bev, a_z, a_hh)} if known else {}
+        return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev, z_centre, half_height), score, predicted)
 
 
 @hookimpl

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from plugins.trackers.ego_boxes import move_columns, times_transpose
+from plugins.trackers.numpy_gesv import solve_fortran
 
 _PI = np.pi
 _TWO_PI = 2 * np.pi
@@ -98,69 +99,78 @@ def measurement_rows(bev: NDArray, z: NDArray, half_height: NDArray) -> NDArray:
     return out
 
 
+@nb.njit(cache=True, inline="always")
+def _corrected_heading(track_theta: float, det_theta: float) -> float:
+    """:func:`.ab3dmot.orientation_correction` of one pair (same operations, same order)."""
+    trk = _wrap(track_theta)
+    det = _wrap(det_theta)
+    diff = math.fabs(det - trk)
+    if diff > _PI / 2 and diff < 1.5 * _PI:
+        trk = _wrap(trk + _PI)
+    if math.fabs(det - trk) >= 1.5 * _PI:
+        trk = trk + (_TWO_PI if det > trk else -_TWO_PI)
+    return trk
+
+
 @nb.njit(cache=True)
 def orientation_correction(track_theta: NDArray, det_theta: NDArray) -> NDArray:
-    """:func:`.ab3dmot.orientation_correction`, one pair at a time (same operations, same order)."""
+    """:func:`.ab3dmot.orientation_correction`, one pair at a time."""
     out = np.empty(track_theta.shape[0])
     for k in range(track_theta.shape[0]):
-        trk = _wrap(track_theta[k])
-        det = _wrap(det_theta[k])
-        diff = math.fabs(det - trk)
-        if diff > _PI / 2 and diff < 1.5 * _PI:
-            trk = _wrap(trk + _PI)
-        if math.fabs(det - trk) >= 1.5 * _PI:
-            trk = trk + (_TWO_PI if det > trk else -_TWO_PI)
-        out[k] = trk
+        out[k] = _corrected_heading(track_theta[k], det_theta[k])
     return out
 
 
 @nb.njit(cache=True)
-def update_inputs(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-    """The matched tracks' states with corrected headings, ``S = H P Hᵀ + R`` and ``H P``, for the gain.
+def update(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray, detections: NDArray) -> None:
+    """In place: the Kalman update of tracks ``tracks[m]`` with measurements ``z[detections[m]]``.
 
-    The gain ``P Hᵀ S⁻¹`` itself is left to ``np.linalg.solve`` (LAPACK): a hand-written or another
-    library's LU can round differently.
+    Same operations in the same order as the batched NumPy version (filterpy's Joseph form): the
+    heading corrected (:func:`.ab3dmot.orientation_correction`), ``S = H P Hᵀ + R``, the gain ``K = P Hᵀ S⁻¹``
+    by NumPy's LAPACK ``dgesv`` (:mod:`.numpy_gesv`, the call ``np.linalg.solve`` makes),
+    ``x + Σ_j K_ij (z - Hx)_j`` summed in j order, θ wrapped, then ``(I - KH) P (I - KH)ᵀ + K Kᵀ``
+    with the products by BLAS (numba's ``@``, the same kernels as NumPy's ``matmul``).
     """
-    n = tracks.shape[0]
-    xs = np.empty((n, 10))
-    S = np.empty((n, 7, 7))
-    HP = np.empty((n, 7, 10))
-    for m in range(n):
-        k = tracks[m]
-        xs[m] = x[k]
+    s_t = np.empty((7, 7))          # Sᵀ, i.e. S in the Fortran order dgesv reads
+    gain = np.empty((10, 7))        # (H P)ᵀ in, Kᵀᵀ = K out: dgesv's Fortran-order X = S⁻¹ H P
+    work, pivots = np.empty(5, np.int64), np.empty(7, np.int64)
+    xs = np.empty(10)
+    residual = np.empty(7)
+    for m in range(tracks.shape[0]):
+        k, d = tracks[m], detections[m]
+        for i in range(10):
+            xs[i] = x[k, i]
+        xs[3] = _corrected_heading(xs[3], z[d, 3])
         for i in range(7):
             for j in range(7):
-                S[m, i, j] = P[k, i, j] + (1.0 if i == j else 0.0)
-            HP[m, i] = P[k, i]
-    xs[:, 3] = orientation_correction(xs[:, 3], z[:, 3])
-    return xs, S, HP
-
-
-@nb.njit(cache=True)
-def update_apply(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray, xs: NDArray, gain_t: NDArray) -> None:
-    """In place: the matched tracks' means and (Joseph-form) covariances after the update.
-
-    ``gain_t`` is ``Kᵀ`` (``S⁻¹ H P``). Same operations in the same order as the batched NumPy version:
-    ``x + Σ_j K_ij (z - Hx)_j`` summed in j order, θ wrapped, ``(I - KH) P (I - KH)ᵀ + K Kᵀ`` with
-    the products by BLAS (numba's ``@``, the same kernels as NumPy's ``matmul``).
-    """
-    for m in range(tracks.shape[0]):
-        k = tracks[m]
-        gain = np.ascontiguousarray(gain_t[m].T)
-        residual = np.empty(7)
+                s_t[j, i] = P[k, i, j] + (1.0 if i == j else 0.0)
+            for j in range(10):
+                gain[j, i] = P[k, i, j]
+        solve_fortran(s_t, gain, work, pivots)
         for j in range(7):
-            residual[j] = z[m, j] - xs[m, j]
+            residual[j] = z[d, j] - xs[j]
         for i in range(10):
             acc = 0.0
             for j in range(7):
                 acc += gain[i, j] * residual[j]
-            x[k, i] = xs[m, i] + acc
+            x[k, i] = xs[i] + acc
         x[k, 3] = _wrap(x[k, 3])
         i_kh = np.eye(10)
         for i in range(10):
             for j in range(7):
                 i_kh[i, j] = i_kh[i, j] - gain[i, j]
         P[k] = (i_kh @ np.ascontiguousarray(P[k])) @ np.ascontiguousarray(i_kh.T) + gain @ np.ascontiguousarray(gain.T)
+
+
+@nb.njit(cache=True)
+def compensate_ego(x: NDArray, ego_from_previous: NDArray) -> None:
+    """In place: positions ``x[:, 0:3] @ Rᵀ + t`` of the ego step ``[R t]`` (2022); heading, velocity kept."""
+    if x.shape[0] == 0:
+        return
+    moved = times_transpose(x[:, 0:3], ego_from_previous[:3, :3])
+    for k in range(x.shape[0]):
+        for i in range(3):
+            x[k, i] = moved[k, i] + ego_from_previous[i, 3]
 
 
 @nb.njit(cache=True)

@@ -1,0 +1,138 @@
+"""One AB3DMOT frame in two numba calls, :func:`frame_start` and :func:`frame_finish`, around the assignment.
+
+Why: with a handful of tracks per frame, a frame's cost was the Python and dispatch overhead of a dozen
+small kernels and NumPy calls (each numba call costs about a microsecond before any arithmetic). These
+two kernels run the steps of :mod:`.ab3dmot_kernels` back to back, so a frame crosses into compiled
+code twice. What stays in Python between them is what has no bit-identical numba counterpart: SciPy's
+Hungarian solver and NumPy's ``arctan2`` (its SIMD version rounds differently from the C library's).
+
+The steps, their order and their floating-point operations are those of the module docstring of
+:mod:`.ab3dmot`; tests/trackers/test_ab3dmot_frame.py pins the two kernels against the step-by-step
+kernels and NumPy, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from framework.geometry.iou import _GIOU, _IOU, _overlap_kernel
+from plugins.trackers.ab3dmot_kernels import (
+    ahead_boxes,
+    birth_report_delete,
+    box_columns,
+    compensate_ego,
+    measurement_rows,
+    predict,
+    update,
+)
+from plugins.trackers.ego_boxes import compose_motion
+from plugins.trackers.numpy_gesv import inv
+
+#: ``metric`` codes of :func:`frame_start` (AB3DMOTSettings.metric: iou_3d, giou_3d, dist_3d).
+METRIC_CODES = {"iou_3d": 0, "giou_3d": 1, "dist_3d": 2}
+
+# Kalman filter constants (SPEC §3.1; identical in the 2022 class KF, SPEC §3.2).
+_P0 = np.diag(np.array([10.0] * 7 + [10000.0] * 3))   # filterpy I10, velocity ×1000, then all ×10
+_Q = np.diag(np.array([1.0] * 7 + [0.01] * 3))        # filterpy I10, velocity ×0.01
+# F = I10 with ones at (i, i + 7) (dt = 1 frame), H = [I7 0] and R = I7 are applied inside the kernels.
+_TINY = float(np.finfo(np.float64).tiny)
+
+
+@nb.njit(cache=True)
+def affinity_matrix(z: NDArray, x: NDArray, metric: int) -> NDArray:
+    """``(N_det, K)`` affinity of measurement rows ``z`` with state rows ``x``: IoU-3D, GIoU-3D or -distance.
+
+    Both sides go through :func:`.ab3dmot_kernels.box_columns` (centre heights, half sizes); the
+    distance is that of the box centres (``-np.linalg.norm`` of the difference, summed in x, y, z order).
+    """
+    n, k = z.shape[0], x.shape[0]
+    if n == 0 or k == 0:
+        return np.zeros((n, k))
+    det_bev, det_z, det_hh = box_columns(z)
+    trk_bev, trk_z, trk_hh = box_columns(x)
+    if metric == 0:
+        return _overlap_kernel(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh, _IOU, False)
+    if metric == 1:
+        return _overlap_kernel(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh, _GIOU, False)
+    out = np.empty((n, k))
+    for i in range(n):
+        for j in range(k):
+            dx = det_bev[i, 0] - trk_bev[j, 0]
+            dy = det_bev[i, 1] - trk_bev[j, 1]
+            dz = det_z[i] - trk_z[j]
+            out[i, j] = -math.sqrt(dx * dx + dy * dy + dz * dz)
+    return out
+
+
+@nb.njit(cache=True)
+def frame_start(x: NDArray, P: NDArray, counts: NDArray, bev: NDArray, z_centre: NDArray, half_height: NDArray,
+                ego_from_previous: NDArray, compensate: bool, metric: int, future_ego: NDArray,
+                horizon: int) -> tuple[NDArray, NDArray, bool, NDArray]:
+    """Steps 1-3 up to the assignment: predict (in place), (2022) move by the ego step, the affinity.
+
+    Returns the detections' measurement rows, the ``(N_det, K)`` affinity, and whether the motion
+    into frame ``k + horizon`` is known together with it (:func:`.ego_boxes.compose_motion`; its yaw
+    is NumPy's ``arctan2``, taken in Python).
+    """
+    predict(x, P, _Q, counts[:, 2], counts[:, 3])
+    if compensate:
+        compensate_ego(x, ego_from_previous)
+    z = measurement_rows(bev, z_centre, half_height)
+    known, motion = compose_motion(future_ego, horizon)
+    return z, affinity_matrix(z, x, metric), known, motion
+
+
+@nb.njit(cache=True)
+def positive_scores(raw: NDArray) -> NDArray:
+    """:func:`framework.tracking.common.positive_score`: ``max(1 / (1 + exp(-raw)), tiny)`` (SciPy's expit)."""
+    out = np.empty(raw.shape[0])
+    for k in range(raw.shape[0]):
+        value = 1.0 / (1.0 + math.exp(-raw[k]))
+        out[k] = _TINY if value < _TINY else value
+    return out
+
+
+@nb.njit(cache=True)
+def frame_finish(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, z: NDArray, z_raw: NDArray,
+                 affinity: NDArray, rows: NDArray, cols: NDArray, threshold: float, next_id: int,
+                 report_all: bool, min_hits: int, max_age: int, ego_relative: bool, ego_from_previous: NDArray,
+                 horizon: int, known: bool, motion: NDArray, yaw: float) -> tuple:
+    """Steps 3-7 after the assignment ``(rows, cols)``, and the output arrays.
+
+    Pairs below ``threshold`` rejected; the matched tracks updated (counters: no miss, one more hit,
+    the raw score); births, report and deletion (:func:`.ab3dmot_kernels.birth_report_delete`).
+    Returns ``(ids, bev, z, half_height, score)`` of the reported tracks (output ids, logistic
+    scores), their boxes ``horizon`` frames ahead (``(bev, z, half_height)``, empty unless ``known``;
+    ``ego_relative``: the velocity is relative to the ego car, 2019), then the new state
+    ``(x, P, counts, raw, next_id)``.
+    """
+    det = np.empty(rows.shape[0], np.int64)
+    trk = np.empty(rows.shape[0], np.int64)
+    n_matched = 0
+    for p in range(rows.shape[0]):
+        if affinity[rows[p], cols[p]] >= threshold:
+            det[n_matched], trk[n_matched] = rows[p], cols[p]
+            n_matched += 1
+    det, trk = det[:n_matched], trk[:n_matched]
+    update(x, P, trk, z, det)
+    for m in range(n_matched):
+        k = trk[m]
+        counts[k, 3] = 0
+        counts[k, 1] += 1
+        counts[k, 2] += 1
+        raw[k] = z_raw[det[m]]
+    x_rep, id_rep, raw_rep, x, P, counts, raw = birth_report_delete(
+        x, P, counts, raw, z, z_raw, det, next_id, _P0, report_all, min_hits, max_age)
+    next_id += z.shape[0] - n_matched                   # one new track per unmatched detection
+    bev, z_centre, half_height = box_columns(x_rep)
+    if known:
+        back = inv(ego_from_previous) if ego_relative else np.eye(4)
+        a_bev, a_z, a_hh = ahead_boxes(x_rep, horizon, back, ego_relative, motion, yaw)
+    else:
+        a_bev, a_z, a_hh = np.zeros((0, 5)), np.zeros(0), np.zeros(0)
+    return (id_rep + 1, bev, z_centre, half_height, positive_scores(raw_rep), a_bev, a_z, a_hh,
+            x, P, counts, raw, next_id)
