@@ -115,7 +115,8 @@ __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_ass
 
 _DIM_X = 10
 _NO_PAIRS = np.zeros(0, np.int64)
-_NO_BOXES = (np.zeros((0, 5)), np.zeros(0), np.zeros(0))
+_NO_DETECTIONS = (np.zeros((0, 5)), np.zeros(0), np.zeros(0), np.zeros(0))
+_START_CAPACITY = 64                                    # tracks and detections; the buffers grow as needed
 
 
 def orientation_correction(track_theta: NDArray, det_theta: NDArray) -> NDArray:
@@ -172,60 +173,81 @@ class AB3DMOT(Tracker):
     def __init__(self, params: AB3DMOTParams) -> None:
         self.settings = params.resolve()
         self._metric = METRIC_CODES[self.settings.metric]
+        self._threshold = self.settings.affinity_threshold
+        self._motion = np.eye(4)                    # frame_start's motion into frame k + horizon
+        self._x, self._P = np.zeros((0, _DIM_X)), np.zeros((0, _DIM_X, _DIM_X))
+        self._counts, self._raw, self._z = np.zeros((0, 4), np.int64), np.zeros(0), np.zeros((0, 7))
         self.start_sequence(None)
+        self._reserve(_START_CAPACITY, _START_CAPACITY)
 
     def start_sequence(self, info: SequenceInfo | None) -> None:
         """Forget every track; ids restart at 1 and ``frame_count`` at 0."""
-        self._x = np.zeros((0, _DIM_X))             # means [x, y, z_bottom, θ, l, w, h, vx, vy, vz]
-        self._P = np.zeros((0, _DIM_X, _DIM_X))     # covariances
-        # Per track: internal id (output id = id + 1), all hits (the birth detection included),
-        # consecutive hits (kept for fidelity; unused for output), time_since_update.
-        self._counts = np.zeros((0, 4), np.int64)   # columns id, hits, streak, time_since_update
-        self._raw_score = np.zeros(0)               # raw score of the last matched detection
+        self._n = 0                                 # tracks: the first _n rows of the state buffers
         self._next_id = 0
         self._frame_count = 0
 
-    def _detections(self, detections: Sequence[Detections]) -> tuple[tuple[NDArray, NDArray, NDArray], NDArray]:
-        """``((bev, z, half_height), raw scores)`` of all batches stacked; refused if a batch is BEV only."""
+    def _reserve(self, tracks: int, detections: int) -> None:
+        """Room for ``tracks`` tracks in the state buffers and ``detections`` measurement rows (tracks kept).
+
+        The state lives in buffers updated in place, so that a frame allocates and returns no state:
+        means ``_x`` ``[x, y, z_bottom, θ, l, w, h, vx, vy, vz]``, covariances ``_P``, per track
+        ``_counts`` (columns: internal id = output id - 1, all hits with the birth detection, consecutive
+        hits, kept for fidelity but unused for output, time_since_update) and ``_raw``, the raw score of
+        the last matched detection.
+        """
+        if tracks > len(self._x):
+            capacity, n = max(tracks, 2 * len(self._x)), self._n
+            state = (self._x, self._P, self._counts, self._raw)
+            grown = [np.zeros((capacity, *a.shape[1:]), a.dtype) for a in state]
+            for new, old in zip(grown, state, strict=True):
+                new[:n] = old[:n]
+            self._x, self._P, self._counts, self._raw = grown
+        if detections > len(self._z):
+            self._z = np.zeros((max(detections, 2 * len(self._z)), 7))
+
+    def _detections(self, detections: Sequence[Detections]) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """``(bev, z, half_height, raw score)`` of all batches stacked; refused if a batch is BEV only."""
         parts = [batch for batch in detections if len(batch)]
         for batch in parts:
             if not batch.boxes.has_height:
                 raise ConfigError(f"ab3dmot with metric {self.settings.metric} needs 3-D boxes; "
                                   f"detector {batch.sensor or '(unnamed)'} gives BEV only")
         if not parts:
-            return _NO_BOXES, _NO_BOXES[1]
+            return _NO_DETECTIONS
         boxes, raw = (parts[0].boxes, parts[0].score) if len(parts) == 1 else concatenate_batches(parts)
-        return (boxes.bev, boxes.z, boxes.half_height), raw
+        return boxes.bev, boxes.z, boxes.half_height, raw
 
-    def _assign(self, affinity: NDArray) -> tuple[NDArray, NDArray]:
-        """Assigned (detection, track) pairs, before the threshold: Hungarian on ``-affinity`` or greedy."""
-        if affinity.size == 0:
+    def _assign(self, cost: NDArray) -> tuple[NDArray, NDArray]:
+        """Assigned (detection, track) pairs, before the threshold: Hungarian on ``cost`` (= -affinity) or greedy."""
+        if cost.size == 0:
             return _NO_PAIRS, _NO_PAIRS
         if self.settings.algorithm == "hungarian":
-            return linear_sum_assignment(-affinity)
-        return greedy_assignment(affinity, self.settings.affinity_threshold)
+            return linear_sum_assignment(cost)
+        return greedy_assignment(-cost, self._threshold)
 
     def step(self, inputs: FrameInputs, detections: Sequence[Detections]) -> TrackEstimates:
         """One AB3DMOT frame: predict, (2022) compensate ego motion, associate, update, birth, report, delete."""
-        boxes, raw = self._detections(detections)
+        bev, z, half_height, raw = self._detections(detections)
         s = self.settings
+        n_det = len(raw)
+        if self._n + n_det > len(self._x) or n_det > len(self._z):
+            self._reserve(self._n + n_det, n_det)
         self._frame_count += 1
         ego = np.asarray(inputs.ego_from_previous, dtype=np.float64)
-        horizon = inputs.horizon
-        z, affinity, known, motion = frame_start(self._x, self._P, self._counts, *boxes, ego, s.ego_compensation,
-                                                 self._metric, np.asarray(inputs.future_ego, dtype=np.float64),
-                                                 horizon)
-        rows, cols = self._assign(affinity)
+        horizon, motion = inputs.horizon, self._motion
+        cost, known = frame_start(self._x, self._P, self._counts, self._n, bev, z, half_height, self._z, ego,
+                                  s.ego_compensation, self._metric, np.asarray(inputs.future_ego, dtype=np.float64),
+                                  horizon, motion)
+        rows, cols = self._assign(cost)
         yaw = float(np.arctan2(motion[1, 0], motion[0, 0])) if known else 0.0   # NumPy's, as move_boxes
-        (ids, bev, z_centre, half_height, score, a_bev, a_z, a_hh,
-         self._x, self._P, self._counts, self._raw_score, self._next_id) = frame_finish(
-            self._x, self._P, self._counts, self._raw_score, z, raw, affinity, rows, cols, s.affinity_threshold,
+        ids, bev, z, half_height, score, a_bev, a_z, self._n, self._next_id = frame_finish(
+            self._x, self._P, self._counts, self._raw, self._n, self._z, raw, cost, rows, cols, self._threshold,
             self._next_id, self._frame_count <= s.min_hits, s.min_hits, s.max_age, not s.ego_compensation, ego,
             horizon, known, motion, yaw)
         # Without ego compensation (2019) the velocity is relative to the moving ego car: the prediction
         # removes the apparent velocity of a static point, or the true ego motion would count twice.
-        predicted = {horizon: Boxes.trusted(a_bev, a_z, a_hh)} if known else {}
-        return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev, z_centre, half_height), score, predicted)
+        predicted = {horizon: Boxes.trusted(a_bev, a_z, half_height)} if known else {}
+        return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev, z, half_height), score, predicted)
 
 
 @hookimpl

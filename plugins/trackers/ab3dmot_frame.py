@@ -29,7 +29,7 @@ from plugins.trackers.ab3dmot_kernels import (
     predict,
     update,
 )
-from plugins.trackers.ego_boxes import compose_motion
+from plugins.trackers.ego_boxes import compose_motion, positive_scores
 from plugins.trackers.numpy_gesv import inv
 
 #: ``metric`` codes of :func:`frame_start` (AB3DMOTSettings.metric: iou_3d, giou_3d, dist_3d).
@@ -39,7 +39,6 @@ METRIC_CODES = {"iou_3d": 0, "giou_3d": 1, "dist_3d": 2}
 _P0 = np.diag(np.array([10.0] * 7 + [10000.0] * 3))   # filterpy I10, velocity ×1000, then all ×10
 _Q = np.diag(np.array([1.0] * 7 + [0.01] * 3))        # filterpy I10, velocity ×0.01
 # F = I10 with ones at (i, i + 7) (dt = 1 frame), H = [I7 0] and R = I7 are applied inside the kernels.
-_TINY = float(np.finfo(np.float64).tiny)
 
 
 @nb.njit(cache=True)
@@ -69,52 +68,54 @@ def affinity_matrix(z: NDArray, x: NDArray, metric: int) -> NDArray:
 
 
 @nb.njit(cache=True)
-def frame_start(x: NDArray, P: NDArray, counts: NDArray, bev: NDArray, z_centre: NDArray, half_height: NDArray,
-                ego_from_previous: NDArray, compensate: bool, metric: int, future_ego: NDArray,
-                horizon: int) -> tuple[NDArray, NDArray, bool, NDArray]:
-    """Steps 1-3 up to the assignment: predict (in place), (2022) move by the ego step, the affinity.
+def frame_start(x: NDArray, P: NDArray, counts: NDArray, n: int, bev: NDArray, z_centre: NDArray,
+                half_height: NDArray, z: NDArray, ego_from_previous: NDArray, compensate: bool, metric: int,
+                future_ego: NDArray, horizon: int, motion: NDArray) -> tuple[NDArray, bool]:
+    """Steps 1-3 up to the assignment, in place on the first ``n`` tracks of the state buffers.
 
-    Returns the detections' measurement rows, the ``(N_det, K)`` affinity, and whether the motion
-    into frame ``k + horizon`` is known together with it (:func:`.ego_boxes.compose_motion`; its yaw
-    is NumPy's ``arctan2``, taken in Python).
+    Predicts, (2022) moves the positions by the ego step, writes the detections' measurement rows
+    into the first rows of the buffer ``z`` and the motion into frame ``k + horizon`` into ``motion``
+    (:func:`.ego_boxes.compose_motion`; its yaw is NumPy's ``arctan2``, taken in Python). Returns the
+    ``(N_det, K)`` assignment cost, minus the affinity (what the Hungarian solver minimises), and
+    whether the motion is known.
     """
-    predict(x, P, _Q, counts[:, 2], counts[:, 3])
+    predict(x[:n], P[:n], _Q, counts[:n, 2], counts[:n, 3])
     if compensate:
-        compensate_ego(x, ego_from_previous)
-    z = measurement_rows(bev, z_centre, half_height)
-    known, motion = compose_motion(future_ego, horizon)
-    return z, affinity_matrix(z, x, metric), known, motion
+        compensate_ego(x[:n], ego_from_previous)
+    rows = z[:bev.shape[0]]
+    rows[:] = measurement_rows(bev, z_centre, half_height)
+    known, composed = compose_motion(future_ego, horizon)
+    motion[:] = composed
+    cost = affinity_matrix(rows, x[:n], metric)
+    for i in range(cost.shape[0]):
+        for j in range(cost.shape[1]):
+            cost[i, j] = -cost[i, j]
+    return cost, known
 
 
 @nb.njit(cache=True)
-def positive_scores(raw: NDArray) -> NDArray:
-    """:func:`framework.tracking.common.positive_score`: ``max(1 / (1 + exp(-raw)), tiny)`` (SciPy's expit)."""
-    out = np.empty(raw.shape[0])
-    for k in range(raw.shape[0]):
-        value = 1.0 / (1.0 + math.exp(-raw[k]))
-        out[k] = _TINY if value < _TINY else value
-    return out
+def frame_finish(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, n: int, z: NDArray, z_raw: NDArray,
+                 cost: NDArray, rows: NDArray, cols: NDArray, threshold: float, next_id: int, report_all: bool,
+                 min_hits: int, max_age: int, ego_relative: bool, ego_from_previous: NDArray, horizon: int,
+                 known: bool, motion: NDArray, yaw: float) -> tuple:
+    """Steps 3-7 after the assignment ``(rows, cols)`` of :func:`frame_start`'s ``cost``, and the output arrays.
 
-
-@nb.njit(cache=True)
-def frame_finish(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, z: NDArray, z_raw: NDArray,
-                 affinity: NDArray, rows: NDArray, cols: NDArray, threshold: float, next_id: int,
-                 report_all: bool, min_hits: int, max_age: int, ego_relative: bool, ego_from_previous: NDArray,
-                 horizon: int, known: bool, motion: NDArray, yaw: float) -> tuple:
-    """Steps 3-7 after the assignment ``(rows, cols)``, and the output arrays.
-
-    Pairs below ``threshold`` rejected; the matched tracks updated (counters: no miss, one more hit,
-    the raw score); births, report and deletion (:func:`.ab3dmot_kernels.birth_report_delete`).
-    Returns ``(ids, bev, z, half_height, score)`` of the reported tracks (output ids, logistic
-    scores), their boxes ``horizon`` frames ahead (``(bev, z, half_height)``, empty unless ``known``;
-    ``ego_relative``: the velocity is relative to the ego car, 2019), then the new state
-    ``(x, P, counts, raw, next_id)``.
+    In place on the state buffers (first ``n`` rows the tracks, room for ``len(z_raw)`` more) and
+    with the measurement rows ``z[:len(z_raw)]``: pairs with affinity below ``threshold`` rejected;
+    the matched tracks updated (counters: no miss, one more hit, the raw score); births, deletion
+    and report (:func:`.ab3dmot_kernels.birth_report_delete`). Returns ``(ids, bev, z, half_height,
+    score)`` of the reported tracks (output ids, logistic scores), the centres and heights of their
+    boxes ``horizon`` frames ahead (``(bev, z)``, empty unless ``known``; the half heights are the
+    same; ``ego_relative``: the velocity is relative to the ego car, 2019), then the number of tracks
+    and the next internal id.
     """
+    n_det = z_raw.shape[0]
+    z = z[:n_det]
     det = np.empty(rows.shape[0], np.int64)
     trk = np.empty(rows.shape[0], np.int64)
     n_matched = 0
     for p in range(rows.shape[0]):
-        if affinity[rows[p], cols[p]] >= threshold:
+        if -cost[rows[p], cols[p]] >= threshold:
             det[n_matched], trk[n_matched] = rows[p], cols[p]
             n_matched += 1
     det, trk = det[:n_matched], trk[:n_matched]
@@ -125,14 +126,15 @@ def frame_finish(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, z: NDArr
         counts[k, 1] += 1
         counts[k, 2] += 1
         raw[k] = z_raw[det[m]]
-    x_rep, id_rep, raw_rep, x, P, counts, raw = birth_report_delete(
-        x, P, counts, raw, z, z_raw, det, next_id, _P0, report_all, min_hits, max_age)
-    next_id += z.shape[0] - n_matched                   # one new track per unmatched detection
+    n, reported = birth_report_delete(x, P, counts, raw, n, z, z_raw, det, next_id, _P0, report_all, min_hits,
+                                      max_age)
+    next_id += n_det - n_matched                        # one new track per unmatched detection
+    x_rep = x[reported]
     bev, z_centre, half_height = box_columns(x_rep)
     if known:
         back = inv(ego_from_previous) if ego_relative else np.eye(4)
-        a_bev, a_z, a_hh = ahead_boxes(x_rep, horizon, back, ego_relative, motion, yaw)
+        a_bev, a_z, _ = ahead_boxes(x_rep, horizon, back, ego_relative, motion, yaw)
     else:
-        a_bev, a_z, a_hh = np.zeros((0, 5)), np.zeros(0), np.zeros(0)
-    return (id_rep + 1, bev, z_centre, half_height, positive_scores(raw_rep), a_bev, a_z, a_hh,
-            x, P, counts, raw, next_id)
+        a_bev, a_z = np.zeros((0, 5)), np.zeros(0)
+    ids = counts[reported, 0] + 1
+    return ids, bev, z_centre, half_height, positive_scores(raw[reported]), a_bev, a_z, n, next_id

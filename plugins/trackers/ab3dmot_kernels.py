@@ -202,54 +202,44 @@ def ahead_boxes(x: NDArray, horizon: int, back: NDArray, ego_relative: bool, mot
 
 
 @nb.njit(cache=True)
-def birth_report_delete(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, z: NDArray, z_raw: NDArray,
-                        matched: NDArray, next_id: int, P0: NDArray, report_all: bool, min_hits: int,
-                        max_age: int) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
-    """Steps 5-7 of a frame: a track born at every unmatched detection, the reported tracks, the survivors.
+def birth_report_delete(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, n_old: int, z: NDArray,
+                        z_raw: NDArray, matched: NDArray, next_id: int, P0: NDArray, report_all: bool, min_hits: int,
+                        max_age: int) -> tuple[int, NDArray]:
+    """In place, steps 5-7 of a frame: the tracks deleted, a track born at every unmatched detection.
 
-    Tracks are numbered in order, the new ones last (ids from ``next_id``; zero velocity, ``P0``, one
-    hit). A track is reported while ``time_since_update < max_age`` and (``hits >= min_hits`` or
-    ``report_all``) and kept while ``time_since_update < max_age``. Returns the reported states, their
-    internal ids and raw scores, then the kept ``x, P, counts, raw`` (counts columns: id, hits, streak,
-    time since update).
+    ``x, P, counts, raw`` are buffers whose first ``n_old`` rows are the tracks, with room for
+    ``n_old + len(z)``. A track is kept while ``time_since_update < max_age`` (``max_age >= 1``, so a
+    new track always is) and reported while kept and (``hits >= min_hits`` or ``report_all``). The
+    kept tracks move up in order, the new ones follow (ids from ``next_id``; zero velocity, ``P0``,
+    one hit; counts columns: id, hits, streak, time since update). Returns the number of tracks now
+    and the rows of the reported ones, in order (a reported track is always kept).
     """
-    n_old, n_det = x.shape[0], z.shape[0]
+    n_det = z.shape[0]
     born = np.ones(n_det, np.bool_)
     for d in matched:
         born[d] = False
-    n_total = n_old + born.sum()
-    keep = np.empty(n_total, np.bool_)
-    report = np.empty(n_total, np.bool_)
+    reported = np.empty(n_old + n_det, np.int64)
+    n_rep = i = 0
     for k in range(n_old):
-        keep[k] = counts[k, 3] < max_age
-        report[k] = keep[k] and (counts[k, 1] >= min_hits or report_all)
-    for k in range(n_old, n_total):                     # a new track: one hit, updated now
-        keep[k] = max_age > 0
-        report[k] = keep[k] and (min_hits <= 1 or report_all)
-    n_keep, n_report = keep.sum(), report.sum()
-    x_out, P_out = np.zeros((n_keep, 10)), np.empty((n_keep, 10, 10))
-    counts_out, raw_out = np.zeros((n_keep, 4), np.int64), np.empty(n_keep)
-    x_rep, id_rep, raw_rep = np.empty((n_report, 10)), np.empty(n_report, np.int64), np.empty(n_report)
-    i_keep = i_rep = 0
-    for k in range(n_old):
-        if report[k]:
-            x_rep[i_rep], id_rep[i_rep], raw_rep[i_rep] = x[k], counts[k, 0], raw[k]
-            i_rep += 1
-        if keep[k]:
-            x_out[i_keep], P_out[i_keep], counts_out[i_keep], raw_out[i_keep] = x[k], P[k], counts[k], raw[k]
-            i_keep += 1
-    k = n_old
+        if counts[k, 3] >= max_age:
+            continue
+        if counts[k, 1] >= min_hits or report_all:
+            reported[n_rep] = i
+            n_rep += 1
+        if i != k:
+            x[i], P[i], counts[i], raw[i] = x[k], P[k], counts[k], raw[k]
+        i += 1
     for d in range(n_det):
         if not born[d]:
             continue
-        x_out[i_keep, :7] = z[d]
-        P_out[i_keep] = P0
-        counts_out[i_keep, 0], counts_out[i_keep, 1], counts_out[i_keep, 2] = next_id, 1, 1
-        raw_out[i_keep] = z_raw[d]
+        x[i, :7] = z[d]
+        x[i, 7:] = 0.0
+        P[i] = P0
+        counts[i, 0], counts[i, 1], counts[i, 2], counts[i, 3] = next_id, 1, 1, 0
+        raw[i] = z_raw[d]
         next_id += 1
-        if report[k]:
-            x_rep[i_rep], id_rep[i_rep], raw_rep[i_rep] = x_out[i_keep], counts_out[i_keep, 0], z_raw[d]
-            i_rep += 1
-        i_keep += 1
-        k += 1
-    return x_rep, id_rep, raw_rep, x_out, P_out, counts_out, raw_out
+        if min_hits <= 1 or report_all:
+            reported[n_rep] = i
+            n_rep += 1
+        i += 1
+    return i, reported[:n_rep]

@@ -1,14 +1,17 @@
-"""Boxes moved into a future ego frame, in numba and without the record checks (trackers ``ab3dmot``, ``none``).
+"""The outputs of the simple trackers (``ab3dmot``, ``none``) in numba: boxes moved into a future ego frame, scores.
 
-Why not :func:`framework.tracking.common.future_motion` and ``move_boxes``: those build a checked
-:class:`Boxes` and make many tiny NumPy calls, most of a simple tracker's time per frame. These do
-the same operations in the same order (the products by the same BLAS routines as NumPy's ``matmul``,
-:func:`times_transpose`), so the boxes are bit-identical; the boxes are wrapped by
-:meth:`Boxes.trusted`, since the runner checks every record at the plugin boundary anyway.
-tests/trackers/test_ego_boxes.py pins them against the NumPy helpers, bit for bit.
+Why not :func:`framework.tracking.common.future_motion`, ``move_boxes`` and ``positive_score``: those
+build a checked :class:`Boxes` and make many tiny NumPy calls, most of a simple tracker's time per
+frame. These do the same operations in the same order (the products by the same BLAS routines as
+NumPy's ``matmul``, :func:`times_transpose`; the logistic function as SciPy's ``expit`` computes it),
+so the results are bit-identical; the boxes are wrapped by :meth:`Boxes.trusted`, since the runner
+checks every record at the plugin boundary anyway. tests/trackers/test_ab3dmot_kernels.py pins them
+against the NumPy helpers, bit for bit.
 """
 
 from __future__ import annotations
+
+import math
 
 import numba as nb
 import numpy as np
@@ -18,6 +21,7 @@ from framework.api import Boxes
 
 _PI = np.pi
 _TWO_PI = 2 * np.pi
+_TINY = float(np.finfo(np.float64).tiny)
 
 
 @nb.njit(cache=True)
@@ -67,6 +71,24 @@ def move_columns(bev: NDArray, z: NDArray, motion: NDArray, yaw: float) -> NDArr
         bev[k, 2] = (bev[k, 2] + yaw + _PI) % _TWO_PI - _PI
         out_z[k] = points[k, 2]
     return out_z
+
+
+@nb.njit(cache=True)
+def positive_scores(raw: NDArray) -> NDArray:
+    """:func:`framework.tracking.common.positive_score`: ``max(1 / (1 + exp(-raw)), tiny)`` (SciPy's expit)."""
+    out = np.empty(raw.shape[0])
+    for k in range(raw.shape[0]):
+        value = 1.0 / (1.0 + math.exp(-raw[k]))
+        out[k] = _TINY if value < _TINY else value
+    return out
+
+
+@nb.njit(cache=True)
+def moved_and_scored(bev: NDArray, z: NDArray, raw: NDArray, motion: NDArray,
+                     yaw: float) -> tuple[NDArray, NDArray, NDArray]:
+    """``(bev, z)`` of boxes moved by ``motion`` (:func:`move_columns`, on a copy); :func:`positive_scores`."""
+    out = bev.copy()
+    return out, move_columns(out, z, motion, yaw), positive_scores(raw)
 
 
 def motion_yaw(motion: NDArray) -> float:

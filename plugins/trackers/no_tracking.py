@@ -6,8 +6,9 @@ the difference between its curves and these. Because every detection gets an id 
 seen again, every frame-to-frame continuation counts against it, which is exactly what "no
 tracking" means for identity metrics.
 
-The 1-second prediction uses the numba ego-motion helpers of :mod:`plugins.trackers.ego_boxes`
-(bit-identical to :func:`framework.tracking.common.future_motion` and ``move_boxes``, and faster).
+The 1-second prediction and the scores use the numba helpers of :mod:`plugins.trackers.ego_boxes`
+(bit-identical to :func:`framework.tracking.common.future_motion`, ``move_boxes`` and ``positive_score``,
+and faster: a frame is two numba calls).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from framework.api import (
+    Boxes,
     Detections,
     FrameInputs,
     SequenceInfo,
@@ -26,9 +28,8 @@ from framework.api import (
     TrackEstimates,
     concatenate_batches,
     hookimpl,
-    positive_score,
 )
-from plugins.trackers.ego_boxes import compose_motion, moved_boxes
+from plugins.trackers.ego_boxes import compose_motion, motion_yaw, moved_and_scored, positive_scores
 
 
 @dataclass
@@ -56,16 +57,22 @@ class NoTracking(Tracker):
 
     def step(self, inputs: FrameInputs, detections: Sequence[Detections]) -> TrackEstimates:
         """Report this frame's detections under fresh ids."""
-        boxes, raw = concatenate_batches(detections)
-        n = len(boxes)
-        ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64) + 1
+        if len(detections) == 1 and len(detections[0]):   # what stacking one batch gives, without the call
+            boxes, raw = detections[0].boxes, detections[0].score
+        else:
+            boxes, raw = concatenate_batches(detections)
+        n = len(raw)
+        ids = np.arange(self._next_id + 1, self._next_id + n + 1, dtype=np.int64)
         self._next_id += n
-        predicted = {}
-        known, motion = compose_motion(np.asarray(inputs.future_ego, dtype=np.float64), inputs.horizon)
-        if known:
-            predicted[inputs.horizon] = moved_boxes(boxes.bev, boxes.z, boxes.half_height, motion)
+        horizon = inputs.horizon
+        known, motion = compose_motion(np.asarray(inputs.future_ego, dtype=np.float64), horizon)
         # The detections were checked when read, the rest is made here: no second check (the runner's).
-        return TrackEstimates.trusted(inputs.frame, ids, boxes, positive_score(raw), predicted)
+        if not known:
+            return TrackEstimates.trusted(inputs.frame, ids, boxes, positive_scores(raw))
+        z = np.zeros(n) if boxes.z is None else boxes.z
+        bev, moved_z, score = moved_and_scored(boxes.bev, z, raw, motion, motion_yaw(motion))
+        moved = Boxes.trusted(bev, moved_z, boxes.half_height) if boxes.has_height else Boxes.trusted(bev)
+        return TrackEstimates.trusted(inputs.frame, ids, boxes, score, {horizon: moved})
 
 
 @hookimpl
