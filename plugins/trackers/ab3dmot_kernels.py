@@ -1,4 +1,4 @@
-"""numba kernels of tracker ``ab3dmot``: the element-wise parts of one frame, over the ``(K, 10)`` states.
+"""numba kernels of tracker ``ab3dmot``: the steps of one frame, over the ``(K, 10)`` states.
 
 Why they exist: the filter handles a few tracks per frame, so the NumPy version spent almost all its
 time in the overhead of many tiny array operations, not in arithmetic. These kernels do the same
@@ -8,11 +8,12 @@ arithmetic in one call each, in the same floating-point order, so every result i
   at (i, i + 7)), so BLAS's sum with exact zero and unit products equals the single addition here;
 * the box columns, the measurement rows and the orientation correction are element-wise;
 * the update's ``K (z - Hx)`` is summed in the order NumPy's ``einsum`` sums, and its 10×10 products
-  are numba's ``@``, which calls the same BLAS ``gemm`` as NumPy's ``matmul``.
+  are numba's ``@``, which calls the same BLAS ``gemm`` as NumPy's ``matmul``;
+* the gain's 7×7 solve is NumPy's own LAPACK ``dgesv`` (:mod:`.numpy_gesv`): numba's
+  ``np.linalg.solve`` calls SciPy's LAPACK, which rounds differently from NumPy's.
 
-The gain's 7×7 solve stays in NumPy (:mod:`.ab3dmot`): numba's ``np.linalg.solve`` calls SciPy's
-LAPACK, which rounds differently from NumPy's. tests/trackers/test_ab3dmot_kernels.py pins every
-kernel against the NumPy formulas, bit for bit, so a BLAS that sums differently is caught.
+:mod:`.ab3dmot_frame` runs them in two calls per frame. tests/trackers/test_ab3dmot_kernels.py pins
+every kernel against the NumPy formulas, bit for bit, so a BLAS that sums differently is caught.
 """
 
 from __future__ import annotations
@@ -178,9 +179,9 @@ def ahead_boxes(x: NDArray, horizon: int, back: NDArray, ego_relative: bool, mot
                 yaw: float) -> tuple[NDArray, NDArray, NDArray]:
     """``(bev, z, half_height)`` of the states ``x`` extrapolated ``horizon`` frames, in the future frame.
 
-    The operations of ``AB3DMOT._predict_ahead`` then ``move_boxes``, in order: for an ego-relative
-    velocity (no ego compensation) ``v - (p - (p backᵀ[:3, :3] + back[:3, 3]))`` with ``back`` the
-    inverse of the last ego step; ``p + h·v``; the box columns; the centres times ``motionᵀ`` and the
+    The operations of the NumPy prediction (module notes of :mod:`.ab3dmot`) then ``move_boxes``, in
+    order: for an ego-relative velocity (no ego compensation) ``v - (p - (p backᵀ[:3, :3] + back[:3, 3]))``
+    with ``back`` the inverse of the last ego step; ``p + h·v``; the box columns; the centres times ``motionᵀ`` and the
     headings turned by ``yaw`` (the products by BLAS, as NumPy's).
     """
     n = x.shape[0]

@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.tracking.common import future_motion, move_boxes
+from framework.tracking.common import future_motion, move_boxes, positive_score
 from framework.types import Boxes, wrap_angle
 from plugins.trackers import ab3dmot_kernels as kernels
 from plugins.trackers.ab3dmot import orientation_correction
-from plugins.trackers.ego_boxes import compose_motion, moved_boxes
+from plugins.trackers.ego_boxes import compose_motion, motion_yaw, moved_and_scored, positive_scores
 
 F = np.eye(10)
 F[0, 7] = F[1, 8] = F[2, 9] = 1.0
@@ -71,9 +71,22 @@ def test_update_equals_batched_numpy_kalman_update(seed: int) -> None:
     want_x, want_P = x.copy(), P.copy()
     want_x[tracks], want_P[tracks] = xt, Pt
 
-    corrected, S, HP = kernels.update_inputs(x, P, tracks, z)
-    kernels.update_apply(x, P, tracks, z, corrected, np.linalg.solve(S, HP))
+    order = rng.permutation(len(tracks))                # measurements need not be in track order
+    z_rows = np.empty_like(z)
+    z_rows[order] = z
+    kernels.update(x, P, tracks, z_rows, order.astype(np.int64))
     assert np.array_equal(x, want_x) and np.array_equal(P, want_P)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_ego_compensation_equals_numpy(seed: int) -> None:
+    rng = np.random.default_rng(300 + seed)
+    x, _ = random_tracks(rng, seed)                     # 0 to 9 tracks: one row is BLAS gemv in NumPy
+    ego = rigid_motion(rng)
+    want = x.copy()
+    want[:, 0:3] = want[:, 0:3] @ ego[:3, :3].T + ego[:3, 3]
+    kernels.compensate_ego(x, ego)
+    assert np.array_equal(x, want)
 
 
 def test_orientation_kernel_equals_numpy_rule() -> None:
@@ -104,11 +117,22 @@ def test_prediction_and_motion_equal_the_numpy_helpers(seed: int) -> None:
         for a, b in ((got.bev, want.bev), (got.z, want.z), (got.half_height, want.half_height)):
             assert np.array_equal(a, b)
     boxes = Boxes(*kernels.box_columns(x))
+    raw = rng.normal(size=len(x)) * 10
+    yaw = motion_yaw(motion)
     for source in (boxes, Boxes(boxes.bev)):
-        got, want = moved_boxes(source.bev, source.z, source.half_height, motion), move_boxes(source, motion)
-        assert np.array_equal(got.bev, want.bev) and got.has_height == want.has_height
+        z = np.zeros(len(x)) if source.z is None else source.z
+        bev, moved_z, score = moved_and_scored(source.bev, z, raw, motion, yaw)
+        want = move_boxes(source, motion)
+        assert np.array_equal(bev, want.bev) and np.array_equal(score, positive_score(raw))
         if want.has_height:
-            assert np.array_equal(got.z, want.z) and np.array_equal(got.half_height, want.half_height)
+            assert np.array_equal(moved_z, want.z)
+        assert moved_and_scored(source.bev, z, raw, motion, yaw)[0] is not source.bev   # the input is not moved
+
+
+def test_positive_scores_equal_positive_score() -> None:
+    rng = np.random.default_rng(11)
+    raw = np.concatenate([rng.uniform(-40, 40, 100_000), [-800.0, -745.0, 0.0, 37.0, 800.0]])
+    assert np.array_equal(positive_scores(raw), positive_score(raw))
 
 
 def test_box_columns_and_measurement_rows_round_trip() -> None:
@@ -126,19 +150,27 @@ def test_box_columns_and_measurement_rows_round_trip() -> None:
 
 
 def test_birth_report_delete_lifecycle() -> None:
-    x = np.arange(30.0).reshape(3, 10)
-    P = np.tile(np.eye(10), (3, 1, 1))
-    counts = np.array([[0, 5, 5, 0], [1, 1, 0, 2], [2, 2, 1, 1]], np.int64)   # id, hits, streak, since
-    raw = np.array([1.0, 2.0, 3.0])
+    def buffers() -> tuple[np.ndarray, ...]:
+        x, P = np.full((6, 10), -1.0), np.full((6, 10, 10), -1.0)   # 3 tracks, room for 3 births
+        x[:3] = np.arange(30.0).reshape(3, 10)
+        P[:3] = np.eye(10)
+        counts = np.full((6, 4), -1, np.int64)
+        counts[:3] = [[0, 5, 5, 0], [1, 1, 0, 2], [2, 2, 1, 1]]     # id, hits, streak, since
+        raw = np.array([1.0, 2.0, 3.0, -1.0, -1.0, -1.0])
+        return x, P, counts, raw
+
     z = np.arange(21.0).reshape(3, 7)
     P0 = np.diag([10.0] * 7 + [10000.0] * 3)
-    x_rep, id_rep, raw_rep, x_out, P_out, counts_out, raw_out = kernels.birth_report_delete(
-        x, P, counts, raw, z, np.array([7.0, 8.0, 9.0]), np.array([1], np.int64), 3, P0, False, 2, 2)
-    assert id_rep.tolist() == [0, 2]                    # track 1 too old, births have one hit < min_hits
-    assert np.array_equal(x_rep, x[[0, 2]]) and raw_rep.tolist() == [1.0, 3.0]
-    assert counts_out.tolist() == [[0, 5, 5, 0], [2, 2, 1, 1], [3, 1, 1, 0], [4, 1, 1, 0]]
-    assert np.array_equal(x_out[2:, :7], z[[0, 2]]) and not x_out[2:, 7:].any()
-    assert np.array_equal(P_out[2:], np.stack([P0, P0])) and raw_out.tolist() == [1.0, 3.0, 7.0, 9.0]
-    _, id_all, *_ = kernels.birth_report_delete(x, P, counts, raw, z, np.zeros(3), np.zeros(0, np.int64), 3,
-                                                P0, True, 2, 2)
-    assert id_all.tolist() == [0, 2, 3, 4, 5]          # report_all (early frames): every kept track
+    x, P, counts, raw = buffers()
+    old_x = x.copy()
+    n, reported = kernels.birth_report_delete(x, P, counts, raw, 3, z, np.array([7.0, 8.0, 9.0]),
+                                              np.array([1], np.int64), 3, P0, False, 2, 2)
+    assert n == 4 and reported.tolist() == [0, 1]       # track 1 too old, births have one hit < min_hits
+    assert counts[:n].tolist() == [[0, 5, 5, 0], [2, 2, 1, 1], [3, 1, 1, 0], [4, 1, 1, 0]]
+    assert np.array_equal(x[:2], old_x[[0, 2]]) and np.array_equal(x[2:4, :7], z[[0, 2]]) and not x[2:4, 7:].any()
+    assert np.array_equal(P[:2], np.stack([np.eye(10)] * 2)) and np.array_equal(P[2:4], np.stack([P0, P0]))
+    assert raw[:n].tolist() == [1.0, 3.0, 7.0, 9.0]
+    x, P, counts, raw = buffers()
+    n, reported = kernels.birth_report_delete(x, P, counts, raw, 3, z, np.zeros(3), np.zeros(0, np.int64), 3,
+                                              P0, True, 2, 2)
+    assert n == 5 and counts[reported, 0].tolist() == [0, 2, 3, 4, 5]   # report_all (early frames): all kept
