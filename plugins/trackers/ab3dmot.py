@@ -107,7 +107,8 @@ from framework.api import (
     hookimpl,
     wrap_angle,
 )
-from plugins.trackers.ab3dmot_frame import METRIC_CODES, frame_finish, frame_start
+from framework.geometry.iou import giou3d_matrix, iou3d_matrix
+from plugins.trackers.ab3dmot_frame import centre_affinity, frame_finish, frame_start
 from plugins.trackers.ab3dmot_settings import PRESETS, AB3DMOTParams, AB3DMOTSettings
 
 __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_assignment", "orientation_correction",
@@ -115,6 +116,7 @@ __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_ass
 
 _DIM_X = 10
 _NO_PAIRS = np.zeros(0, np.int64)
+_NO_AFFINITY = np.zeros((0, 0))
 _NO_DETECTIONS = (np.zeros((0, 5)), np.zeros(0), np.zeros(0), np.zeros(0))
 _START_CAPACITY = 64                                    # tracks and detections; the buffers grow as needed
 
@@ -172,7 +174,7 @@ class AB3DMOT(Tracker):
 
     def __init__(self, params: AB3DMOTParams) -> None:
         self.settings = params.resolve()
-        self._metric = METRIC_CODES[self.settings.metric]
+        self._overlap = {"iou_3d": iou3d_matrix, "giou_3d": giou3d_matrix}.get(self.settings.metric)  # None: dist_3d
         self._threshold = self.settings.affinity_threshold
         self._motion = np.eye(4)                    # frame_start's motion into frame k + horizon
         self._x, self._P = np.zeros((0, _DIM_X)), np.zeros((0, _DIM_X, _DIM_X))
@@ -217,13 +219,20 @@ class AB3DMOT(Tracker):
         boxes, raw = (parts[0].boxes, parts[0].score) if len(parts) == 1 else concatenate_batches(parts)
         return boxes.bev, boxes.z, boxes.half_height, raw
 
-    def _assign(self, cost: NDArray) -> tuple[NDArray, NDArray]:
-        """Assigned (detection, track) pairs, before the threshold: Hungarian on ``cost`` (= -affinity) or greedy."""
-        if cost.size == 0:
-            return _NO_PAIRS, _NO_PAIRS
+    def _assign(self, columns: tuple[NDArray, ...]) -> tuple[NDArray, NDArray, NDArray]:
+        """``(affinity, rows, cols)``: the affinity of :func:`frame_start`'s box columns and the assigned pairs.
+
+        The pairs are before the threshold: Hungarian on ``-affinity`` or greedy.
+        """
+        if len(columns[0]) == 0 or len(columns[3]) == 0:
+            return _NO_AFFINITY, _NO_PAIRS, _NO_PAIRS
+        if self._overlap is None:
+            affinity = centre_affinity(columns[0], columns[1], columns[3], columns[4])
+        else:
+            affinity = self._overlap(*columns)
         if self.settings.algorithm == "hungarian":
-            return linear_sum_assignment(cost)
-        return greedy_assignment(-cost, self._threshold)
+            return affinity, *linear_sum_assignment(-affinity)
+        return affinity, *greedy_assignment(affinity, self._threshold)
 
     def step(self, inputs: FrameInputs, detections: Sequence[Detections]) -> TrackEstimates:
         """One AB3DMOT frame: predict, (2022) compensate ego motion, associate, update, birth, report, delete."""
@@ -235,13 +244,13 @@ class AB3DMOT(Tracker):
         self._frame_count += 1
         ego = np.asarray(inputs.ego_from_previous, dtype=np.float64)
         horizon, motion = inputs.horizon, self._motion
-        cost, known = frame_start(self._x, self._P, self._counts, self._n, bev, z, half_height, self._z, ego,
-                                  s.ego_compensation, self._metric, np.asarray(inputs.future_ego, dtype=np.float64),
-                                  horizon, motion)
-        rows, cols = self._assign(cost)
+        *columns, known = frame_start(self._x, self._P, self._counts, self._n, bev, z, half_height, self._z, ego,
+                                      s.ego_compensation, np.asarray(inputs.future_ego, dtype=np.float64), horizon,
+                                      motion)
+        affinity, rows, cols = self._assign(columns)
         yaw = float(np.arctan2(motion[1, 0], motion[0, 0])) if known else 0.0   # NumPy's, as move_boxes
         ids, bev, z, half_height, score, a_bev, a_z, self._n, self._next_id = frame_finish(
-            self._x, self._P, self._counts, self._raw, self._n, self._z, raw, cost, rows, cols, self._threshold,
+            self._x, self._P, self._counts, self._raw, self._n, self._z, raw, affinity, rows, cols, self._threshold,
             self._next_id, self._frame_count <= s.min_hits, s.min_hits, s.max_age, not s.ego_compensation, ego,
             horizon, known, motion, yaw)
         # Without ego compensation (2019) the velocity is relative to the moving ego car: the prediction

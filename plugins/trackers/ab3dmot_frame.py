@@ -3,8 +3,10 @@
 Why: with a handful of tracks per frame, a frame's cost was the Python and dispatch overhead of a dozen
 small kernels and NumPy calls (each numba call costs about a microsecond before any arithmetic). These
 two kernels run the steps of :mod:`.ab3dmot_kernels` back to back, so a frame crosses into compiled
-code twice. What stays in Python between them is what has no bit-identical numba counterpart: SciPy's
-Hungarian solver and NumPy's ``arctan2`` (its SIMD version rounds differently from the C library's).
+code twice. What stays in Python between them: the affinity (:mod:`framework.geometry.iou`'s public functions,
+which check their inputs; IoU and GIoU are the framework's), SciPy's Hungarian solver and NumPy's
+``arctan2`` (its SIMD version rounds differently from the C library's): what has no bit-identical
+numba counterpart or is not this plugin's to call from a kernel.
 
 The steps, their order and their floating-point operations are those of the module docstring of
 :mod:`.ab3dmot`; tests/trackers/test_ab3dmot_frame.py pins the two kernels against the step-by-step
@@ -19,7 +21,6 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.geometry.iou import _GIOU, _IOU, _overlap_kernel
 from plugins.trackers.ab3dmot_kernels import (
     ahead_boxes,
     birth_report_delete,
@@ -32,9 +33,6 @@ from plugins.trackers.ab3dmot_kernels import (
 from plugins.trackers.ego_boxes import compose_motion, positive_scores
 from plugins.trackers.numpy_gesv import inv
 
-#: ``metric`` codes of :func:`frame_start` (AB3DMOTSettings.metric: iou_3d, giou_3d, dist_3d).
-METRIC_CODES = {"iou_3d": 0, "giou_3d": 1, "dist_3d": 2}
-
 # Kalman filter constants (SPEC §3.1; identical in the 2022 class KF, SPEC §3.2).
 _P0 = np.diag(np.array([10.0] * 7 + [10000.0] * 3))   # filterpy I10, velocity ×1000, then all ×10
 _Q = np.diag(np.array([1.0] * 7 + [0.01] * 3))        # filterpy I10, velocity ×0.01
@@ -42,21 +40,12 @@ _Q = np.diag(np.array([1.0] * 7 + [0.01] * 3))        # filterpy I10, velocity �
 
 
 @nb.njit(cache=True)
-def affinity_matrix(z: NDArray, x: NDArray, metric: int) -> NDArray:
-    """``(N_det, K)`` affinity of measurement rows ``z`` with state rows ``x``: IoU-3D, GIoU-3D or -distance.
+def centre_affinity(det_bev: NDArray, det_z: NDArray, trk_bev: NDArray, trk_z: NDArray) -> NDArray:
+    """``(N_det, K)`` minus the 3-D distance of the box centres (metric ``dist_3d``).
 
-    Both sides go through :func:`.ab3dmot_kernels.box_columns` (centre heights, half sizes); the
-    distance is that of the box centres (``-np.linalg.norm`` of the difference, summed in x, y, z order).
+    ``-np.linalg.norm`` of the centre difference: the squares summed in x, y, z order, then the root.
     """
-    n, k = z.shape[0], x.shape[0]
-    if n == 0 or k == 0:
-        return np.zeros((n, k))
-    det_bev, det_z, det_hh = box_columns(z)
-    trk_bev, trk_z, trk_hh = box_columns(x)
-    if metric == 0:
-        return _overlap_kernel(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh, _IOU, False)
-    if metric == 1:
-        return _overlap_kernel(det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh, _GIOU, False)
+    n, k = det_bev.shape[0], trk_bev.shape[0]
     out = np.empty((n, k))
     for i in range(n):
         for j in range(k):
@@ -69,14 +58,15 @@ def affinity_matrix(z: NDArray, x: NDArray, metric: int) -> NDArray:
 
 @nb.njit(cache=True)
 def frame_start(x: NDArray, P: NDArray, counts: NDArray, n: int, bev: NDArray, z_centre: NDArray,
-                half_height: NDArray, z: NDArray, ego_from_previous: NDArray, compensate: bool, metric: int,
-                future_ego: NDArray, horizon: int, motion: NDArray) -> tuple[NDArray, bool]:
-    """Steps 1-3 up to the assignment, in place on the first ``n`` tracks of the state buffers.
+                half_height: NDArray, z: NDArray, ego_from_previous: NDArray, compensate: bool, future_ego: NDArray,
+                horizon: int, motion: NDArray) -> tuple:
+    """Steps 1-3 up to the affinity, in place on the first ``n`` tracks of the state buffers.
 
     Predicts, (2022) moves the positions by the ego step, writes the detections' measurement rows
     into the first rows of the buffer ``z`` and the motion into frame ``k + horizon`` into ``motion``
     (:func:`.ego_boxes.compose_motion`; its yaw is NumPy's ``arctan2``, taken in Python). Returns the
-    ``(N_det, K)`` assignment cost, minus the affinity (what the Hungarian solver minimises), and
+    box columns ``(bev, z, half_height)`` of the detections, then of the predicted tracks (centre
+    heights, half sizes: what the affinity compares, :func:`.ab3dmot_kernels.box_columns`), and
     whether the motion is known.
     """
     predict(x[:n], P[:n], _Q, counts[:n, 2], counts[:n, 3])
@@ -86,19 +76,17 @@ def frame_start(x: NDArray, P: NDArray, counts: NDArray, n: int, bev: NDArray, z
     rows[:] = measurement_rows(bev, z_centre, half_height)
     known, composed = compose_motion(future_ego, horizon)
     motion[:] = composed
-    cost = affinity_matrix(rows, x[:n], metric)
-    for i in range(cost.shape[0]):
-        for j in range(cost.shape[1]):
-            cost[i, j] = -cost[i, j]
-    return cost, known
+    det_bev, det_z, det_hh = box_columns(rows)
+    trk_bev, trk_z, trk_hh = box_columns(x[:n])
+    return det_bev, det_z, det_hh, trk_bev, trk_z, trk_hh, known
 
 
 @nb.njit(cache=True)
 def frame_finish(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, n: int, z: NDArray, z_raw: NDArray,
-                 cost: NDArray, rows: NDArray, cols: NDArray, threshold: float, next_id: int, report_all: bool,
+                 affinity: NDArray, rows: NDArray, cols: NDArray, threshold: float, next_id: int, report_all: bool,
                  min_hits: int, max_age: int, ego_relative: bool, ego_from_previous: NDArray, horizon: int,
                  known: bool, motion: NDArray, yaw: float) -> tuple:
-    """Steps 3-7 after the assignment ``(rows, cols)`` of :func:`frame_start`'s ``cost``, and the output arrays.
+    """Steps 3-7 after the assignment ``(rows, cols)`` on the ``affinity``, and the output arrays.
 
     In place on the state buffers (first ``n`` rows the tracks, room for ``len(z_raw)`` more) and
     with the measurement rows ``z[:len(z_raw)]``: pairs with affinity below ``threshold`` rejected;
@@ -115,7 +103,7 @@ def frame_finish(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, n: int, 
     trk = np.empty(rows.shape[0], np.int64)
     n_matched = 0
     for p in range(rows.shape[0]):
-        if -cost[rows[p], cols[p]] >= threshold:
+        if affinity[rows[p], cols[p]] >= threshold:
             det[n_matched], trk[n_matched] = rows[p], cols[p]
             n_matched += 1
     det, trk = det[:n_matched], trk[:n_matched]

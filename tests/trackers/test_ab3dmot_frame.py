@@ -1,8 +1,7 @@
 """The fused frame kernels of ``ab3dmot`` (:mod:`plugins.trackers.ab3dmot_frame`) and the tracker's buffers.
 
-Why: the kernels replace per-step NumPy calls in one numba call each; their affinity must be the
-IoU functions' bit for bit, and growing the state buffers in the middle of a sequence must not
-change a single track.
+Why: the kernels replace per-step NumPy calls; the centre distance must be NumPy's bit for bit, and
+growing the state buffers in the middle of a sequence must not change a single track.
 """
 
 from __future__ import annotations
@@ -10,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.geometry.iou import giou3d_matrix, iou3d_matrix
 from framework.types import Boxes, Detections, FrameInputs
 from plugins.trackers import ab3dmot, ab3dmot_frame
 from plugins.trackers.ab3dmot_kernels import box_columns
@@ -25,17 +23,13 @@ def rows(rng: np.random.Generator, n: int, width: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize("seed", range(10))
-def test_affinity_matrix_equals_the_iou_functions_and_the_centre_distance(seed: int) -> None:
+def test_centre_affinity_is_minus_numpys_norm(seed: int) -> None:
     rng = np.random.default_rng(seed)
-    z, x = rows(rng, int(rng.integers(0, 12)), 7), rows(rng, int(rng.integers(0, 12)), 10)
-    det, trk = box_columns(z), box_columns(x)
-    assert np.array_equal(ab3dmot_frame.affinity_matrix(z, x, ab3dmot_frame.METRIC_CODES["iou_3d"]),
-                          iou3d_matrix(*det, *trk))
-    assert np.array_equal(ab3dmot_frame.affinity_matrix(z, x, ab3dmot_frame.METRIC_CODES["giou_3d"]),
-                          giou3d_matrix(*det, *trk))
-    centres = [np.column_stack([bev[:, :2], height]) for bev, height, _ in (det, trk)]
-    distance = np.linalg.norm(centres[0][:, None, :] - centres[1][None, :, :], axis=-1).reshape(len(z), len(x))
-    assert np.array_equal(ab3dmot_frame.affinity_matrix(z, x, ab3dmot_frame.METRIC_CODES["dist_3d"]), -distance)
+    z, x = rows(rng, int(rng.integers(1, 12)), 7), rows(rng, int(rng.integers(1, 12)), 10)
+    (det_bev, det_z, _), (trk_bev, trk_z, _) = box_columns(z), box_columns(x)
+    centres = [np.column_stack([bev[:, :2], height]) for bev, height in ((det_bev, det_z), (trk_bev, trk_z))]
+    distance = np.linalg.norm(centres[0][:, None, :] - centres[1][None, :, :], axis=-1)
+    assert np.array_equal(ab3dmot_frame.centre_affinity(det_bev, det_z, trk_bev, trk_z), -distance)
 
 
 def scene(rng: np.random.Generator, frames: int) -> list[tuple[FrameInputs, list[Detections]]]:
