@@ -1,4 +1,4 @@
-"""numba kernels of tracker ``ab3dmot``: the element-wise parts of one frame, over the ``(K, 10)`` states.
+"""numba kernels of tracker ``ab3dmot``: the steps of one frame, over the ``(K, 10)`` states.
 
 Why they exist: the filter handles a few tracks per frame, so the NumPy version spent almost all its
 time in the overhead of many tiny array operations, not in arithmetic. These kernels do the same
@@ -8,11 +8,12 @@ arithmetic in one call each, in the same floating-point order, so every result i
   at (i, i + 7)), so BLAS's sum with exact zero and unit products equals the single addition here;
 * the box columns, the measurement rows and the orientation correction are element-wise;
 * the update's ``K (z - Hx)`` is summed in the order NumPy's ``einsum`` sums, and its 10×10 products
-  are numba's ``@``, which calls the same BLAS ``gemm`` as NumPy's ``matmul``.
+  are numba's ``@``, which calls the same BLAS ``gemm`` as NumPy's ``matmul``;
+* the gain's 7×7 solve is NumPy's own LAPACK ``dgesv`` (:mod:`.numpy_gesv`): numba's
+  ``np.linalg.solve`` calls SciPy's LAPACK, which rounds differently from NumPy's.
 
-The gain's 7×7 solve stays in NumPy (:mod:`.ab3dmot`): numba's ``np.linalg.solve`` calls SciPy's
-LAPACK, which rounds differently from NumPy's. tests/trackers/test_ab3dmot_kernels.py pins every
-kernel against the NumPy formulas, bit for bit, so a BLAS that sums differently is caught.
+:mod:`.ab3dmot_frame` runs them in two calls per frame. tests/trackers/test_ab3dmot_kernels.py pins
+every kernel against the NumPy formulas, bit for bit, so a BLAS that sums differently is caught.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from plugins.trackers.ego_boxes import move_columns, times_transpose
+from plugins.trackers.numpy_gesv import solve_fortran
 
 _PI = np.pi
 _TWO_PI = 2 * np.pi
@@ -98,63 +100,61 @@ def measurement_rows(bev: NDArray, z: NDArray, half_height: NDArray) -> NDArray:
     return out
 
 
+@nb.njit(cache=True, inline="always")
+def _corrected_heading(track_theta: float, det_theta: float) -> float:
+    """:func:`.ab3dmot.orientation_correction` of one pair (same operations, same order)."""
+    trk = _wrap(track_theta)
+    det = _wrap(det_theta)
+    diff = math.fabs(det - trk)
+    if diff > _PI / 2 and diff < 1.5 * _PI:
+        trk = _wrap(trk + _PI)
+    if math.fabs(det - trk) >= 1.5 * _PI:
+        trk = trk + (_TWO_PI if det > trk else -_TWO_PI)
+    return trk
+
+
 @nb.njit(cache=True)
 def orientation_correction(track_theta: NDArray, det_theta: NDArray) -> NDArray:
-    """:func:`.ab3dmot.orientation_correction`, one pair at a time (same operations, same order)."""
+    """:func:`.ab3dmot.orientation_correction`, one pair at a time."""
     out = np.empty(track_theta.shape[0])
     for k in range(track_theta.shape[0]):
-        trk = _wrap(track_theta[k])
-        det = _wrap(det_theta[k])
-        diff = math.fabs(det - trk)
-        if diff > _PI / 2 and diff < 1.5 * _PI:
-            trk = _wrap(trk + _PI)
-        if math.fabs(det - trk) >= 1.5 * _PI:
-            trk = trk + (_TWO_PI if det > trk else -_TWO_PI)
-        out[k] = trk
+        out[k] = _corrected_heading(track_theta[k], det_theta[k])
     return out
 
 
 @nb.njit(cache=True)
-def update_inputs(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-    """The matched tracks' states with corrected headings, ``S = H P Hᵀ + R`` and ``H P``, for the gain.
+def update(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray, detections: NDArray) -> None:
+    """In place: the Kalman update of tracks ``tracks[m]`` with measurements ``z[detections[m]]``.
 
-    The gain ``P Hᵀ S⁻¹`` itself is left to ``np.linalg.solve`` (LAPACK): a hand-written or another
-    library's LU can round differently.
+    Same operations in the same order as the batched NumPy version (filterpy's Joseph form): the
+    heading corrected (:func:`.ab3dmot.orientation_correction`), ``S = H P Hᵀ + R``, the gain ``K = P Hᵀ S⁻¹``
+    by NumPy's LAPACK ``dgesv`` (:mod:`.numpy_gesv`, the call ``np.linalg.solve`` makes),
+    ``x + Σ_j K_ij (z - Hx)_j`` summed in j order, θ wrapped, then ``(I - KH) P (I - KH)ᵀ + K Kᵀ``
+    with the products by BLAS (numba's ``@``, the same kernels as NumPy's ``matmul``).
     """
-    n = tracks.shape[0]
-    xs = np.empty((n, 10))
-    S = np.empty((n, 7, 7))
-    HP = np.empty((n, 7, 10))
-    for m in range(n):
-        k = tracks[m]
-        xs[m] = x[k]
+    s_t = np.empty((7, 7))          # Sᵀ, i.e. S in the Fortran order dgesv reads
+    gain = np.empty((10, 7))        # (H P)ᵀ in, Kᵀᵀ = K out: dgesv's Fortran-order X = S⁻¹ H P
+    work, pivots = np.empty(5, np.int64), np.empty(7, np.int64)
+    xs = np.empty(10)
+    residual = np.empty(7)
+    for m in range(tracks.shape[0]):
+        k, d = tracks[m], detections[m]
+        for i in range(10):
+            xs[i] = x[k, i]
+        xs[3] = _corrected_heading(xs[3], z[d, 3])
         for i in range(7):
             for j in range(7):
-                S[m, i, j] = P[k, i, j] + (1.0 if i == j else 0.0)
-            HP[m, i] = P[k, i]
-    xs[:, 3] = orientation_correction(xs[:, 3], z[:, 3])
-    return xs, S, HP
-
-
-@nb.njit(cache=True)
-def update_apply(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray, xs: NDArray, gain_t: NDArray) -> None:
-    """In place: the matched tracks' means and (Joseph-form) covariances after the update.
-
-    ``gain_t`` is ``Kᵀ`` (``S⁻¹ H P``). Same operations in the same order as the batched NumPy version:
-    ``x + Σ_j K_ij (z - Hx)_j`` summed in j order, θ wrapped, ``(I - KH) P (I - KH)ᵀ + K Kᵀ`` with
-    the products by BLAS (numba's ``@``, the same kernels as NumPy's ``matmul``).
-    """
-    for m in range(tracks.shape[0]):
-        k = tracks[m]
-        gain = np.ascontiguousarray(gain_t[m].T)
-        residual = np.empty(7)
+                s_t[j, i] = P[k, i, j] + (1.0 if i == j else 0.0)
+            for j in range(10):
+                gain[j, i] = P[k, i, j]
+        solve_fortran(s_t, gain, work, pivots)
         for j in range(7):
-            residual[j] = z[m, j] - xs[m, j]
+            residual[j] = z[d, j] - xs[j]
         for i in range(10):
             acc = 0.0
             for j in range(7):
                 acc += gain[i, j] * residual[j]
-            x[k, i] = xs[m, i] + acc
+            x[k, i] = xs[i] + acc
         x[k, 3] = _wrap(x[k, 3])
         i_kh = np.eye(10)
         for i in range(10):
@@ -164,13 +164,24 @@ def update_apply(x: NDArray, P: NDArray, tracks: NDArray, z: NDArray, xs: NDArra
 
 
 @nb.njit(cache=True)
+def compensate_ego(x: NDArray, ego_from_previous: NDArray) -> None:
+    """In place: positions ``x[:, 0:3] @ Rᵀ + t`` of the ego step ``[R t]`` (2022); heading, velocity kept."""
+    if x.shape[0] == 0:
+        return
+    moved = times_transpose(x[:, 0:3], ego_from_previous[:3, :3])
+    for k in range(x.shape[0]):
+        for i in range(3):
+            x[k, i] = moved[k, i] + ego_from_previous[i, 3]
+
+
+@nb.njit(cache=True)
 def ahead_boxes(x: NDArray, horizon: int, back: NDArray, ego_relative: bool, motion: NDArray,
                 yaw: float) -> tuple[NDArray, NDArray, NDArray]:
     """``(bev, z, half_height)`` of the states ``x`` extrapolated ``horizon`` frames, in the future frame.
 
-    The operations of ``AB3DMOT._predict_ahead`` then ``move_boxes``, in order: for an ego-relative
-    velocity (no ego compensation) ``v - (p - (p backᵀ[:3, :3] + back[:3, 3]))`` with ``back`` the
-    inverse of the last ego step; ``p + h·v``; the box columns; the centres times ``motionᵀ`` and the
+    The operations of the NumPy prediction (module notes of :mod:`.ab3dmot`) then ``move_boxes``, in
+    order: for an ego-relative velocity (no ego compensation) ``v - (p - (p backᵀ[:3, :3] + back[:3, 3]))``
+    with ``back`` the inverse of the last ego step; ``p + h·v``; the box columns; the centres times ``motionᵀ`` and the
     headings turned by ``yaw`` (the products by BLAS, as NumPy's).
     """
     n = x.shape[0]
@@ -192,54 +203,44 @@ def ahead_boxes(x: NDArray, horizon: int, back: NDArray, ego_relative: bool, mot
 
 
 @nb.njit(cache=True)
-def birth_report_delete(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, z: NDArray, z_raw: NDArray,
-                        matched: NDArray, next_id: int, P0: NDArray, report_all: bool, min_hits: int,
-                        max_age: int) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
-    """Steps 5-7 of a frame: a track born at every unmatched detection, the reported tracks, the survivors.
+def birth_report_delete(x: NDArray, P: NDArray, counts: NDArray, raw: NDArray, n_old: int, z: NDArray,
+                        z_raw: NDArray, matched: NDArray, next_id: int, P0: NDArray, report_all: bool, min_hits: int,
+                        max_age: int) -> tuple[int, NDArray]:
+    """In place, steps 5-7 of a frame: the tracks deleted, a track born at every unmatched detection.
 
-    Tracks are numbered in order, the new ones last (ids from ``next_id``; zero velocity, ``P0``, one
-    hit). A track is reported while ``time_since_update < max_age`` and (``hits >= min_hits`` or
-    ``report_all``) and kept while ``time_since_update < max_age``. Returns the reported states, their
-    internal ids and raw scores, then the kept ``x, P, counts, raw`` (counts columns: id, hits, streak,
-    time since update).
+    ``x, P, counts, raw`` are buffers whose first ``n_old`` rows are the tracks, with room for
+    ``n_old + len(z)``. A track is kept while ``time_since_update < max_age`` (``max_age >= 1``, so a
+    new track always is) and reported while kept and (``hits >= min_hits`` or ``report_all``). The
+    kept tracks move up in order, the new ones follow (ids from ``next_id``; zero velocity, ``P0``,
+    one hit; counts columns: id, hits, streak, time since update). Returns the number of tracks now
+    and the rows of the reported ones, in order (a reported track is always kept).
     """
-    n_old, n_det = x.shape[0], z.shape[0]
+    n_det = z.shape[0]
     born = np.ones(n_det, np.bool_)
     for d in matched:
         born[d] = False
-    n_total = n_old + born.sum()
-    keep = np.empty(n_total, np.bool_)
-    report = np.empty(n_total, np.bool_)
+    reported = np.empty(n_old + n_det, np.int64)
+    n_rep = i = 0
     for k in range(n_old):
-        keep[k] = counts[k, 3] < max_age
-        report[k] = keep[k] and (counts[k, 1] >= min_hits or report_all)
-    for k in range(n_old, n_total):                     # a new track: one hit, updated now
-        keep[k] = max_age > 0
-        report[k] = keep[k] and (min_hits <= 1 or report_all)
-    n_keep, n_report = keep.sum(), report.sum()
-    x_out, P_out = np.zeros((n_keep, 10)), np.empty((n_keep, 10, 10))
-    counts_out, raw_out = np.zeros((n_keep, 4), np.int64), np.empty(n_keep)
-    x_rep, id_rep, raw_rep = np.empty((n_report, 10)), np.empty(n_report, np.int64), np.empty(n_report)
-    i_keep = i_rep = 0
-    for k in range(n_old):
-        if report[k]:
-            x_rep[i_rep], id_rep[i_rep], raw_rep[i_rep] = x[k], counts[k, 0], raw[k]
-            i_rep += 1
-        if keep[k]:
-            x_out[i_keep], P_out[i_keep], counts_out[i_keep], raw_out[i_keep] = x[k], P[k], counts[k], raw[k]
-            i_keep += 1
-    k = n_old
+        if counts[k, 3] >= max_age:
+            continue
+        if counts[k, 1] >= min_hits or report_all:
+            reported[n_rep] = i
+            n_rep += 1
+        if i != k:
+            x[i], P[i], counts[i], raw[i] = x[k], P[k], counts[k], raw[k]
+        i += 1
     for d in range(n_det):
         if not born[d]:
             continue
-        x_out[i_keep, :7] = z[d]
-        P_out[i_keep] = P0
-        counts_out[i_keep, 0], counts_out[i_keep, 1], counts_out[i_keep, 2] = next_id, 1, 1
-        raw_out[i_keep] = z_raw[d]
+        x[i, :7] = z[d]
+        x[i, 7:] = 0.0
+        P[i] = P0
+        counts[i, 0], counts[i, 1], counts[i, 2], counts[i, 3] = next_id, 1, 1, 0
+        raw[i] = z_raw[d]
         next_id += 1
-        if report[k]:
-            x_rep[i_rep], id_rep[i_rep], raw_rep[i_rep] = x_out[i_keep], counts_out[i_keep, 0], z_raw[d]
-            i_rep += 1
-        i_keep += 1
-        k += 1
-    return x_rep, id_rep, raw_rep, x_out, P_out, counts_out, raw_out
+        if min_hits <= 1 or report_all:
+            reported[n_rep] = i
+            n_rep += 1
+        i += 1
+    return i, reported[:n_rep]
