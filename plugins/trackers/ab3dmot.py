@@ -92,7 +92,6 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 
 from framework.api import (
     Boxes,
@@ -107,6 +106,7 @@ from framework.api import (
     hookimpl,
     wrap_angle,
 )
+from framework.assignment import linear_sum_assignment
 from framework.geometry.iou import giou3d_matrix, iou3d_matrix
 from plugins.trackers.ab3dmot_frame import centre_affinity, frame_finish, frame_start
 from plugins.trackers.ab3dmot_settings import PRESETS, AB3DMOTParams, AB3DMOTSettings
