@@ -183,7 +183,9 @@ def main() -> None:
         from bench_voxeljones_stages import stage_profile
 
         for name, frames in sets.items():
-            figures[f"{name}/stages"] = stage_profile(frames, args.repeats)
+            for subselect in (False, True):
+                figures[f"{name}/stages{'/subselect' if subselect else ''}"] = stage_profile(frames, args.repeats,
+                                                                                           subselect)
     if args.json is not None:
         args.json.write_text(json.dumps(figures, indent=1))
 

@@ -3,11 +3,12 @@
 Used by ``bench_voxeljones_profile.py --stages``. numba kernels have no clock inside, so the tile
 loop is run five times per frame, each time stopping after one more stage: gather the points,
 fill the voxel grids, build their integral volumes, score the coarse windows, score the fine ones
-(= the whole tile). A first full pass records which angles each tile processes (odd angles are
-skipped when no coarse window passed), so every cut run does the same grids as the real one. A
-stage's cost is the difference of two consecutive runs; the ground fit and the point preparation
-are timed directly. Each figure is the per-frame minimum over the repeats, summed over frames,
-in ms per frame.
+(= the whole tile), over every check tile or (``subselect``) the subselected mode's tiles. A first
+full pass records which angles each tile processes (odd angles are skipped when no coarse window
+passed), so every cut run does the same grids as the real one. A stage's cost is the difference of
+two consecutive runs; the ground fit and the point preparation (layers, grouping) are timed
+directly. Each figure is the per-frame minimum over the repeats, summed over frames, in ms per
+frame.
 
 :func:`_tile_stages` mirrors :func:`plugins.detectors.voxeljones.cascade._tile`; the last stage
 checks itself against it (same output), so a drifted copy fails loudly instead of timing
@@ -30,16 +31,24 @@ from plugins.detectors.voxeljones.cascade import (
     DIRECTION_HEADING,
     N_ANGLES,
     N_COARSE_ANCHORS,
-    _coarse_windows,
-    _fine_windows,
-    _keep_tile_best,
+    coarse_windows,
+    fine_windows,
+    keep_tile_best,
     run_tiles,
     score_windows,
 )
 from plugins.detectors.voxeljones.detector import VoxelJones, VoxelJonesParams, model_points
 from plugins.detectors.voxeljones.model import G_XY, G_Z, GRID_XY
 from plugins.detectors.voxeljones.nms import EMPTY, TILE_SLOTS
-from plugins.detectors.voxeljones.voxels import build_integral, clear_grid, fill_grid, gather_points, prepare_points
+from plugins.detectors.voxeljones.voxels import (
+    build_integral,
+    clear_grid,
+    fill_grid,
+    gather_points,
+    group_points,
+    needed_tiles,
+    point_layers,
+)
 
 #: Stage names, in the order the runs add them.
 STAGES = ("gather", "fill", "integral", "coarse", "fine")
@@ -62,7 +71,7 @@ def _tile_stages(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int,
     cols = np.zeros(GRID_XY, dtype=np.int64)
     cell = np.empty(px.shape[0], dtype=np.int64)
     n_points = gather_points(xs, ys, ks, start, nx, ny, ti, tj, cx, cy, px, py, bits)
-    c_ox, c_oy, c_dir = _coarse_windows()
+    c_ox, c_oy, c_dir = coarse_windows()
     n_cw = len(c_ox)
     coarse = np.full(n_cw, -50.0)
     f_ox = np.empty(n_cw * 16, dtype=np.int64)
@@ -107,7 +116,7 @@ def _tile_stages(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int,
                           coarse)
         if stage < 4:
             continue
-        n_fine = _fine_windows(coarse, c_ox, c_oy, c_dir, f_ox, f_oy, f_dir, f_src, fine)
+        n_fine = fine_windows(coarse, c_ox, c_oy, c_dir, f_ox, f_oy, f_dir, f_src, fine)
         score_windows(volume, cxr, cyr, sx, f_ox, f_oy, f_dir, n_fine, boxes, leaves, thresholds, n_coarse, n_trees,
                       fine)
         for q in range(n_fine):
@@ -116,7 +125,7 @@ def _tile_stages(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int,
             if fine[q] > cand[k, 0]:
                 cand[k, 0], cand[k, 1], cand[k, 2], cand[k, 3], cand[k, 4] = fine[q], a, f_ox[q], f_oy[q], f_dir[q]
     if full:
-        _keep_tile_best(cand, DIRECTION_HEADING, out)
+        keep_tile_best(cand, DIRECTION_HEADING, out)
 
 
 @njit(cache=True)
@@ -138,8 +147,13 @@ def _run_stages(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, 
     return out
 
 
-def _frame_stages(detector: VoxelJones, inputs: FrameInputs, calibration: Calibration) -> list[float]:
-    """ns of: ground fit, point preparation, then each cumulative tile run (:data:`STAGES`)."""
+def _frame_stages(detector: VoxelJones, inputs: FrameInputs, calibration: Calibration,
+                  priorities: NDArray | None) -> list[float]:
+    """ns of: ground fit, point layers, point grouping, then each cumulative tile run (:data:`STAGES`).
+
+    With ``priorities`` (20, 32) the tiles are the subselected mode's (:meth:`VoxelJones.select_tiles`
+    with these priorities, less the empty tiles it skips), else every check tile.
+    """
     detector.set_calibration(calibration)
     points = np.ascontiguousarray(model_points(inputs.lidar, calibration, detector.point_frame)[:, :3],
                                   dtype=np.float64)
@@ -147,9 +161,15 @@ def _frame_stages(detector: VoxelJones, inputs: FrameInputs, calibration: Calibr
     t0 = time.process_time_ns()
     planes = np.ascontiguousarray(fit_ground(points, g))
     t1 = time.process_time_ns()
-    xs, ys, ks, start = prepare_points(points, planes, g.x0, g.y0, g.tile)
+    code, tall = point_layers(points, planes, g.x0, g.y0, g.tile, 0.25 if priorities is not None else math.inf)
     t2 = time.process_time_ns()
-    index = np.argwhere(detector.check_tiles).astype(np.int64)
+    tiles = detector.check_tiles
+    if priorities is not None:
+        tiles = tiles & detector.select_tiles(inputs, priorities) & ~detector.empty_tiles(tall)
+    t3 = time.process_time_ns()
+    xs, ys, ks, start = group_points(points, code, needed_tiles(tiles))
+    t4 = time.process_time_ns()
+    index = np.argwhere(tiles).astype(np.int64)
     centres = np.column_stack([g.x0 + g.tile * (index[:, 0] + 0.5), g.y0 + g.tile * (index[:, 1] + 0.5)])
     m = detector.model
     angles = np.zeros((len(index), N_ANGLES), dtype=np.int64)
@@ -157,7 +177,7 @@ def _frame_stages(detector: VoxelJones, inputs: FrameInputs, calibration: Calibr
     reference = run_tiles(*args, DIRECTION_HEADING, 1)
     if not np.array_equal(_run_stages(*args, 4, angles), reference):
         raise AssertionError("bench _tile_stages no longer mirrors cascade._tile: update it")
-    times = [t1 - t0, t2 - t1]
+    times = [t1 - t0, t2 - t1, t4 - t3]
     for stage in range(len(STAGES)):
         s0 = time.process_time_ns()
         _run_stages(*args, stage, angles)
@@ -165,22 +185,31 @@ def _frame_stages(detector: VoxelJones, inputs: FrameInputs, calibration: Calibr
     return times
 
 
-def stage_profile(frames: list, repeats: int) -> dict[str, float]:
-    """ms per frame of ground, prepare and each tile stage (per-frame minimum over ``repeats``), printed too."""
-    detector = VoxelJones(VoxelJonesParams())
-    _frame_stages(detector, *frames[0])  # compile / load outside the timing
+def stage_profile(frames: list, repeats: int, subselect: bool = False) -> dict[str, float]:
+    """ms per frame of ground, layers, group and each tile stage (per-frame minimum over ``repeats``), printed too.
+
+    ``subselect``: the subselected mode's tiles (fixed random priorities per frame, as
+    :mod:`bench_voxeljones_profile`); the tile choice itself is not timed here.
+    """
+    detector = VoxelJones(VoxelJonesParams(subselect=1 / 3 if subselect else 0.0))
+
+    def priorities(inputs: FrameInputs) -> NDArray | None:
+        return np.random.default_rng(1000 + inputs.frame).random((20, 32)) if subselect else None
+
+    _frame_stages(detector, *frames[0], priorities(frames[0][0]))  # compile / load outside the timing
     best = None
     for _ in range(repeats):
         for q, (inputs, calibration) in enumerate(frames):
-            t = np.array(_frame_stages(detector, inputs, calibration), dtype=np.float64)
+            t = np.array(_frame_stages(detector, inputs, calibration, priorities(inputs)), dtype=np.float64)
             if best is None:
                 best = np.full((len(frames), len(t)), np.inf)
             best[q] = np.minimum(best[q], t)
     total = best.sum(axis=0) / len(frames) / 1e6
-    cumulative = total[2:]
-    out = {"ground": float(total[0]), "prepare": float(total[1])}
+    cumulative = total[3:]
+    out = {"ground": float(total[0]), "layers": float(total[1]), "group": float(total[2])}
     out |= {name: float(cumulative[i] - (cumulative[i - 1] if i else 0.0)) for i, name in enumerate(STAGES)}
     out["tiles"] = float(cumulative[-1])
     line = "  ".join(f"{k} {v:.2f}" for k, v in out.items())
-    print(f"stages ms/frame ({len(frames)} frames): {line}", flush=True)
+    mode = "subselect" if subselect else "full"
+    print(f"stages ms/frame ({len(frames)} frames, {mode}): {line}", flush=True)
     return out

@@ -22,7 +22,16 @@ from plugins.detectors.voxeljones.detector import (
     to_label_frame,
 )
 from plugins.detectors.voxeljones.model import BT630_DIGEST, MODEL_DIR, arrays_digest, load_model
-from plugins.detectors.voxeljones.voxels import build_integral, clear_grid, compress_axes, fill_grid
+from plugins.detectors.voxeljones.voxels import (
+    build_integral,
+    clear_grid,
+    compress_axes,
+    fill_grid,
+    group_points,
+    needed_tiles,
+    point_layers,
+    prepare_points,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 OBJECT_ROOT = ROOT / "data" / "kitti_object"
@@ -123,6 +132,44 @@ def test_fill_grid_ranks_match_compress_axes_and_clear_restores_zero() -> None:
     np.testing.assert_array_equal(cy, ref_y)
     clear_grid(masks, cx)
     assert not masks.any()
+
+
+def test_point_layers_and_grouping_match_the_plain_rules(frame4: tuple) -> None:
+    """Tall counts, voxel layers and the per-tile grouping equal their numpy forms; a subset groups the same points."""
+    points = np.ascontiguousarray(frame4[0])
+    rng = np.random.default_rng(5)
+    planes = np.zeros((20, 32, 4))
+    planes[..., :3] = [0.01, -0.02, 1.0]
+    planes[..., 3] = rng.uniform(-1.8, -1.5, (20, 32))
+    code, tall = point_layers(points, planes, 0.0, -48.0, 3.0, 0.25)
+    i, j = np.floor(points[:, 0] / 3.0).astype(int), np.floor((points[:, 1] + 48.0) / 3.0).astype(int)
+    inside = (i >= 0) & (i < 20) & (j >= 0) & (j < 32)
+    p = planes[i[inside], j[inside]]
+    h = p[:, 0] * points[inside, 0] + p[:, 1] * points[inside, 1] + p[:, 2] * points[inside, 2] - p[:, 3]
+    expected_tall = np.zeros((20, 32))
+    np.add.at(expected_tall, (i[inside][h > 0.25], j[inside][h > 0.25]), 1.0)
+    np.testing.assert_array_equal(tall, expected_tall)
+    k = np.floor(8.0 * h).astype(int) - 1
+    band = (k >= 0) & (k < 20)
+    expected_code = np.full(len(points), -1)
+    expected_code[np.flatnonzero(inside)[band]] = (i[inside] * 32 + j[inside])[band] * 20 + k[band]
+    np.testing.assert_array_equal(code, expected_code)
+    xs, ys, ks, start = prepare_points(points, planes, 0.0, -48.0, 3.0)
+    kept = np.flatnonzero(code >= 0)
+    kept = kept[np.argsort(code[kept] // 20, kind="stable")]  # by tile, sweep order within a tile
+    np.testing.assert_array_equal(np.column_stack([xs, ys]), points[kept, :2])
+    np.testing.assert_array_equal(ks, code[kept] % 20)
+    np.testing.assert_array_equal(np.diff(start), np.bincount(code[kept] // 20, minlength=640))
+    tiles = np.zeros((20, 32), dtype=bool)
+    tiles[10, 16] = True
+    needed = needed_tiles(tiles)
+    assert needed.reshape(20, 32)[8:13, 14:19].all() and needed.sum() == 25
+    sx, sy, sk, s_start = group_points(points, code, needed)
+    assert len(sy) == len(sx)
+    for t in np.flatnonzero(needed):  # a needed tile holds exactly its points, in the same order
+        np.testing.assert_array_equal(sx[s_start[t]:s_start[t + 1]], xs[start[t]:start[t + 1]])
+        np.testing.assert_array_equal(sk[s_start[t]:s_start[t + 1]], ks[start[t]:start[t + 1]])
+    assert s_start[-1] == sum(start[t + 1] - start[t] for t in np.flatnonzero(needed)) > 0
 
 
 def test_probability_mapping() -> None:

@@ -109,7 +109,7 @@ def _tile(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: in
     cols = np.zeros(GRID_XY, dtype=np.int64)
     cell = np.empty(px.shape[0], dtype=np.int64)
     n_points = gather_points(xs, ys, ks, start, nx, ny, ti, tj, cx, cy, px, py, bits)
-    c_ox, c_oy, c_dir = _coarse_windows()
+    c_ox, c_oy, c_dir = coarse_windows()
     n_cw = len(c_ox)
     coarse = np.full(n_cw, -50.0)
     f_ox = np.empty(n_cw * 16, dtype=np.int64)
@@ -142,7 +142,7 @@ def _tile(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: in
             coarse[:] = 0.0
             score_windows(volume, cxr, cyr, sx, c_ox, c_oy, c_dir, n_cw, boxes, leaves, thresholds, 0, n_coarse,
                           coarse)
-        n_fine = _fine_windows(coarse, c_ox, c_oy, c_dir, f_ox, f_oy, f_dir, f_src, fine)
+        n_fine = fine_windows(coarse, c_ox, c_oy, c_dir, f_ox, f_oy, f_dir, f_src, fine)
         score_windows(volume, cxr, cyr, sx, f_ox, f_oy, f_dir, n_fine, boxes, leaves, thresholds, n_coarse, n_trees,
                       fine)
         # best (score, offset, direction) per coarse anchor, in window order (direction, then offset)
@@ -151,11 +151,11 @@ def _tile(xs: NDArray, ys: NDArray, ks: NDArray, start: NDArray, nx: int, ny: in
             k = a * N_COARSE_ANCHORS + c
             if fine[q] > cand[k, 0]:
                 cand[k, 0], cand[k, 1], cand[k, 2], cand[k, 3], cand[k, 4] = fine[q], a, f_ox[q], f_oy[q], f_dir[q]
-    _keep_tile_best(cand, direction_heading, out)
+    keep_tile_best(cand, direction_heading, out)
 
 
 @njit(cache=True)
-def _coarse_windows() -> tuple[NDArray, NDArray, NDArray]:
+def coarse_windows() -> tuple[NDArray, NDArray, NDArray]:
     """The coarse windows' grid offsets and directions: anchor c = 6·i + j at (COARSE[i], COARSE[j] + 8), 4 each."""
     n_cw = N_COARSE_ANCHORS * 4
     c_ox = np.empty(n_cw, dtype=np.int64)
@@ -170,7 +170,7 @@ def _coarse_windows() -> tuple[NDArray, NDArray, NDArray]:
 
 
 @njit(cache=True)
-def _fine_windows(coarse: NDArray, c_ox: NDArray, c_oy: NDArray, c_dir: NDArray, f_ox: NDArray, f_oy: NDArray,
+def fine_windows(coarse: NDArray, c_ox: NDArray, c_oy: NDArray, c_dir: NDArray, f_ox: NDArray, f_oy: NDArray,
                   f_dir: NDArray, f_src: NDArray, fine: NDArray) -> int:
     """Fill the fine windows of every coarse window that passed: 4 × 4 offsets, starting from its coarse score.
 
@@ -189,7 +189,7 @@ def _fine_windows(coarse: NDArray, c_ox: NDArray, c_oy: NDArray, c_dir: NDArray,
 
 
 @njit(cache=True)
-def _keep_tile_best(cand: NDArray, direction_heading: NDArray, out: NDArray) -> None:
+def keep_tile_best(cand: NDArray, direction_heading: NDArray, out: NDArray) -> None:
     """Write the ≤ 4 candidates the tile NMS keeps into ``out`` (empty rows score −30)."""
     n_cand = cand.shape[0]
     cx_loc = np.zeros(n_cand)

@@ -52,6 +52,7 @@ unnoticed.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -76,7 +77,7 @@ from framework.lidar.points import velodyne_to_bev
 from plugins.detectors.voxeljones.cascade import DIRECTION_HEADING, OUT_SCORE, run_tiles, windows_to_bev
 from plugins.detectors.voxeljones.model import POINT_FRAMES, Cascade, load_model, resolve_model_path
 from plugins.detectors.voxeljones.nms import EMPTY, GLOBAL_BUFFER, global_nms
-from plugins.detectors.voxeljones.voxels import prepare_points, tall_point_counts
+from plugins.detectors.voxeljones.voxels import group_points, needed_tiles, point_layers
 
 #: Fixed output box (SPEC §4.3).
 HALF_LENGTH, HALF_WIDTH, HEIGHT = 2.0, 0.88, 1.7
@@ -228,7 +229,8 @@ class VoxelJones(Detector):
         self.check_tiles = voxeljones_check_tiles(self.grid)
         self._covariance = np.diag(np.square(np.asarray(params.noise_std, np.float64)))
         self._calibration: Calibration | None = None
-        self._prepared: tuple[int, NDArray, NDArray, NDArray] | None = None
+        #: (frame, points, planes, empty tiles, point codes) made by :meth:`select_tiles` for the next ``detect``.
+        self._prepared: tuple[int, NDArray, NDArray, NDArray, NDArray] | None = None
         self.provenance = f"VoxelJones lidar detector, model {self.model.path.name}, {self.point_frame} points"
         #: Tiles scored in the last call (check tiles ∩ mask).
         self.tiles_processed = 0
@@ -259,8 +261,9 @@ class VoxelJones(Detector):
         if tile_mask is None:
             tile_mask = inputs.tile_mask
         prepared = self._prepared
+        code = None
         if prepared is not None and prepared[0] == inputs.frame:
-            _, points, planes, empty = prepared
+            _, points, planes, empty, code = prepared
             if tile_mask is not None:
                 # Empty tiles are in the mask for their negative information, but the cascade cannot
                 # fire without points, so they cost nothing: skipping them is the point of SPEC §6.
@@ -269,7 +272,7 @@ class VoxelJones(Detector):
             points = model_points(inputs.lidar, self._calibration, self.point_frame)
             planes = None
         self._prepared = None
-        detections = self.detect_bev(points, inputs.frame, tile_mask, planes)
+        detections = self._detect_points(points, inputs.frame, tile_mask, planes, code)
         self.timings["total"] = time.perf_counter() - t0
         return detections
 
@@ -288,8 +291,10 @@ class VoxelJones(Detector):
         points = np.ascontiguousarray(model_points(inputs.lidar, self._calibration, self.point_frame)[:, :3],
                                       dtype=np.float64)
         planes = fit_ground(points, self.grid)
-        empty = self._empty_tiles(points, planes)
-        self._prepared = (inputs.frame, points, planes, empty)
+        g = self.grid
+        code, tall = point_layers(points, planes, g.x0, g.y0, g.tile, 0.25)
+        empty = self.empty_tiles(tall)
+        self._prepared = (inputs.frame, points, planes, empty, code)
         check = self.check_tiles
         score = np.where(check & ~empty, np.asarray(priorities, np.float64), 0.0)
         n = min(round(self.params.subselect * int(check.sum())), int((score > 0).sum()))
@@ -297,10 +302,9 @@ class VoxelJones(Detector):
         mask.flat[np.argsort(-score, axis=None, kind="stable")[:n]] = True
         return mask
 
-    def _empty_tiles(self, points: NDArray, planes: NDArray) -> NDArray[np.bool_]:
+    def empty_tiles(self, counts: NDArray) -> NDArray[np.bool_]:
+        """Tiles with fewer than 2 tall points (``counts``, :func:`.voxels.point_layers`) in their window."""
         g = self.grid
-        counts = tall_point_counts(np.ascontiguousarray(points[:, :3], dtype=np.float64), np.ascontiguousarray(planes),
-                                   g.x0, g.y0, g.tile, 0.25)
         padded = np.pad(counts, 1, constant_values=10.0)
         window = sum(padded[1 + dx: 1 + dx + g.nx, 1 + dy: 1 + dy + g.ny] for dx in (-1, 0) for dy in (-1, 0, 1))
         return window < 2
@@ -312,11 +316,23 @@ class VoxelJones(Detector):
         ``planes`` defaults to a fresh fit. Boxes are in the labels' frame (:func:`to_label_frame`,
         with the calibration last given; without one, heights stay in the points' frame).
         """
+        return self._detect_points(np.ascontiguousarray(np.asarray(points, dtype=np.float64)[:, :3]), frame,
+                                   tile_mask, planes, None)
+
+    def _detect_points(self, points: NDArray, frame: int, tile_mask: NDArray[np.bool_] | None,
+                       planes: NDArray | None, code: NDArray | None) -> Detections:
+        """:meth:`detect_bev` on contiguous ``(M, 3)`` float64 points, with the point codes if already made.
+
+        Only the points of tiles within reach of a processed tile are grouped
+        (:func:`.voxels.group_points`), so the subselected mode prepares a fraction of the sweep.
+        """
         t0 = time.perf_counter()
-        points = np.ascontiguousarray(np.asarray(points, dtype=np.float64)[:, :3])
+        g = self.grid
         if planes is None:
-            planes = fit_ground(points, self.grid)
+            planes = fit_ground(points, g)
         t1 = time.perf_counter()
+        if code is None:
+            code, _ = point_layers(points, np.ascontiguousarray(planes), g.x0, g.y0, g.tile, math.inf)
         tiles = self.check_tiles
         if tile_mask is not None:
             tile_mask = np.asarray(tile_mask, dtype=bool)
@@ -325,9 +341,8 @@ class VoxelJones(Detector):
             tiles = tiles & tile_mask
         index = np.argwhere(tiles).astype(np.int64)
         self.tiles_processed = len(index)
-        g = self.grid
         centres = np.column_stack([g.x0 + g.tile * (index[:, 0] + 0.5), g.y0 + g.tile * (index[:, 1] + 0.5)])
-        xs, ys, ks, start = prepare_points(points, np.ascontiguousarray(planes), g.x0, g.y0, g.tile)
+        xs, ys, ks, start = group_points(points, code, needed_tiles(tiles))
         m = self.model
         out = run_tiles(xs, ys, ks, start, g.nx, g.ny, index, centres, m.grid_boxes, m.leaves, m.thresholds,
                         m.n_coarse, DIRECTION_HEADING, numba.get_num_threads())
@@ -351,12 +366,7 @@ class VoxelJones(Detector):
         ground = ground_height(planes, g, bev[:, :2]) if len(bev) else np.zeros(0)
         n = len(keep)
         self.timings.update(ground=t1 - t0, cascade=t2 - t1, detect=time.perf_counter() - t0)
-        return Detections(
-            frame=frame,
-            boxes=to_label_frame(bev, ground + HEIGHT / 2, np.full(n, HEIGHT / 2), self._calibration, self.point_frame),
-            score=score,
-            probability=prob,
-            covariance=np.broadcast_to(self._covariance, (n, 5, 5)),
-            sensor=SENSOR,
-            extras={"tile": tile_of[keep], "window": windows[keep]},
-        )
+        # every array below is a fresh float64/int64 one of this call: no copy, no check (the runner checks)
+        boxes = to_label_frame(bev, ground + HEIGHT / 2, np.full(n, HEIGHT / 2), self._calibration, self.point_frame)
+        return Detections.trusted(frame, boxes, score, prob, np.repeat(self._covariance[None], n, axis=0), SENSOR,
+                                  {"tile": tile_of[keep], "window": windows[keep]})

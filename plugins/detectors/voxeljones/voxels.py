@@ -13,9 +13,9 @@ Representation choices (ours, for speed; results are identical to a dense 0/1 vo
   hold a point get a slice — and box bounds are ranked through two 73-entry maps
   (:func:`compress_axes`); counts are exactly those of the full 73 × 73 × 21 volume.
 
-Points are prepared once per frame (:func:`prepare_points`): each is assigned to its 3 m tile,
-its height above that tile's ground plane gives the voxel layer k = floor(8·height) − 1, and only
-0 ≤ k < 20 is kept, so ground and overhead points never reach the per-tile loops.
+Points are prepared once per frame (:func:`point_layers`, :func:`group_points`): each is assigned to
+its 3 m tile, its height above that tile's ground plane gives the voxel layer k = floor(8·height) − 1,
+and only 0 ≤ k < 20 is kept, so ground and overhead points never reach the per-tile loops.
 """
 
 from __future__ import annotations
@@ -37,10 +37,9 @@ GRID_CENTRE = GRID_XY // 2
 NEIGHBOURS = 2
 
 
-@njit(cache=True)
 def prepare_points(points: NDArray, planes: NDArray, x0: float, y0: float, tile: float
                    ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """Keep points in the height band and sort them by tile.
+    """Keep points in the height band and sort them by tile (:func:`point_layers`, then :func:`group_points`).
 
     Parameters
     ----------
@@ -58,11 +57,28 @@ def prepare_points(points: NDArray, planes: NDArray, x0: float, y0: float, tile:
     start
         ``(nx·ny + 1,)`` int64: the points of tile (i, j) are ``start[i·ny + j] : start[i·ny + j + 1]``.
     """
+    code, _ = point_layers(points, planes, x0, y0, tile, math.inf)
+    return group_points(points, code, np.ones(planes.shape[0] * planes.shape[1], dtype=np.bool_))
+
+
+@njit(cache=True)
+def point_layers(points: NDArray, planes: NDArray, x0: float, y0: float, tile: float, min_height: float
+                 ) -> tuple[NDArray, NDArray]:
+    """Every point's tile and voxel layer, and the number of points more than ``min_height`` above ground per tile.
+
+    Returns ``code (M,)`` int64, t·20 + k for a point of tile t = i·ny + j in voxel layer
+    k = floor(8·height) − 1 with 0 ≤ k < 20, else −1 (outside the grid or the height band), and
+    ``tall (nx, ny)`` float64 counts of heights > ``min_height`` (the track-before-detect "empty
+    tile" test, SPEC §6; ``math.inf`` counts none).
+
+    Why one pass for both: the subselected mode needs the tall counts to choose its tiles and the
+    layers to voxelise them; both come from the same height above the same plane, and a pass over a
+    120 000-point sweep costs as much as the two uses together.
+    """
     nx, ny = planes.shape[0], planes.shape[1]
     m = points.shape[0]
-    tile_of = np.full(m, -1, dtype=np.int64)
-    layer = np.empty(m, dtype=np.int64)
-    counts = np.zeros(nx * ny + 1, dtype=np.int64)
+    code = np.full(m, -1, dtype=np.int64)
+    tall = np.zeros((nx, ny))
     for p in range(m):
         x, y, z = points[p, 0], points[p, 1], points[p, 2]
         fi = math.floor((x - x0) / tile)
@@ -71,48 +87,56 @@ def prepare_points(points: NDArray, planes: NDArray, x0: float, y0: float, tile:
             continue
         i, j = int(fi), int(fj)
         h = planes[i, j, 0] * x + planes[i, j, 1] * y + planes[i, j, 2] * z - planes[i, j, 3]
+        if h > min_height:
+            tall[i, j] += 1.0
         k = math.floor(VOXELS_PER_M * h) - 1
         if k < 0 or k >= GRID_Z:
             continue
-        tile_of[p] = i * ny + j
-        layer[p] = int(k)
-        counts[i * ny + j + 1] += 1
+        code[p] = (i * ny + j) * GRID_Z + int(k)
+    return code, tall
+
+
+@njit(cache=True)
+def group_points(points: NDArray, code: NDArray, needed: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """The points with a layer (``code`` of :func:`point_layers`) in tiles ``needed (nx·ny,)``, grouped by tile.
+
+    Returns ``xs, ys, ks, start`` as :func:`prepare_points`; tiles not needed hold no points. Why
+    the choice: a tile's grid only reads the tiles within :data:`NEIGHBOURS` of it
+    (:func:`gather_points`), so the subselected mode groups only those, in the same order.
+    """
+    n_tiles = needed.shape[0]
+    counts = np.zeros(n_tiles + 1, dtype=np.int64)
+    for p in range(code.shape[0]):
+        c = code[p]
+        if c >= 0 and needed[c // GRID_Z]:
+            counts[c // GRID_Z + 1] += 1
     start = np.cumsum(counts)
     fill = start[:-1].copy()
     n = start[-1]
     xs = np.empty(n)
     ys = np.empty(n)
     ks = np.empty(n, dtype=np.int64)
-    for p in range(m):
-        t = tile_of[p]
-        if t < 0:
+    for p in range(code.shape[0]):
+        c = code[p]
+        if c < 0:
+            continue
+        t = c // GRID_Z
+        if not needed[t]:
             continue
         q = fill[t]
-        xs[q], ys[q], ks[q] = points[p, 0], points[p, 1], layer[p]
+        xs[q], ys[q], ks[q] = points[p, 0], points[p, 1], c - t * GRID_Z
         fill[t] = q + 1
     return xs, ys, ks, start
 
 
-@njit(cache=True)
-def tall_point_counts(points: NDArray, planes: NDArray, x0: float, y0: float, tile: float,
-                      min_height: float) -> NDArray:
-    """``(nx, ny)`` number of points more than ``min_height`` above their tile's ground plane.
-
-    One pass in numba for the track-before-detect "empty tile" test (SPEC §6): the same numbers
-    as the numpy expression, at a fifth of its cost on a 120 000-point sweep.
-    """
-    nx, ny = planes.shape[0], planes.shape[1]
-    counts = np.zeros((nx, ny))
-    for p in range(points.shape[0]):
-        x, y, z = points[p, 0], points[p, 1], points[p, 2]
-        fi = math.floor((x - x0) / tile)
-        fj = math.floor((y - y0) / tile)
-        if fi < 0 or fi >= nx or fj < 0 or fj >= ny:
-            continue
-        i, j = int(fi), int(fj)
-        if planes[i, j, 0] * x + planes[i, j, 1] * y + planes[i, j, 2] * z - planes[i, j, 3] > min_height:
-            counts[i, j] += 1.0
-    return counts
+def needed_tiles(tiles: NDArray, reach: int = NEIGHBOURS) -> NDArray:
+    """``(nx·ny,)`` bool: the tiles within ``reach`` (Chebyshev) of a tile of ``tiles (nx, ny)``, flattened."""
+    nx, ny = tiles.shape
+    padded = np.zeros((nx + 2 * reach, ny + 2 * reach), dtype=bool)
+    for di in range(2 * reach + 1):
+        for dj in range(2 * reach + 1):
+            padded[di:di + nx, dj:dj + ny] |= tiles
+    return np.ascontiguousarray(padded[reach:reach + nx, reach:reach + ny]).reshape(-1)
 
 
 #: Largest distance [m] from the tile centre at which a point can land in the grid (corner 4.5·√2).
