@@ -307,7 +307,12 @@ def _fit_supertile(sub: NDArray, settings: NDArray, min_inliers: int, n_planes: 
 @njit(cache=True, error_model="numpy")
 def _fit_layer(pts: NDArray, ti: NDArray, tj: NDArray, offset: int, nx: int, ny: int, settings: NDArray,
                min_points: int, min_inliers: int, n_planes: int, planes: NDArray, scores: NDArray) -> None:
-    """Fit every supertile of one layer (tiles offset + 2S, offset + 2S + 1); counting sort by supertile."""
+    """Fit every supertile of one layer (tiles offset + 2S, offset + 2S + 1).
+
+    A counting sort copies the points into supertile order (sweep order within a supertile), so
+    each fit reads one contiguous slice: the same points in the same order as a per-supertile
+    gather, with one pass fewer.
+    """
     sx = (nx - offset) // 2
     sy = (ny - offset) // 2
     n = pts.shape[0]
@@ -324,14 +329,14 @@ def _fit_layer(pts: NDArray, ti: NDArray, tj: NDArray, offset: int, nx: int, ny:
                 counts[si * sy + sj + 1] += 1
     for s in range(sx * sy):
         counts[s + 1] += counts[s]
-    order = np.empty(counts[sx * sy], dtype=np.int64)
     fill = counts[:-1].copy()
+    ordered = np.empty((counts[sx * sy], 3))
     for k in range(n):
         s = key[k]
-        if s >= 0:
-            order[fill[s]] = k
-            fill[s] += 1
-    sub = np.empty((n, 3))
+        if s >= 0 and counts[s + 1] - counts[s] >= min_points:
+            q = fill[s]
+            ordered[q, 0], ordered[q, 1], ordered[q, 2] = pts[k, 0], pts[k, 1], pts[k, 2]
+            fill[s] = q + 1
     for s in range(sx * sy):
         lo, hi = counts[s], counts[s + 1]
         si = s // sy
@@ -339,11 +344,7 @@ def _fit_layer(pts: NDArray, ti: NDArray, tj: NDArray, offset: int, nx: int, ny:
         scores[si, sj] = -1.0
         if hi - lo < min_points:
             continue
-        m = hi - lo
-        for q in range(m):
-            k = order[lo + q]
-            sub[q, 0], sub[q, 1], sub[q, 2] = pts[k, 0], pts[k, 1], pts[k, 2]
-        scores[si, sj] = _fit_supertile(sub[:m], settings, min_inliers, n_planes, planes[si, sj])
+        scores[si, sj] = _fit_supertile(ordered[lo:hi], settings, min_inliers, n_planes, planes[si, sj])
 
 
 @njit(cache=True, error_model="numpy")
@@ -353,7 +354,9 @@ def _fit_ground_kernel(pts: NDArray, nx: int, ny: int, settings: NDArray, min_po
     x0, y0, tile, slope, limit = settings[0], settings[1], settings[2], settings[3], settings[4]
     edge, diagonal = settings[9], settings[10]
     n = pts.shape[0]
-    keep = np.empty(n, dtype=np.int64)
+    kept = np.empty((n, 3))
+    kept_i = np.empty(n, dtype=np.int64)
+    kept_j = np.empty(n, dtype=np.int64)
     m = 0
     for k in range(n):
         x, y, z = pts[k, 0], pts[k, 1], pts[k, 2]
@@ -362,16 +365,11 @@ def _fit_ground_kernel(pts: NDArray, nx: int, ny: int, settings: NDArray, min_po
         fi = math.floor((x - x0) / tile)
         fj = math.floor((y - y0) / tile)
         if fi >= 0 and fi < nx and fj >= 0 and fj < ny:
-            keep[m] = k
+            kept[m, 0], kept[m, 1], kept[m, 2] = x, y, z
+            kept_i[m] = int(fi)
+            kept_j[m] = int(fj)
             m += 1
-    sel = np.empty((m, 3))
-    ti = np.empty(m, dtype=np.int64)
-    tj = np.empty(m, dtype=np.int64)
-    for q in range(m):
-        k = keep[q]
-        sel[q, 0], sel[q, 1], sel[q, 2] = pts[k, 0], pts[k, 1], pts[k, 2]
-        ti[q] = int(math.floor((pts[k, 0] - x0) / tile))
-        tj[q] = int(math.floor((pts[k, 1] - y0) / tile))
+    sel, ti, tj = kept[:m], kept_i[:m], kept_j[:m]
     p0 = np.zeros((nx // 2, ny // 2, 4))
     s0 = np.full((nx // 2, ny // 2), -1.0)
     p1 = np.zeros(((nx - 1) // 2, (ny - 1) // 2, 4))
