@@ -161,13 +161,13 @@ def _frame_stages(detector: VoxelJones, inputs: FrameInputs, calibration: Calibr
     t0 = time.process_time_ns()
     planes = np.ascontiguousarray(fit_ground(points, g))
     t1 = time.process_time_ns()
-    code, tall = point_layers(points, planes, g.x0, g.y0, g.tile, 0.25 if priorities is not None else math.inf)
+    *layers, tall = point_layers(points, planes, g.x0, g.y0, g.tile, 0.25 if priorities is not None else math.inf)
     t2 = time.process_time_ns()
     tiles = detector.check_tiles
     if priorities is not None:
         tiles = tiles & detector.select_tiles(inputs, priorities) & ~detector.empty_tiles(tall)
     t3 = time.process_time_ns()
-    xs, ys, ks, start = group_points(points, code, needed_tiles(tiles))
+    xs, ys, ks, start = group_points(points, *layers, needed_tiles(tiles))
     t4 = time.process_time_ns()
     index = np.argwhere(tiles).astype(np.int64)
     centres = np.column_stack([g.x0 + g.tile * (index[:, 0] + 0.5), g.y0 + g.tile * (index[:, 1] + 0.5)])

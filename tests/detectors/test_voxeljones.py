@@ -141,7 +141,7 @@ def test_point_layers_and_grouping_match_the_plain_rules(frame4: tuple) -> None:
     planes = np.zeros((20, 32, 4))
     planes[..., :3] = [0.01, -0.02, 1.0]
     planes[..., 3] = rng.uniform(-1.8, -1.5, (20, 32))
-    code, tall = point_layers(points, planes, 0.0, -48.0, 3.0, 0.25)
+    kept, code, counts, tall = point_layers(points, planes, 0.0, -48.0, 3.0, 0.25)
     i, j = np.floor(points[:, 0] / 3.0).astype(int), np.floor((points[:, 1] + 48.0) / 3.0).astype(int)
     inside = (i >= 0) & (i < 20) & (j >= 0) & (j < 32)
     p = planes[i[inside], j[inside]]
@@ -151,20 +151,19 @@ def test_point_layers_and_grouping_match_the_plain_rules(frame4: tuple) -> None:
     np.testing.assert_array_equal(tall, expected_tall)
     k = np.floor(8.0 * h).astype(int) - 1
     band = (k >= 0) & (k < 20)
-    expected_code = np.full(len(points), -1)
-    expected_code[np.flatnonzero(inside)[band]] = (i[inside] * 32 + j[inside])[band] * 20 + k[band]
-    np.testing.assert_array_equal(code, expected_code)
+    np.testing.assert_array_equal(kept, np.flatnonzero(inside)[band])
+    np.testing.assert_array_equal(code, (i[inside] * 32 + j[inside])[band] * 20 + k[band])
+    np.testing.assert_array_equal(counts, np.bincount(code // 20, minlength=640))
     xs, ys, ks, start = prepare_points(points, planes, 0.0, -48.0, 3.0)
-    kept = np.flatnonzero(code >= 0)
-    kept = kept[np.argsort(code[kept] // 20, kind="stable")]  # by tile, sweep order within a tile
-    np.testing.assert_array_equal(np.column_stack([xs, ys]), points[kept, :2])
-    np.testing.assert_array_equal(ks, code[kept] % 20)
-    np.testing.assert_array_equal(np.diff(start), np.bincount(code[kept] // 20, minlength=640))
+    order = np.argsort(code // 20, kind="stable")  # by tile, sweep order within a tile
+    np.testing.assert_array_equal(np.column_stack([xs, ys]), points[kept[order], :2])
+    np.testing.assert_array_equal(ks, code[order] % 20)
+    np.testing.assert_array_equal(np.diff(start), counts)
     tiles = np.zeros((20, 32), dtype=bool)
     tiles[10, 16] = True
     needed = needed_tiles(tiles)
     assert needed.reshape(20, 32)[8:13, 14:19].all() and needed.sum() == 25
-    sx, sy, sk, s_start = group_points(points, code, needed)
+    sx, sy, sk, s_start = group_points(points, kept, code, counts, needed)
     assert len(sy) == len(sx)
     for t in np.flatnonzero(needed):  # a needed tile holds exactly its points, in the same order
         np.testing.assert_array_equal(sx[s_start[t]:s_start[t + 1]], xs[start[t]:start[t + 1]])

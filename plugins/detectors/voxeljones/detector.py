@@ -229,8 +229,8 @@ class VoxelJones(Detector):
         self.check_tiles = voxeljones_check_tiles(self.grid)
         self._covariance = np.diag(np.square(np.asarray(params.noise_std, np.float64)))
         self._calibration: Calibration | None = None
-        #: (frame, points, planes, empty tiles, point codes) made by :meth:`select_tiles` for the next ``detect``.
-        self._prepared: tuple[int, NDArray, NDArray, NDArray, NDArray] | None = None
+        #: (frame, points, planes, empty tiles, point layers) made by :meth:`select_tiles` for the next ``detect``.
+        self._prepared: tuple[int, NDArray, NDArray, NDArray, tuple[NDArray, NDArray, NDArray]] | None = None
         self.provenance = f"VoxelJones lidar detector, model {self.model.path.name}, {self.point_frame} points"
         #: Tiles scored in the last call (check tiles ∩ mask).
         self.tiles_processed = 0
@@ -261,9 +261,9 @@ class VoxelJones(Detector):
         if tile_mask is None:
             tile_mask = inputs.tile_mask
         prepared = self._prepared
-        code = None
+        layers = None
         if prepared is not None and prepared[0] == inputs.frame:
-            _, points, planes, empty, code = prepared
+            _, points, planes, empty, layers = prepared
             if tile_mask is not None:
                 # Empty tiles are in the mask for their negative information, but the cascade cannot
                 # fire without points, so they cost nothing: skipping them is the point of SPEC §6.
@@ -272,7 +272,7 @@ class VoxelJones(Detector):
             points = model_points(inputs.lidar, self._calibration, self.point_frame)
             planes = None
         self._prepared = None
-        detections = self._detect_points(points, inputs.frame, tile_mask, planes, code)
+        detections = self._detect_points(points, inputs.frame, tile_mask, planes, layers)
         self.timings["total"] = time.perf_counter() - t0
         return detections
 
@@ -292,9 +292,9 @@ class VoxelJones(Detector):
                                       dtype=np.float64)
         planes = fit_ground(points, self.grid)
         g = self.grid
-        code, tall = point_layers(points, planes, g.x0, g.y0, g.tile, 0.25)
+        *layers, tall = point_layers(points, planes, g.x0, g.y0, g.tile, 0.25)
         empty = self.empty_tiles(tall)
-        self._prepared = (inputs.frame, points, planes, empty, code)
+        self._prepared = (inputs.frame, points, planes, empty, tuple(layers))
         check = self.check_tiles
         score = np.where(check & ~empty, np.asarray(priorities, np.float64), 0.0)
         n = min(round(self.params.subselect * int(check.sum())), int((score > 0).sum()))
@@ -320,8 +320,8 @@ class VoxelJones(Detector):
                                    tile_mask, planes, None)
 
     def _detect_points(self, points: NDArray, frame: int, tile_mask: NDArray[np.bool_] | None,
-                       planes: NDArray | None, code: NDArray | None) -> Detections:
-        """:meth:`detect_bev` on contiguous ``(M, 3)`` float64 points, with the point codes if already made.
+                       planes: NDArray | None, layers: tuple[NDArray, NDArray, NDArray] | None) -> Detections:
+        """:meth:`detect_bev` on contiguous ``(M, 3)`` float64 points, with their :func:`.voxels.point_layers` if made.
 
         Only the points of tiles within reach of a processed tile are grouped
         (:func:`.voxels.group_points`), so the subselected mode prepares a fraction of the sweep.
@@ -331,8 +331,8 @@ class VoxelJones(Detector):
         if planes is None:
             planes = fit_ground(points, g)
         t1 = time.perf_counter()
-        if code is None:
-            code, _ = point_layers(points, np.ascontiguousarray(planes), g.x0, g.y0, g.tile, math.inf)
+        if layers is None:
+            *layers, _ = point_layers(points, np.ascontiguousarray(planes), g.x0, g.y0, g.tile, math.inf)
         tiles = self.check_tiles
         if tile_mask is not None:
             tile_mask = np.asarray(tile_mask, dtype=bool)
@@ -342,7 +342,7 @@ class VoxelJones(Detector):
         index = np.argwhere(tiles).astype(np.int64)
         self.tiles_processed = len(index)
         centres = np.column_stack([g.x0 + g.tile * (index[:, 0] + 0.5), g.y0 + g.tile * (index[:, 1] + 0.5)])
-        xs, ys, ks, start = group_points(points, code, needed_tiles(tiles))
+        xs, ys, ks, start = group_points(points, *layers, needed_tiles(tiles))
         m = self.model
         out = run_tiles(xs, ys, ks, start, g.nx, g.ny, index, centres, m.grid_boxes, m.leaves, m.thresholds,
                         m.n_coarse, DIRECTION_HEADING, numba.get_num_threads())

@@ -57,28 +57,33 @@ def prepare_points(points: NDArray, planes: NDArray, x0: float, y0: float, tile:
     start
         ``(nx·ny + 1,)`` int64: the points of tile (i, j) are ``start[i·ny + j] : start[i·ny + j + 1]``.
     """
-    code, _ = point_layers(points, planes, x0, y0, tile, math.inf)
-    return group_points(points, code, np.ones(planes.shape[0] * planes.shape[1], dtype=np.bool_))
+    kept, code, counts, _ = point_layers(points, planes, x0, y0, tile, math.inf)
+    return group_points(points, kept, code, counts, np.ones(planes.shape[0] * planes.shape[1], dtype=np.bool_))
 
 
 @njit(cache=True)
 def point_layers(points: NDArray, planes: NDArray, x0: float, y0: float, tile: float, min_height: float
-                 ) -> tuple[NDArray, NDArray]:
-    """Every point's tile and voxel layer, and the number of points more than ``min_height`` above ground per tile.
+                 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Each point's tile and voxel layer, and the number of points more than ``min_height`` above ground per tile.
 
-    Returns ``code (M,)`` int64, t·20 + k for a point of tile t = i·ny + j in voxel layer
-    k = floor(8·height) − 1 with 0 ≤ k < 20, else −1 (outside the grid or the height band), and
-    ``tall (nx, ny)`` float64 counts of heights > ``min_height`` (the track-before-detect "empty
-    tile" test, SPEC §6; ``math.inf`` counts none).
+    Returns ``kept (n,)`` int64, the indices (ascending) of the points in the grid and the height
+    band (voxel layer k = floor(8·height) − 1, 0 ≤ k < 20); ``code (n,)`` int64, t·20 + k for
+    such a point of tile t = i·ny + j; ``counts (nx·ny,)`` int64, kept points per tile; ``tall
+    (nx, ny)`` float64, points of any height > ``min_height`` per tile (the track-before-detect
+    "empty tile" test, SPEC §6; ``math.inf`` counts none).
 
-    Why one pass for both: the subselected mode needs the tall counts to choose its tiles and the
+    Why one pass for all: the subselected mode needs the tall counts to choose its tiles and the
     layers to voxelise them; both come from the same height above the same plane, and a pass over a
-    120 000-point sweep costs as much as the two uses together.
+    120 000-point sweep costs as much as the two uses together. The kept points (about a third)
+    and their tile counts let :func:`group_points` sort them in one pass over those alone.
     """
     nx, ny = planes.shape[0], planes.shape[1]
     m = points.shape[0]
-    code = np.full(m, -1, dtype=np.int64)
+    kept = np.empty(m, dtype=np.int64)
+    code = np.empty(m, dtype=np.int64)
+    counts = np.zeros(nx * ny, dtype=np.int64)
     tall = np.zeros((nx, ny))
+    n = 0
     for p in range(m):
         x, y, z = points[p, 0], points[p, 1], points[p, 2]
         fi = math.floor((x - x0) / tile)
@@ -92,40 +97,40 @@ def point_layers(points: NDArray, planes: NDArray, x0: float, y0: float, tile: f
         k = math.floor(VOXELS_PER_M * h) - 1
         if k < 0 or k >= GRID_Z:
             continue
-        code[p] = (i * ny + j) * GRID_Z + int(k)
-    return code, tall
+        kept[n] = p
+        code[n] = (i * ny + j) * GRID_Z + int(k)
+        counts[i * ny + j] += 1
+        n += 1
+    return kept[:n], code[:n], counts, tall
 
 
 @njit(cache=True)
-def group_points(points: NDArray, code: NDArray, needed: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """The points with a layer (``code`` of :func:`point_layers`) in tiles ``needed (nx·ny,)``, grouped by tile.
+def group_points(points: NDArray, kept: NDArray, code: NDArray, counts: NDArray, needed: NDArray
+                 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """The kept points of :func:`point_layers` in tiles ``needed (nx·ny,)``, grouped by tile.
 
     Returns ``xs, ys, ks, start`` as :func:`prepare_points`; tiles not needed hold no points. Why
     the choice: a tile's grid only reads the tiles within :data:`NEIGHBOURS` of it
     (:func:`gather_points`), so the subselected mode groups only those, in the same order.
     """
     n_tiles = needed.shape[0]
-    counts = np.zeros(n_tiles + 1, dtype=np.int64)
-    for p in range(code.shape[0]):
-        c = code[p]
-        if c >= 0 and needed[c // GRID_Z]:
-            counts[c // GRID_Z + 1] += 1
-    start = np.cumsum(counts)
+    start = np.zeros(n_tiles + 1, dtype=np.int64)
+    for t in range(n_tiles):
+        start[t + 1] = start[t] + (counts[t] if needed[t] else 0)
     fill = start[:-1].copy()
     n = start[-1]
     xs = np.empty(n)
     ys = np.empty(n)
     ks = np.empty(n, dtype=np.int64)
-    for p in range(code.shape[0]):
-        c = code[p]
-        if c < 0:
-            continue
+    for q in range(kept.shape[0]):
+        c = code[q]
         t = c // GRID_Z
         if not needed[t]:
             continue
-        q = fill[t]
-        xs[q], ys[q], ks[q] = points[p, 0], points[p, 1], c - t * GRID_Z
-        fill[t] = q + 1
+        f = fill[t]
+        p = kept[q]
+        xs[f], ys[f], ks[f] = points[p, 0], points[p, 1], c - t * GRID_Z
+        fill[t] = f + 1
     return xs, ys, ks, start
 
 
