@@ -13,7 +13,9 @@ Sets (JSON keys ``real``, ``tracking``, ``simulated``):
 "Subselected" processes a third of the check tiles chosen by random priorities plus the free empty
 tiles, as the track-before-detect mode does; the time includes the tile choice. Each figure is the
 median over repeats of the mean per frame, with min and max, and the 1-minute load average before
-and after (the machine may be shared: a load above the core count inflates the figure).
+and after (the machine may be shared: a load above the core count inflates the figure). "cpu min"
+is the steadier figure on a shared machine: each frame's CPU-time minimum over the repeats, summed
+over frames, per frame; "ratio" is full over subselected by it.
 
 ``--json OUT`` also writes every repeat's mean (``bench/run.py`` runs this file in a subprocess with
 ``NUMBA_NUM_THREADS=1`` and reads that file, so the calling process keeps its own thread count);
@@ -47,22 +49,32 @@ SET_NAMES = {"real": "real object frames", "tracking": "real tracking sweeps, sc
              "simulated": "simulated, scene 7"}
 
 
-def frame_means(detector: VoxelJones, frames: list, subselect: bool, repeats: int) -> list[float]:
-    """Mean ms per frame of each of ``repeats`` passes over ``frames`` (tile choice included when subselecting)."""
+def frame_means(detector: VoxelJones, frames: list, subselect: bool, repeats: int,
+                cpu_minima: list[float] | None = None) -> list[float]:
+    """Mean ms per frame of each of ``repeats`` passes over ``frames`` (tile choice included when subselecting).
+
+    ``cpu_minima``, when given, receives each frame's CPU-time minimum over the passes [ms]: on a
+    shared machine their sum is the steadier figure (a mean of wall time mostly measures the
+    neighbours).
+    """
     rng = np.random.default_rng(0)
     means = []
+    best = np.full(len(frames), np.inf)
     for _ in range(repeats):
         total = 0.0
-        for inputs, calibration in frames:
+        for q, (inputs, calibration) in enumerate(frames):
             detector.set_calibration(calibration)
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             if subselect:
                 mask = detector.select_tiles(inputs, rng.random((20, 32)))
                 inputs = FrameInputs(inputs.frame, inputs.ego_from_previous, inputs.future_ego, inputs.lidar,
                                      inputs.lidar_is_stand_in, mask)
             detector.detect(inputs)
             total += time.perf_counter() - start
+            best[q] = min(best[q], time.process_time() - cpu)
         means.append(1000 * total / len(frames))
+    if cpu_minima is not None:
+        cpu_minima[:] = (1000 * best).tolist()
     return means
 
 
@@ -118,9 +130,11 @@ def measure(cache_dir: Path, repeats: int, max_frames: int | None = None) -> dic
             detector.set_calibration(frames[0][1])
             detector.detect(frames[0][0])  # load the numba kernels outside the timing
             before = os.getloadavg()
-            means = frame_means(detector, frames, subselect, repeats)
+            minima: list[float] = []
+            means = frame_means(detector, frames, subselect, repeats, minima)
             out[f"{name}/{'subselect' if subselect else 'full'}"] = {
                 "ms_per_frame": means, "frames": len(frames), "set": SET_NAMES[name],
+                "cpu_min_ms_per_frame": sum(minima) / len(minima),
                 "point_frame": detector.point_frame,
                 "load_average": {"before": list(before), "after": list(os.getloadavg())}}
     return out
@@ -135,13 +149,18 @@ def main() -> None:
     args = parser.parse_args()
     figures = measure(args.cache, args.repeats, args.frames)
     print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'unset')}, {os.cpu_count()} cores")
-    print(f"{'frames':32s} {'n':>4s} {'mode':10s} {'median ms':>10s} {'min':>7s} {'max':>7s}  load avg before/after")
+    print(f"{'frames':32s} {'n':>4s} {'mode':10s} {'median ms':>10s} {'min':>7s} {'max':>7s} {'cpu min':>8s} "
+          f"{'ratio':>6s}  load avg before/after")
     for key, figure in figures.items():
         name, mode = key.split("/")
         means = figure["ms_per_frame"]
         load = figure["load_average"]
+        cpu = figure["cpu_min_ms_per_frame"]
+        full = figures.get(f"{name}/full", figure)["cpu_min_ms_per_frame"]
+        ratio = f"{full / cpu:6.2f}" if mode == "subselect" else f"{'':6s}"
         print(f"{SET_NAMES[name]:32s} {figure['frames']:4d} {mode:10s} {statistics.median(means):10.1f} "
-              f"{min(means):7.1f} {max(means):7.1f}  {load['before'][0]:.2f} / {load['after'][0]:.2f}")
+              f"{min(means):7.1f} {max(means):7.1f} {cpu:8.2f} {ratio}  {load['before'][0]:.2f} / "
+              f"{load['after'][0]:.2f}")
     if args.json is not None:
         atomic_write_json(args.json, figures)
 
