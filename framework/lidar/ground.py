@@ -186,10 +186,13 @@ def _initial_height(sub: NDArray, nominal_bin: float, half_band: float) -> float
     if n_bins == 1:
         return min(zmax, zmin + half_band)
     width = span / n_bins
+    scale = n_bins / span
     counts = np.zeros(n_bins, dtype=np.int64)
     for k in range(n):
         z = sub[k, 2]
-        b = min(int((z - zmin) / span * n_bins), n_bins - 1)
+        # a multiplication, not a division (a third of the pass): the estimate only has to be
+        # within one bin, because the edge test below settles every point exactly
+        b = min(int((z - zmin) * scale), n_bins - 1)
         # the float estimate can be one off near an edge: settle it against the edges themselves
         if z < zmin + b * width:
             b -= 1

@@ -65,3 +65,28 @@ def test_seen_looks_only_at_the_planes_scored_so_far() -> None:
     assert _seen(scored, 2, 0.1, 0.0, 0.99, -1.5)
     assert not _seen(scored, 2, 9.0, 9.0, 9.0, 9.0)  # row 2 is not scored yet
     assert not _seen(scored, 2, 0.1, 0.0, 0.99, -1.4)
+
+
+def _numpy_initial_height(z: np.ndarray) -> float:
+    """The authors' rule with numpy's own histogram (equal bins over [min z, max z], last bin closed)."""
+    span = z.max() - z.min()
+    n_bins = int(span / HIST_BIN) + 1
+    if n_bins == 1:
+        return min(z.max(), z.min() + INLIER)
+    counts, _ = np.histogram(z, bins=n_bins)
+    first = int(np.flatnonzero(2 * counts > counts.max())[0])
+    return (first + 0.5) * (span / n_bins) + z.min()
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_initial_height_bins_points_as_numpy_histogram_does(seed: int) -> None:
+    """A cluster on a bin edge, or one ulp either side, decides the height: it must land where numpy puts it."""
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(-2.2, -2.2 + rng.uniform(0.7, 3.0), 60)
+    zmin, span = z.min(), z.max() - z.min()
+    n_bins = int(span / HIST_BIN) + 1
+    edge = zmin + (1 + seed % (n_bins - 1)) * (span / n_bins)
+    at = (edge, np.nextafter(edge, -np.inf), np.nextafter(edge, np.inf))[seed % 3]
+    z = np.concatenate([z, np.full(100, at)])  # the fullest bin, the first above half of it
+    sub = np.ascontiguousarray(np.column_stack([np.zeros_like(z), np.zeros_like(z), z]))
+    assert _initial_height(sub, HIST_BIN, INLIER) == _numpy_initial_height(z)
