@@ -13,7 +13,8 @@ the time goes and that the output did not move. This one
   real tracking sweeps of scene 0;
 * splits the full mode by the detector's own ``timings`` (ground fit, cascade incl. point
   preparation, the rest), which every checkout has;
-* with ``--stages``, splits the tile work of this checkout further (:mod:`bench_voxeljones_stages`);
+* with ``--stages``, splits the tile work of this checkout further, full and subselected
+  (:mod:`bench_voxeljones_stages`);
 * with ``--dump``, saves every frame's boxes, scores and probabilities in both modes, so two
   checkouts can be compared array-equal (``--compare A.npz B.npz``).
 
