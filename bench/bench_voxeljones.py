@@ -1,6 +1,6 @@
 """VoxelJones milliseconds per frame on one core: full and subselected, on real and simulated frames.
 
-    NUMBA_NUM_THREADS=1 python bench/bench_voxeljones.py [--repeats 3] [--frames N] [--json OUT]
+    NUMBA_NUM_THREADS=1 python bench/bench_voxeljones.py [--repeats 3] [--frames N] [--sets real,tracking] [--json OUT]
 
 Sets (JSON keys ``real``, ``tracking``, ``simulated``):
 
@@ -96,12 +96,13 @@ def tracking_sweeps(root: Path, sequence: int = 0, max_frames: int | None = None
     return out
 
 
-def load_frames(cache_dir: Path, max_frames: int | None = None) -> dict[str, list]:
+def load_frames(cache_dir: Path, max_frames: int | None = None,
+                names: tuple[str, ...] = tuple(SET_NAMES)) -> dict[str, list]:
     """The object, real tracking and simulated frame sets as ``(FrameInputs, calibration)`` pairs.
 
     Simulated sweeps come from ``cache_dir`` when it exists (the runs' shared cache), else they are
     simulated into a temporary cache (slower, same sweeps). The tracking set is left out when the
-    tree holds no real sweeps of scene 0.
+    tree holds no real sweeps of scene 0; only the sets ``names`` are loaded.
     """
     root = default_root()
     object_root = root.parent / "kitti_object"
@@ -109,22 +110,23 @@ def load_frames(cache_dir: Path, max_frames: int | None = None) -> dict[str, lis
             real_object_frames(object_root, object_frame_indices(object_root))]
     tracking = tracking_sweeps(root, 0, max_frames)
     calibration = read_calibration(root / "training" / "calib" / "0007.txt")
-    simulated_frames = list(range(0, 300, 30))[:max_frames]
+    simulated_frames = list(range(0, 300, 30))[:max_frames] if "simulated" in names else []
     with tempfile.TemporaryDirectory() as tmp:
         cache = LidarCache(cache_dir if cache_dir.is_dir() else tmp, SimulatorParams())
         simulated = [(FrameInputs(f, np.eye(4), np.zeros((0, 4, 4)), cache.sweep(root, 7, f), True), calibration)
                      for f in simulated_frames]
     sets = {"real": real[:max_frames], "tracking": tracking, "simulated": simulated}
-    return {name: frames for name, frames in sets.items() if frames}
+    return {name: frames for name, frames in sets.items() if frames and name in names}
 
 
-def measure(cache_dir: Path, repeats: int, max_frames: int | None = None) -> dict[str, dict]:
+def measure(cache_dir: Path, repeats: int, max_frames: int | None = None,
+            names: tuple[str, ...] = tuple(SET_NAMES)) -> dict[str, dict]:
     """Every figure: ``{"real/full": {"ms_per_frame": [per-repeat means], "frames": n, "load_average": ...}}``.
 
     ``load_average`` is the (1, 5, 15)-minute load average before and after the figure's repeats.
     """
     out = {}
-    for name, frames in load_frames(cache_dir, max_frames).items():
+    for name, frames in load_frames(cache_dir, max_frames, names).items():
         for subselect in (False, True):
             detector = VoxelJones(VoxelJonesParams(subselect=1 / 3 if subselect else 0.0))
             detector.set_calibration(frames[0][1])
@@ -146,8 +148,9 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=Path("results/cache/lidar"))
     parser.add_argument("--frames", type=int, default=None, help="first N frames of each set only (smoke test)")
     parser.add_argument("--json", type=Path, default=None, help="also write every repeat's figure here")
+    parser.add_argument("--sets", default=",".join(SET_NAMES), help="comma-separated sets to time (default: all)")
     args = parser.parse_args()
-    figures = measure(args.cache, args.repeats, args.frames)
+    figures = measure(args.cache, args.repeats, args.frames, tuple(args.sets.split(",")))
     print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'unset')}, {os.cpu_count()} cores")
     print(f"{'frames':32s} {'n':>4s} {'mode':10s} {'median ms':>10s} {'min':>7s} {'max':>7s} {'cpu min':>8s} "
           f"{'ratio':>6s}  load avg before/after")
