@@ -103,10 +103,18 @@ class Detector(ABC):
         (e.g. ``"real PointRCNN detections (AB3DMOT's saved outputs)"``). Stand-ins must say so.
     is_stand_in
         True when the detections are not the real detector's (simulated lidar, mono3d from 2D).
+    cacheable
+        True promises that a scene's detections depend only on the detector's settings, the frame
+        inputs (sweeps, calibration, poses, the scene's seed) and the files it reads — never on the
+        tracker or on earlier runs — so the runner may store them and serve another run with the same
+        settings on the same inputs (:mod:`framework.detection_cache`). False (the default) always runs
+        :meth:`detect`. Worth it for slow detectors; a detector that subselects tiles from the tracker's
+        priorities must say False.
     """
 
     provenance: str = "unknown"
     is_stand_in: bool = False
+    cacheable: bool = False
 
     def start_sequence(self, info: SequenceInfo) -> None:  # noqa: B027 - optional hook
         """Prepare for a new sequence (load files, reset state). Default: nothing."""

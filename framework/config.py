@@ -41,7 +41,8 @@ REPO_ROOT = Path(framework.__file__).resolve().parents[1]
 CONF_DIR = REPO_ROOT / "conf"
 #: Keys of the composed config that choose *what* runs or *where* its inputs are, never a variant of it
 #: (the plugin names are in the directory already; paths are named by the ``inputs=<digest>`` token).
-_NOT_VARIANT = frozenset({"detector.name", "tracker.name", "detector.path", "dataset.root", "dataset.lidar_cache"})
+_NOT_VARIANT = frozenset({"detector.name", "tracker.name", "detector.path", "dataset.root", "dataset.lidar_cache",
+                          "dataset.detection_cache"})
 #: The parts of the composed config whose values make a variant: the config groups, then the top-level seed.
 VARIANT_GROUPS = ("dataset", "detector", "tracker", "eval")
 
@@ -211,8 +212,9 @@ def config_hash(cfg: DictConfig) -> str:
     import json
 
     keep = {key: _plain(cfg[key]) for key in ("detector", "tracker", "dataset", "eval", "seed") if key in cfg}
-    if isinstance(keep.get("dataset"), dict):  # where simulated sweeps are cached changes no number
+    if isinstance(keep.get("dataset"), dict):  # where sweeps and detections are cached changes no number
         keep["dataset"].pop("lidar_cache", None)
+        keep["dataset"].pop("detection_cache", None)
     calibration = keep.get("tracker", {}).get("calibration") if isinstance(keep.get("tracker"), dict) else None
     if calibration and Path(calibration).is_file():  # a refitted file is a new run, whatever its name
         keep["calibration_sha256"] = hashlib.sha256(Path(calibration).read_bytes()).hexdigest()
@@ -315,10 +317,10 @@ def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> Run
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
         raise ConfigError(f"seed={seed!r}: expected an integer in [0, 2^63) (numpy's SeedSequence takes no "
                           "negative seed)")
-    for key in ("root", "lidar_cache"):
+    for key in ("root", "lidar_cache", "detection_cache"):
         value = cfg.dataset.get(key)
         if not isinstance(value, str) or (key == "root" and not value.strip()):
-            if key == "lidar_cache" and value is None:
+            if key != "root" and value is None:
                 continue
             raise ConfigError(f"dataset.{key}={value!r}: expected a folder path")
     eval_values = _plain(cfg.eval)
@@ -336,6 +338,7 @@ def settings_from_config(cfg: DictConfig, output_dir: Path, variant: str) -> Run
         progress=bool(cfg.progress),
         lidar=str(cfg.dataset.get("lidar", "auto")),
         lidar_cache=Path(cfg.dataset.lidar_cache) if cfg.dataset.get("lidar_cache") else None,
+        detection_cache=Path(cfg.dataset.detection_cache) if cfg.dataset.get("detection_cache") else None,
         config_hash=config_hash(cfg),
         row=str(OmegaConf.select(cfg, "row.name", default="") or ""),
     )

@@ -46,6 +46,19 @@ class InputLedger:
         else:
             self.files[key] = hashlib.sha256(data).hexdigest()
 
+    def digests_since(self, before: dict[str, str | None]) -> dict[str, str]:
+        """Path → sha256 of the files recorded (or re-recorded with other bytes) since the snapshot ``before``
+        of :attr:`files` (files recorded by path are digested now)."""
+        missing = object()
+        return {path: digest or file_digest(path) or "missing" for path, digest in self.files.items()
+                if before.get(path, missing) != digest}
+
+    def replay(self, files: dict[str, str], derived: list[str] | tuple[str, ...] = ()) -> None:
+        """Record files read on this run's behalf by an earlier one (a detection-cache entry), with their digests."""
+        for path, digest in files.items():
+            self.files[path] = digest
+        self.derived.update(derived)
+
     def finish(self) -> dict[str, str]:
         """Path → sha256 of every recorded file (files recorded by path are digested now)."""
         out = {}

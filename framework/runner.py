@@ -19,7 +19,8 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from framework.api import Detector, PrioritisingTracker, TileSelectingDetector, Tracker
-from framework.errors import ConfigError, InputError, PluginError, RecordError
+from framework.detection_cache import DetectionCache, scene_key
+from framework.errors import ConfigError, InputError, RecordError
 from framework.estimates import EstimateTable
 from framework.evaluation.evaluate import SceneData, evaluate_scenes
 from framework.evaluation.metrics.base import MetricSpec
@@ -29,6 +30,12 @@ from framework.kitti.calib import read_calibration
 from framework.kitti.labels import read_tracking_labels
 from framework.kitti.layout import KittiTrackingRoot, resolve_scenes
 from framework.kitti.poses import ego_poses_path, load_ego_poses
+from framework.plugin_checks import (  # noqa: F401  (detection_batches, checked_batches: re-exported)
+    checked_batches,
+    checked_estimates,
+    detection_batches,
+    plugin_fault,
+)
 from framework.plugins import PluginSpec, Registry, build_registry
 from framework.provenance import data_provenance
 from framework.timing import CompileClock, CompileNotice, StartupClock, Stopwatch
@@ -53,78 +60,9 @@ class RunSettings:
     progress: bool = True
     lidar: str = "auto"  #: auto | real | simulated | none (``dataset.lidar``)
     lidar_cache: Path | None = None  #: where simulated sweeps are cached
+    detection_cache: Path | None = None  #: where cacheable detectors' scenes are stored (None: never)
     config_hash: str = ""  #: :func:`framework.config.config_hash` of the run's config (the cache key)
     row: str = ""  #: the experiment row (``conf/row/<name>.yaml``) this run is, if any: a label, not part of the key
-
-
-def detection_batches(result: Detections | Sequence[Detections]) -> tuple[Detections, ...]:
-    if isinstance(result, Detections):
-        return (result,)
-    return tuple(result)
-
-
-def checked_batches(result: Any, frame: int, name: str) -> tuple[Detections, ...]:
-    """``Detector.detect``'s result as a tuple of batches, or a :class:`PluginError` naming detector ``name``.
-
-    Why here: a detector returning a dict or a batch of another frame would otherwise fail inside
-    a tracker, with a message about the tracker's code. Each batch's values are checked here once
-    (:meth:`Detections.check`, no copy), because a built-in may have built it with ``Detections.trusted``.
-    """
-    if isinstance(result, Detections):
-        return (result,)
-    if not isinstance(result, Sequence) or isinstance(result, str):
-        raise PluginError("detector", name, f"detect returned {type(result).__name__} at frame {frame}; expected "
-                                            "Detections or a sequence of Detections")
-    for batch in result:
-        if not isinstance(batch, Detections):
-            raise PluginError("detector", name, f"detect returned a sequence holding {type(batch).__name__} at "
-                                                f"frame {frame}; expected Detections")
-        if batch.frame != frame:
-            raise PluginError("detector", name, f"detect returned a batch of frame {batch.frame} at frame {frame}")
-        _checked_record(batch, "detector", name, frame)
-    return tuple(result)
-
-
-def _checked_record(record: Detections | TrackEstimates, kind: str, name: str, frame: int) -> None:
-    """``record.check()`` at the plugin boundary, a failure as a :class:`PluginError` naming the plugin."""
-    try:
-        record.check()
-    except RecordError as error:
-        raise _plugin_fault(error, kind, name, frame) from error
-
-
-def checked_estimates(est: Any, frame: int, horizon: int, name: str) -> TrackEstimates:
-    """``Tracker.step``'s result, or a :class:`PluginError` naming tracker ``name``.
-
-    Checks the record's values once (:meth:`TrackEstimates.check`: a built-in may have built it with
-    ``TrackEstimates.trusted``), its type, its frame, and that predictions are keyed by the run's
-    horizon (``FrameInputs.horizon``; a prediction at any other horizon would be dropped silently by
-    the evaluation, leaving an empty prediction panel).
-    """
-    if not isinstance(est, TrackEstimates):
-        raise PluginError("tracker", name, f"step returned {type(est).__name__} at frame {frame}; "
-                                           "expected TrackEstimates")
-    _checked_record(est, "tracker", name, frame)
-    if est.frame != frame:
-        raise PluginError("tracker", name, f"step returned estimates for frame {est.frame} at frame {frame}")
-    if est.predicted and set(est.predicted) != {horizon}:
-        raise PluginError("tracker", name, f"frame {frame}: predictions at horizon(s) {sorted(est.predicted)}, "
-                                           f"but the run's horizon is {horizon} (FrameInputs.horizon; "
-                                           f"{'no predictions' if horizon == 0 else 'predicted[horizon]'} expected)")
-    return est
-
-
-def _plugin_fault(error: RecordError, kind: str, name: str, frame: int) -> PluginError:
-    """A :class:`RecordError` raised inside a plugin's call, as the plugin's fault.
-
-    A record built by a plugin (duplicate track ids, NaN in a box) raises :class:`RecordError` from
-    :mod:`framework.types`, which knows no plugin; the runner does, so it re-raises that as a
-    :class:`PluginError` naming the plugin and the frame. An error naming a file (a plugin reading a
-    malformed detection file) is the file's fault and passes through unchanged.
-    """
-    where = f"frame {frame}: "
-    problem = str(error)
-    return PluginError(kind, name, problem if problem.startswith(where) else where + problem)
 
 
 @dataclass(frozen=True)
@@ -175,7 +113,8 @@ def frame_inputs(info: SequenceInfo, frame: int, first: int, horizon: int, motio
 def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,
               horizon: int, progress: bool = False, lidar: Any = None, tracker_watch: Stopwatch | None = None,
               detector_watch: Stopwatch | None = None, detector_name: str | None = None,
-              tracker_name: str | None = None) -> tuple[list[TrackEstimates], int]:
+              tracker_name: str | None = None, cached: Sequence[tuple[Detections, ...]] | None = None,
+              collect: list[tuple[Detections, ...]] | None = None) -> tuple[list[TrackEstimates], int]:
     """Run one scene frame by frame.
 
     Returns the estimates and the number of frames timed. ``tracker_watch`` accumulates the time
@@ -186,46 +125,80 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     What each plugin returns is checked (:func:`checked_batches`, :func:`checked_estimates`) and a
     fault raises :class:`PluginError` naming ``detector_name`` / ``tracker_name`` (the registered
     names; the class names when not given).
+
+    ``cached``: the scene's batches, frame by frame, from :mod:`framework.detection_cache` — the detector
+    is then not called at all; ``collect``: a list that receives each frame's checked batches (to store).
     """
     det_name = detector_name or type(detector).__name__
     trk_name = tracker_name or type(tracker).__name__
     clock = tracker_watch.clock if tracker_watch else detector_watch.clock if detector_watch else CompileClock()
     tracker_watch = tracker_watch or Stopwatch(clock)
     detector_watch = detector_watch or Stopwatch(clock)
-    detector.start_sequence(info)
+    if cached is None:
+        detector.start_sequence(info)
+        source: Any = _LiveDetections(detector, tracker, detector_watch, det_name, first, collect)
+    else:
+        source = _CachedDetections(cached, first)
     tracker.start_sequence(info)
     motions = scene_motions(info, first)
     StartupClock.mark_first_frame()
     frames = range(first, end)
     bar = tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress)
     with clock.observed(CompileNotice(bar)):
-        estimates = _frame_loop(bar, detector, tracker, info, first, horizon, motions, lidar, tracker_watch,
-                                detector_watch, det_name, trk_name)
+        estimates = _frame_loop(bar, source, tracker, info, first, horizon, motions, lidar, tracker_watch, trk_name)
     return estimates, max(end - first - 1, 0)
 
 
-def _frame_loop(frames: Iterable[int], detector: Detector, tracker: Tracker, info: SequenceInfo, first: int,
-                horizon: int, motions: Any, lidar: Any, tracker_watch: Stopwatch, detector_watch: Stopwatch,
-                det_name: str, trk_name: str) -> list[TrackEstimates]:
-    """The frames of one scene: detect, check, track, check (see :func:`run_scene`)."""
-    estimates = []
-    for frame in frames:
-        inputs = frame_inputs(info, frame, first, horizon, motions, lidar)
+@dataclass
+class _LiveDetections:
+    """Each frame's batches from the detector: tile selection, ``detect``, the boundary check."""
+
+    detector: Detector
+    tracker: Tracker
+    watch: Stopwatch
+    name: str
+    first: int
+    collect: list[tuple[Detections, ...]] | None
+
+    def __call__(self, inputs: FrameInputs) -> tuple[FrameInputs, tuple[Detections, ...]]:
+        frame = inputs.frame
         try:
-            with detector_watch.timing(counted=frame != first):
-                if isinstance(detector, TileSelectingDetector) and isinstance(tracker, PrioritisingTracker):
-                    mask = detector.select_tiles(inputs, tracker.detection_priorities())
+            with self.watch.timing(counted=frame != self.first):
+                if isinstance(self.detector, TileSelectingDetector) and isinstance(self.tracker, PrioritisingTracker):
+                    mask = self.detector.select_tiles(inputs, self.tracker.detection_priorities())
                     if mask is not None:
                         inputs = dataclasses.replace(inputs, tile_mask=mask)
-                result = detector.detect(inputs)
+                result = self.detector.detect(inputs)
         except RecordError as error:  # an InputError names a file: the file's fault, passed through
-            raise _plugin_fault(error, "detector", det_name, frame) from error
-        batches = checked_batches(result, frame, det_name)
+            raise plugin_fault(error, "detector", self.name, frame) from error
+        batches = checked_batches(result, frame, self.name)
+        if self.collect is not None:
+            self.collect.append(batches)
+        return inputs, batches
+
+
+@dataclass
+class _CachedDetections:
+    """Each frame's batches from a detection-cache entry (checked when the entry was read)."""
+
+    scene: Sequence[tuple[Detections, ...]]
+    first: int
+
+    def __call__(self, inputs: FrameInputs) -> tuple[FrameInputs, tuple[Detections, ...]]:
+        return inputs, self.scene[inputs.frame - self.first]
+
+
+def _frame_loop(frames: Iterable[int], source: Any, tracker: Tracker, info: SequenceInfo, first: int, horizon: int,
+                motions: Any, lidar: Any, tracker_watch: Stopwatch, trk_name: str) -> list[TrackEstimates]:
+    """The frames of one scene: detect (or read), check, track, check (see :func:`run_scene`)."""
+    estimates = []
+    for frame in frames:
+        inputs, batches = source(frame_inputs(info, frame, first, horizon, motions, lidar))
         try:
             with tracker_watch.timing(counted=frame != first):
                 est = tracker.step(inputs, batches)
         except RecordError as error:  # an InputError names a file: the file's fault, passed through
-            raise _plugin_fault(error, "tracker", trk_name, frame) from error
+            raise plugin_fault(error, "tracker", trk_name, frame) from error
         estimates.append(checked_estimates(est, frame, horizon, trk_name))
     return estimates
 
@@ -381,6 +354,41 @@ def execute(plan: RunPlan) -> dict[str, Any]:
     return metrics
 
 
+def _run_scene_with_cache(cache: DetectionCache, plan: RunPlan, ledger: Any, detector: Detector, tracker: Tracker,
+                          info: SequenceInfo, watches: tuple[Stopwatch, Stopwatch]
+                          ) -> tuple[list[TrackEstimates], int, float | None]:
+    """:func:`run_scene` with the detections read from, or written to, ``cache``.
+
+    Returns the estimates, the frames timed and, when the scene came from the cache, the detector seconds
+    measured when it was computed (None when computed now). The files the entry's computation read are
+    put back into this run's input ledger, so the run's inputs (and its own cache key) are the same either
+    way; when only the detector read lidar, the sweeps are not even loaded.
+    """
+    settings = plan.settings
+    sequence, first, end = info.sequence, int(info.frames[0]), int(info.frames[-1]) + 1
+    parts = {"code": plan.identity.get("code"), "detector": plan.det_spec.name, "settings": settings.detector,
+             "dataset_root": str(settings.dataset_root), "scene": [sequence, first, end], "seed": info.seed,
+             "lidar": plan.identity.get("lidar_per_scene", {}).get(f"{sequence:04d}"),
+             "horizon": settings.prediction_frames}
+    key = scene_key(parts, ledger.files)
+    common = {"progress": settings.progress, "tracker_watch": watches[0], "detector_watch": watches[1],
+              "detector_name": plan.det_spec.name, "tracker_name": plan.trk_spec.name}
+    with cache.locked(key):
+        hit = cache.load(key, end - first)
+        if hit is not None:
+            ledger.replay(hit.files, hit.derived)
+            tracker_lidar = needs_lidar(plan.trk_spec, settings.tracker)
+            estimates, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
+                                         lidar=plan.lidar if tracker_lidar else None, cached=hit.batches, **common)
+            return estimates, timed, hit.seconds
+        before, collect, seconds = dict(ledger.files), [], watches[1].seconds
+        estimates, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
+                                     lidar=plan.lidar, collect=collect, **common)
+        read = ledger.digests_since(before)
+        cache.store(key, collect, read, sorted(ledger.derived & set(read)), watches[1].seconds - seconds)
+    return estimates, timed, None
+
+
 def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dict[str, Any]:
     settings, det_spec, trk_spec = plan.settings, plan.det_spec, plan.trk_spec
     detector = det_spec.build(settings.detector)
@@ -391,13 +399,21 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
 
     scene_data, frames_done, pose_sources = [], 0, set()
     tracker_watch, detector_watch = Stopwatch(clock), Stopwatch(clock)
+    cache = DetectionCache(settings.detection_cache) if settings.detection_cache and detector.cacheable else None
+    cache_use, cached_seconds = {"computed": 0, "from_cache": 0}, 0.0
     for sequence, first, end in tqdm(scenes, desc="scenes", disable=not settings.progress):
         scene = load_scene(root, sequence, first, end, settings.seed)
         info, labels, calibration = scene.info, scene.labels, scene.info.calibration
         pose_sources.add(scene.pose_source)
-        estimates, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
-                                     settings.progress, lidar, tracker_watch, detector_watch,
-                                     detector_name=det_spec.name, tracker_name=trk_spec.name)
+        if cache is None:
+            estimates, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
+                                         settings.progress, lidar, tracker_watch, detector_watch,
+                                         detector_name=det_spec.name, tracker_name=trk_spec.name)
+        else:
+            estimates, timed, seconds = _run_scene_with_cache(cache, plan, ledger, detector, tracker, info,
+                                                              (tracker_watch, detector_watch))
+            cache_use["from_cache" if seconds is not None else "computed"] += 1
+            cached_seconds += seconds or 0.0
         frames_done += timed
         table = EstimateTable.from_estimates(estimates)
         pred = EstimateTable.from_estimates(estimates, horizon=settings.prediction_frames)
@@ -424,7 +440,9 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
         "scenes": [[s, a, b] for s, a, b in scenes],
         "tracker_seconds": tracker_seconds,
         "tracker_fps": frames_done / tracker_seconds if tracker_seconds > 0 else float("inf"),
-        "detector_ms_per_frame": 1000.0 * detector_watch.seconds / max(frames_done, 1),
+        # Scenes served from the detection cache count with the detector time measured when they were computed.
+        "detector_ms_per_frame": 1000.0 * (detector_watch.seconds + cached_seconds) / max(frames_done, 1),
+        "detection_cache": cache_use if cache is not None else None,
         "compile_seconds": clock.seconds,
         "compilations": clock.compilations,
         "evaluation_seconds": eval_watch.seconds,

@@ -60,7 +60,8 @@ AUTHORS_CUTOFF = 0.15
 TUNED = "tuned on 10–20"
 #: Settings of the tune command passed on to its runs when they differ from their defaults (where the data is,
 #: how runs are cached and shown).
-PASSED_ON = ("dataset.root", "dataset.lidar", "dataset.lidar_cache", "seed", "force", "debug")
+PASSED_ON = ("dataset.root", "dataset.lidar", "dataset.lidar_cache", "dataset.detection_cache", "seed", "force",
+             "debug")
 
 
 # ----------------------------------------------------------------------------------------------------

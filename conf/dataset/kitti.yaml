@@ -11,3 +11,7 @@ scenes: paper
 # needs lidar (said in one line), else none.
 lidar: auto
 lidar_cache: ${results_dir}/cache/lidar   # shared by every run: a sweep is simulated once
+# Detections of slow detectors that declare themselves cacheable (VoxelJones in full mode, the fusion), per
+# scene, keyed by the code, the detector's settings and every input: runs of one detector under several
+# trackers compute them once. "" turns it off.
+detection_cache: ${results_dir}/cache/detections

@@ -52,6 +52,11 @@ class Fusion(Detector):
         self.provenance = f"{self.camera.provenance} + {self.lidar.provenance}"
         self.is_stand_in = bool(self.camera.is_stand_in or self.lidar.is_stand_in)
 
+    @property
+    def cacheable(self) -> bool:  # type: ignore[override]
+        """As cacheable as both detectors it fuses."""
+        return bool(self.camera.cacheable and self.lidar.cacheable)
+
     def start_sequence(self, info: SequenceInfo) -> None:
         """Both detectors read this sequence's inputs."""
         self.camera.start_sequence(info)

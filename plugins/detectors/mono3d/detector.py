@@ -279,6 +279,7 @@ class Mono3D(Detector):
 
     provenance = "mono3d from RRC 2D (stand-in for MonoGRNet; real RRC 2-D car detections)"
     is_stand_in = True
+    cacheable = True  #: each frame's detections are a function of its inputs and the settings alone
 
     def __init__(self, params: Mono3DParams, grid: GridSpec | None = None) -> None:
         check_params(params)

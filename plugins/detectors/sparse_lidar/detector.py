@@ -138,6 +138,7 @@ class SparseLidar(Detector):
     """Segmentation of a few lidar rings into box and fragment measurements, one batch per ring."""
 
     is_stand_in = False
+    cacheable = True  #: each frame's detections are a function of its inputs and the settings alone
 
     def __init__(self, params: SparseLidarParams, grid: GridSpec | None = None) -> None:
         self.params = params

@@ -229,6 +229,11 @@ class VoxelJones(Detector):
         self.check_tiles = voxeljones_check_tiles(self.grid)
         self._covariance = np.diag(np.square(np.asarray(params.noise_std, np.float64)))
         self._calibration: Calibration | None = None
+
+    @property
+    def cacheable(self) -> bool:  # type: ignore[override]
+        """Full mode is a function of the sweep and the calibration alone; subselection follows the tracker."""
+        return self.params.subselect <= 0
         #: (frame, points, planes, empty tiles, point layers) made by :meth:`select_tiles` for the next ``detect``.
         self._prepared: tuple[int, NDArray, NDArray, NDArray, tuple[NDArray, NDArray, NDArray]] | None = None
         self.provenance = f"VoxelJones lidar detector, model {self.model.path.name}, {self.point_frame} points"
