@@ -229,11 +229,6 @@ class VoxelJones(Detector):
         self.check_tiles = voxeljones_check_tiles(self.grid)
         self._covariance = np.diag(np.square(np.asarray(params.noise_std, np.float64)))
         self._calibration: Calibration | None = None
-
-    @property
-    def cacheable(self) -> bool:  # type: ignore[override]
-        """Full mode is a function of the sweep and the calibration alone; subselection follows the tracker."""
-        return self.params.subselect <= 0
         #: (frame, points, planes, empty tiles, point layers) made by :meth:`select_tiles` for the next ``detect``.
         self._prepared: tuple[int, NDArray, NDArray, NDArray, tuple[NDArray, NDArray, NDArray]] | None = None
         self.provenance = f"VoxelJones lidar detector, model {self.model.path.name}, {self.point_frame} points"
@@ -241,6 +236,11 @@ class VoxelJones(Detector):
         self.tiles_processed = 0
         #: Seconds spent in the last call: ground fit, cascade, total.
         self.timings: dict[str, float] = {}
+
+    @property
+    def cacheable(self) -> bool:  # type: ignore[override]
+        """Full mode is a function of the sweep and the calibration alone; subselection follows the tracker."""
+        return self.params.subselect <= 0
 
     def start_sequence(self, info: SequenceInfo) -> None:
         """Keep the sequence's calibration (velodyne → BEV)."""
