@@ -16,7 +16,7 @@ from numba import njit
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from plugins.trackers.pdfmht import motion
+from plugins.trackers.pdfmht import lapack, motion
 from plugins.trackers.pdfmht.integrator import Integrator, miss_odd
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
@@ -64,12 +64,13 @@ def _cost_kernel(mean: NDArray, cov: NDArray, rows: NDArray, bev: NDArray, noise
         new[b] = log_new_mass[b] - nll_new[b] + offset
     cost = np.empty((n, m))
     gated = np.empty((n, m), np.bool_)
-    d = np.empty(5)
+    work = np.empty((4, 5, 5))
+    pivots = np.empty(5, lapack.F_INT)
     for a in range(n):
         k = rows[a]
         miss = miss_odd(exist[k], detectability[k], obj_vis[k])
         for b in range(m):
-            nll = motion.pair_nll(mean, cov, k, bev, noise, b, d, gate2, flip_tolerance, flip_cost)
+            nll = motion.pair_nll(mean, cov, k, bev, noise, b, work, pivots, gate2, flip_tolerance, flip_cost)
             gated[a, b] = nll >= motion.GATED
             cost[a, b] = motion.GATED if gated[a, b] else nll + miss + new[b]
     return cost, gated

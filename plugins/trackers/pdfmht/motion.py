@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 from framework.api import FloatArray
+from plugins.trackers.pdfmht import lapack
 
 TWO_PI = 2.0 * math.pi
 LOG_2PI = math.log(2.0 * math.pi)
@@ -155,8 +156,13 @@ def predict_rows_ahead(mean: FloatArray, cov: FloatArray, rows: np.ndarray, futu
 def peak_nll_of_doubled_noise(r: FloatArray) -> FloatArray:
     """NLL at the peak of a Gaussian with covariance 2R, per detection (the "new or false" density)."""
     out = np.empty(r.shape[0])
+    doubled = np.empty((5, 5))
+    chol = np.empty((5, 5))
     for b in range(r.shape[0]):
-        chol = np.linalg.cholesky(2.0 * r[b])
+        for i in range(5):
+            for j in range(5):
+                doubled[i, j] = 2.0 * r[b, i, j]
+        lapack.cholesky_into(doubled, chol)
         logdet = 0.0
         for i in range(5):
             logdet += 2.0 * math.log(chol[i, i])
@@ -203,18 +209,27 @@ def _angle_residual(d: float, tolerance: float) -> tuple[float, bool]:
 
 
 @njit(cache=True)
-def pair_nll(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, d: FloatArray,
-             gate2: float, flip_tolerance: float, flip_cost: float) -> float:
-    """NLL of detection ``z[b]`` (noise ``r[b]``) for object slot ``k``, or :data:`GATED`; ``d (5,)`` is scratch."""
+def pair_nll(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, work: FloatArray,
+             pivots: np.ndarray, gate2: float, flip_tolerance: float, flip_cost: float) -> float:
+    """NLL of detection ``z[b]`` (noise ``r[b]``) for object slot ``k``, or :data:`GATED`.
+
+    ``work (4, 5, 5)`` and ``pivots (5,)`` of :data:`.lapack.F_INT` are scratch: the innovation covariance,
+    its Cholesky factor, LAPACK's copy, and the residual and whitened residual in ``work[3]``. The
+    factorisation and solve are ``np.linalg.cholesky``/``solve``'s own LAPACK calls (:mod:`.lapack`).
+    """
+    d = work[3, 0]
     for i in range(5):
         d[i] = z[b, i] - mean[k, i]
     d[2], flipped = _angle_residual(d[2], flip_tolerance)
     for i in range(5):
         if d[i] * d[i] > gate2 * (cov[k, i, i] + r[b, i, i]):
             return GATED
-    s = cov[k, :5, :5] + r[b]
-    chol = np.linalg.cholesky(s)
-    y = np.linalg.solve(chol, d)
+    s, chol, y = work[0], work[1], work[3, 1]
+    for i in range(5):
+        for j in range(5):
+            s[i, j] = cov[k, i, j] + r[b, i, j]
+    lapack.cholesky_into(s, chol)
+    lapack.solve_vector_into(chol, d, work[2], pivots, y)
     logdet = 0.0
     for i in range(5):
         logdet += 2.0 * math.log(chol[i, i])
@@ -230,10 +245,11 @@ def nll_matrix(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArra
     """
     n, m = rows.shape[0], z.shape[0]
     out = np.empty((n, m))
-    d = np.empty(5)
+    work = np.empty((4, 5, 5))
+    pivots = np.empty(5, lapack.F_INT)
     for a in range(n):
         for b in range(m):
-            out[a, b] = pair_nll(mean, cov, rows[a], z, r, b, d, gate2, flip_tolerance, flip_cost)
+            out[a, b] = pair_nll(mean, cov, rows[a], z, r, b, work, pivots, gate2, flip_tolerance, flip_cost)
     return out
 
 

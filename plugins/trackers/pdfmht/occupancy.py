@@ -83,7 +83,10 @@ def _predict_kernel(occ: NDArray, pad: NDArray, kernel: NDArray, entry: float, h
     """In place: occ ← correlate(occ, kernel, padding) + entry, then zero the host tiles.
 
     ``pad`` is ``(nx + 2hx, ny + 2hy)`` whose border already holds the outer value; only its
-    interior is written here, so the correlation needs no bounds checks.
+    interior is written here, so the correlation needs no bounds checks. Each tile sums
+    entry + Σ_a Σ_b kernel[a, b]·pad[i + a, j + b] in that order; the loops run over a whole row
+    of tiles (``j``) innermost so that the compiler vectorises across tiles (issue 17) without
+    reordering any tile's own sum.
     """
     nx, ny = occ.shape
     kx, ky = kernel.shape
@@ -91,13 +94,18 @@ def _predict_kernel(occ: NDArray, pad: NDArray, kernel: NDArray, entry: float, h
     for i in range(nx):
         for j in range(ny):
             pad[i + hx, j + hy] = occ[i, j]
+    row = np.empty(ny)
     for i in range(nx):
         for j in range(ny):
-            acc = entry
-            for a in range(kx):
-                for b in range(ky):
-                    acc += kernel[a, b] * pad[i + a, j + b]
-            occ[i, j] = acc
+            row[j] = entry
+        for a in range(kx):
+            for b in range(ky):
+                w = kernel[a, b]
+                src = pad[i + a, b:b + ny]
+                for j in range(ny):
+                    row[j] += w * src[j]
+        for j in range(ny):
+            occ[i, j] = row[j]
     for h in range(host.shape[0]):
         occ[host[h, 0], host[h, 1]] = 0.0
 
