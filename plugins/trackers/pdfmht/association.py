@@ -9,6 +9,7 @@ which one runs.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -95,10 +96,67 @@ def association_cost(s: Slots, rules: Integrator, rows: NDArray, z: Measurements
                         p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost, p.match_nll_offset)
 
 
+@njit(cache=True)
+def _separate_negatives(cost: NDArray) -> tuple[NDArray, NDArray, bool]:
+    """(rows, columns) of the negative entries of ``cost`` in row order, and whether they share no row or column.
+
+    Also False when ``cost`` holds a NaN or an infinity (scipy then decides: it refuses such matrices), or a
+    negative entry so close to 0 against the others (below 1e-9 of their sum) that rounding in scipy's dual
+    variables could hide it (:func:`best_pairs`).
+    """
+    n, m = cost.shape
+    row_count = np.zeros(n, np.int64)
+    col_count = np.zeros(m, np.int64)
+    total = 0
+    separate = True
+    smallest = math.inf
+    magnitude = 1.0
+    for a in range(n):
+        for b in range(m):
+            c = cost[a, b]
+            if not math.isfinite(c):
+                separate = False
+            elif c < 0.0:
+                row_count[a] += 1
+                col_count[b] += 1
+                total += 1
+                smallest = min(smallest, -c)
+                magnitude -= c
+                if row_count[a] > 1 or col_count[b] > 1:
+                    separate = False
+    if smallest < 1e-9 * magnitude:
+        separate = False
+    rows = np.empty(total, np.int64)
+    cols = np.empty(total, np.int64)
+    if separate:
+        total = 0
+        for a in range(n):
+            for b in range(m):
+                if cost[a, b] < 0.0:
+                    rows[total] = a
+                    cols[total] = b
+                    total += 1
+    return rows, cols, separate
+
+
 def best_pairs(cost: NDArray) -> tuple[NDArray, NDArray]:
-    """Hungarian on the cost clipped at 0; keep pairs with negative cost (SPEC §1.7)."""
+    """Hungarian on the cost clipped at 0; keep pairs with negative cost (SPEC §1.7).
+
+    Shortcut (issue 17; 96 % of the PointRCNN frames): when no two negative entries share a row or a
+    column, the kept pairs are exactly the negative entries, so scipy is not called. Why that is scipy's
+    answer: every assignment of the clipped matrix costs at least the sum of all its negative entries,
+    and one that leaves out a negative entry costs strictly more (its other entries are 0 or of other
+    rows and columns), while an assignment holding them all exists (a partial matching in a complete
+    bipartite graph extends to a maximum one); so every optimal assignment holds all the negative
+    entries, and its other pairs cost 0 and are dropped. scipy returns its pairs in row order, as here.
+    That is exact arithmetic; scipy's floating-point duals could only miss a negative entry within rounding
+    of 0 relative to the others' sum, and such a matrix goes to scipy (:func:`_separate_negatives`).
+    """
     if cost.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    pair_rows, pair_cols, separate = _separate_negatives(cost)
+    if separate:
+        return pair_rows, pair_cols
     rows, cols = linear_sum_assignment(np.minimum(cost, 0.0))
     good = cost[rows, cols] < 0
     return rows[good], cols[good]

@@ -254,10 +254,25 @@ def nll_matrix(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArra
 
 
 @njit(cache=True)
-def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, d: FloatArray,
+def _update_scratch() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray]:
+    """The scratch of :func:`_update_one`, allocated once per call of :func:`update` / :func:`update_pairs`."""
+    return (np.empty(5), np.empty((5, 7)), np.empty((5, 5)), np.empty((5, 5)), np.empty((7, 5)),
+            np.empty(5, lapack.F_INT))
+
+
+@njit(cache=True)
+def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int,
+                work: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray],
                 flip_tolerance: float) -> None:
-    """Kalman update of object slot ``k`` with detection ``z[b]`` (noise ``r[b]``); ``d (5,)`` is scratch."""
+    """Kalman update of object slot ``k`` with detection ``z[b]`` (noise ``r[b]``).
+
+    ``work`` is C-ordered scratch (:func:`_update_scratch`): the residual ``(5,)``, H P ``(5, 7)``, S and
+    LAPACK's copy of it ``(5, 5)``, the gain ``(7, 5)`` and the pivots. The gain is
+    ``np.linalg.solve``'s own LAPACK call (:mod:`.lapack`), and the products stay numba's matrix products on
+    C-ordered arrays of the same shapes, so every bit is as with the numpy expressions.
+    """
     p = cov[k]
+    d, top, s, lapack_work, gain, pivots = work  # gain (7, 5) = P Hᵀ S⁻¹ (S symmetric): LAPACK's (5, 7) solution
     for i in range(5):
         d[i] = z[b, i] - mean[k, i]
     dth = (d[2] + math.pi) % TWO_PI - math.pi
@@ -266,12 +281,23 @@ def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: Flo
     elif dth < -math.pi + flip_tolerance:
         dth += math.pi
     d[2] = dth
-    top = np.ascontiguousarray(p[:5, :])  # H P
-    s = top[:, :5] + r[b]
-    gain = np.ascontiguousarray(np.linalg.solve(s, top).T)  # (7, 5) = P Hᵀ S⁻¹ (S symmetric)
+    for i in range(5):
+        for j in range(7):
+            top[i, j] = p[i, j]
+    for i in range(5):
+        for j in range(5):
+            s[i, j] = top[i, j] + r[b, i, j]
+    lapack.solve_into(s, top, lapack_work, pivots, gain)
     mean[k] += gain @ d
-    cov[k] = p - gain @ top
-    cov[k] = 0.5 * (cov[k] + cov[k].T)
+    correction = gain @ top
+    for i in range(7):
+        for j in range(7):
+            p[i, j] = p[i, j] - correction[i, j]
+    for i in range(7):  # 0.5 (P + Pᵀ)
+        for j in range(i, 7):
+            sym = 0.5 * (p[i, j] + p[j, i])
+            p[i, j] = sym
+            p[j, i] = sym
     for i in (3, 4):  # a negative half size: take its absolute value and flip its correlations
         if mean[k, i] < 0:
             mean[k, i] = -mean[k, i]
@@ -286,18 +312,18 @@ def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: Flo
 def update(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r: FloatArray,
            flip_tolerance: float) -> None:
     """Kalman update of object ``rows[i]`` with detection ``z[i]`` (H = [I5 0]), in place (SPEC §1.3)."""
-    d = np.empty(5)
+    work = _update_scratch()
     for a in range(rows.shape[0]):
-        _update_one(mean, cov, rows[a], z, r, a, d, flip_tolerance)
+        _update_one(mean, cov, rows[a], z, r, a, work, flip_tolerance)
 
 
 @njit(cache=True)
 def update_pairs(mean: FloatArray, cov: FloatArray, rows: np.ndarray, cols: np.ndarray, z: FloatArray, r: FloatArray,
                  flip_tolerance: float) -> None:
     """:func:`update` of object ``rows[i]`` with detection ``z[cols[i]]``, reading the detections in place."""
-    d = np.empty(5)
+    work = _update_scratch()
     for a in range(rows.shape[0]):
-        _update_one(mean, cov, rows[a], z, r, cols[a], d, flip_tolerance)
+        _update_one(mean, cov, rows[a], z, r, cols[a], work, flip_tolerance)
 
 
 @njit(cache=True)
