@@ -31,7 +31,7 @@ from plugins.trackers.pdfmht.slots import Slots
 
 
 @njit(cache=True)
-def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rms: NDArray, stationary: NDArray,
+def predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rms: NDArray, stationary: NDArray,
                     mean: NDArray, survival: float, false_survival: float, slope: float,
                     inner: NDArray, outer: NDArray, stationary_speed: float, min_stationary: float, a: float,
                     d_star: float) -> None:
@@ -147,18 +147,19 @@ class Integrator:
 
     def __init__(self, params: PDFMHTParams) -> None:
         self.params = params
+        p = params
+        a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
+        #: the constant arguments of :func:`predict_kernel` after the slot arrays (made once, not per frame)
+        self.predict_constants = (p.survival, min(p.false_survival, p.survival), p.roi_slope,
+                                  np.asarray(p.roi_inner, np.float64), np.asarray(p.roi_outer, np.float64),
+                                  p.stationary_speed, p.min_stationaryness, a, p.detectability_steady_state)
 
     def predict(self, s: Slots) -> None:
         """Survival, region-of-interest decay, motion-based genuity and the detectability chain of every slot.
 
         Uses the predicted means (current ego frame) of ``s``.
         """
-        p = self.params
-        a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
-        _predict_kernel(s.exist, s.genuity, s.detectability, s.score_rms, s.stationary, s.mean, p.survival,
-                        min(p.false_survival, p.survival), p.roi_slope, np.asarray(p.roi_inner, np.float64),
-                        np.asarray(p.roi_outer, np.float64), p.stationary_speed, p.min_stationaryness, a,
-                        p.detectability_steady_state)
+        predict_kernel(s.exist, s.genuity, s.detectability, s.score_rms, s.stationary, s.mean, *self.predict_constants)
 
     def miss_odds(self, s: Slots, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None
                   ) -> NDArray:

@@ -176,6 +176,16 @@ def _reorient_kernel(
 
 
 @njit(cache=True)
+def _advance_kernel(acc: NDArray, ego: NDArray, occ: NDArray, buf: NDArray, geometry: NDArray, warp_distance: float,
+                    border: float, pad: NDArray, kernel: NDArray, entry: float, host: NDArray) -> int:
+    """:func:`_reorient_kernel` then, unless ``ego`` is not finite (−1, nothing changed), :func:`_predict_kernel`."""
+    status = _reorient_kernel(acc, ego, occ, buf, geometry, warp_distance, border)
+    if status >= 0:
+        _predict_kernel(occ, pad, kernel, entry, host)
+    return status
+
+
+@njit(cache=True)
 def _lookup_kernel(xy: NDArray, occ: NDArray, geometry: NDArray, outer: float, out: NDArray) -> None:
     """out[n] = occ of the tile holding xy[n], ``outer`` off the grid."""
     nx, ny = occ.shape
@@ -245,6 +255,10 @@ class OccupancyGrid:
         self._pad = np.full((self.spec.nx + 2 * hx, self.spec.ny + 2 * hy), float(self.params.outer))
         self._geometry = np.array([self.spec.x0, self.spec.y0, self.spec.tile], dtype=np.float64)
         self._accumulated = np.eye(3)
+        # the scalar constants of the kernels, as floats once (the parameters are frozen)
+        self._warp_distance = float(self.params.warp_distance)
+        self._outer = float(self.params.outer)
+        self._entry = float(self.params.entry)
         self.reset()
 
     def reset(self) -> None:
@@ -294,6 +308,19 @@ class OccupancyGrid:
             raise ValueError(f"ego transform must be a (4, 4) array; got shape {ego.shape}")
         status = _reorient_kernel(self._accumulated, ego, self._occ, self._buf, self._geometry,
                                   float(self.params.warp_distance), float(self.params.outer))
+        if status < 0:
+            raise ValueError("ego transform contains NaN or infinity")
+        return bool(status)
+
+    def advance(self, ego: NDArray) -> bool:
+        """:meth:`reorient` then :meth:`predict` in one call (the tracker's step 2); ``ego`` a C-ordered float64
+        ``(4, 4)`` (as :attr:`framework.types.FrameInputs.ego_from_previous`). Returns whether the grid was warped."""
+        if not (isinstance(ego, np.ndarray) and ego.dtype == np.float64 and ego.flags.c_contiguous):
+            ego = np.ascontiguousarray(ego, dtype=np.float64)
+        if ego.shape != (4, 4):
+            raise ValueError(f"ego transform must be a (4, 4) array; got shape {ego.shape}")
+        status = _advance_kernel(self._accumulated, ego, self._occ, self._buf, self._geometry, self._warp_distance,
+                                 self._outer, self._pad, self._kernel, self._entry, self._host)
         if status < 0:
             raise ValueError("ego transform contains NaN or infinity")
         return bool(status)

@@ -142,7 +142,7 @@ def _rotate_back(table: NDArray, c: float, s: float, out: NDArray) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _subgrid_kernel(
+def subgrid_kernel(
     mean: NDArray, cov: NDArray, rows: NDArray, x0: float, y0: float, tile: float, centre: NDArray, probs: NDArray
 ) -> None:
     """Fill ``centre (n, 2)``, ``probs (n, 5, 5)`` of the Gaussians ``rows`` of ``mean (K, 2+)``, ``cov (K, 2+, 2+)``.
@@ -216,7 +216,7 @@ def gaussian_to_subgrid(mean: ArrayLike, cov: ArrayLike, spec: GridSpec) -> tupl
     centre = np.empty((len(mean), 2), dtype=np.int64)
     probs = np.empty((len(mean), SUBGRID, SUBGRID))
     if len(mean):
-        _subgrid_kernel(mean, cov, np.arange(len(mean)), float(spec.x0), float(spec.y0), float(spec.tile), centre,
+        subgrid_kernel(mean, cov, np.arange(len(mean)), float(spec.x0), float(spec.y0), float(spec.tile), centre,
                         probs)
     return centre, probs
 
@@ -227,12 +227,12 @@ def slot_subgrid(mean: NDArray, cov: NDArray, rows: NDArray, spec: GridSpec) -> 
     centre = np.empty((len(rows), 2), dtype=np.int64)
     probs = np.empty((len(rows), SUBGRID, SUBGRID))
     if len(rows):
-        _subgrid_kernel(mean, cov, rows, float(spec.x0), float(spec.y0), float(spec.tile), centre, probs)
+        subgrid_kernel(mean, cov, rows, float(spec.x0), float(spec.y0), float(spec.tile), centre, probs)
     return centre, probs
 
 
 @njit(cache=True)
-def _visibility_kernel(centre: NDArray, probs: NDArray, vis: NDArray, rows: NDArray, out: NDArray) -> None:
+def visibility_kernel(centre: NDArray, probs: NDArray, vis: NDArray, rows: NDArray, out: NDArray) -> None:
     nx, ny = vis.shape
     for k in range(centre.shape[0]):
         acc = 0.0
@@ -260,7 +260,7 @@ def object_visibility(centre_idx: ArrayLike, probs: ArrayLike, tile_visibility: 
         raise ValueError(f"object_visibility: centres {centre.shape}, probs {probs.shape}, tiles {vis.shape}")
     out = np.empty(len(centre))
     if len(centre):
-        _visibility_kernel(centre, probs, vis, np.arange(len(centre)), out)
+        visibility_kernel(centre, probs, vis, np.arange(len(centre)), out)
     return out
 
 
@@ -270,5 +270,5 @@ def slot_visibility(centre: IntArray, probs: FloatArray, tile_visibility: FloatA
     0 elsewhere."""
     out = np.zeros(capacity)
     if len(rows):
-        _visibility_kernel(centre, probs, tile_visibility, rows, out)
+        visibility_kernel(centre, probs, tile_visibility, rows, out)
     return out

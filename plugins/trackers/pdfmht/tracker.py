@@ -64,7 +64,7 @@ from framework.api import (
 )
 from framework.geometry.grid import GridSpec, check_tiles
 from framework.tracking.common import stack_detections
-from plugins.trackers.pdfmht import motion
+from plugins.trackers.pdfmht import frame_kernels, motion
 from plugins.trackers.pdfmht.association import Association, SingleHypothesis
 from plugins.trackers.pdfmht.camera import CameraBatch, CameraUpdate, FrameView, SensorUpdate
 from plugins.trackers.pdfmht.integrator import Integrator
@@ -74,7 +74,7 @@ from plugins.trackers.pdfmht.multisensor import Fusion, split_batches
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
-from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, slot_subgrid, slot_visibility
+from plugins.trackers.pdfmht.subgrid import SUBGRID, gaussian_to_subgrid
 from plugins.trackers.pdfmht.visibility import constant_visibility, track_visibility
 
 VISIBILITY_MODES = ("tracks", "constant", "lidar")
@@ -150,6 +150,7 @@ class PDFMHT(Tracker):
         self.params = params
         self.spec = GridSpec()
         self.check = check_tiles(self.spec)
+        self._grid_origin = (float(self.spec.x0), float(self.spec.y0), float(self.spec.tile))
         self.q2dt = np.square(np.asarray(params.process_noise, np.float64)) * params.dt
         self.occupancy = OccupancyGrid(self.spec, OccupancyParams(entry=params.occupancy_entry))
         self.slots = Slots(params.n_objects)
@@ -201,24 +202,24 @@ class PDFMHT(Tracker):
     def predict_and_view(self, inputs: FrameInputs) -> FrameView:
         """Steps 1–3 of SPEC §1.8: ego motion, prediction, occupancy prediction, visibility."""
         p, s = self.params, self.slots
-        # 1. ego motion and prediction
-        motion.predict_slots(s.mean, s.cov, s.exist, np.ascontiguousarray(inputs.ego_from_previous, np.float64),
-                             p.dt, self.q2dt, p.turn_damping_variance)
-        self.rules.predict(s)
-        live, recycle = motion.check_slots(s.mean, s.cov, s.exist, p.recycle_std)
+        # 1. ego motion and prediction (motion, integrator rules, invalid and too uncertain objects: one kernel)
+        ego = np.ascontiguousarray(inputs.ego_from_previous, np.float64)
+        live, recycle = frame_kernels.predict_frame(s.mean, s.cov, s.exist, s.genuity, s.detectability, s.score_rms,
+                                                    s.stationary, ego, p.dt, self.q2dt, p.turn_damping_variance,
+                                                    p.recycle_std, *self.rules.predict_constants)
 
         # 2. occupancy prediction
-        self.occupancy.reorient(inputs.ego_from_previous)
-        self.occupancy.predict()
+        self.occupancy.advance(ego)
 
         # 3. visibility
         tile_vis = self.tile_visibility(inputs, live, recycle)
         self._tile_visibility = tile_vis
         if inputs.tile_mask is not None:  # undetected tiles give no negative information (SPEC §6)
             tile_vis = tile_vis * inputs.tile_mask
-        centre, probs = slot_subgrid(s.mean, s.cov, live, self.spec)
-        return FrameView(live, recycle, tile_vis, centre, probs,
-                         slot_visibility(centre, probs, tile_vis, live, self.params.n_objects))
+        n = len(live)
+        centre, probs, obj_vis = np.empty((n, 2), np.int64), np.empty((n, SUBGRID, SUBGRID)), np.empty(s.capacity)
+        frame_kernels.view_kernel(s.mean, s.cov, live, *self._grid_origin, tile_vis, centre, probs, obj_vis)
+        return FrameView(live, recycle, tile_vis, centre, probs, obj_vis)
 
     def tile_visibility(self, inputs: FrameInputs, live: NDArray, recycle: NDArray) -> NDArray:
         """Step 3: the tile visibility of ``tracker.visibility``; the ``live`` slots not to ``recycle`` may cast

@@ -1,0 +1,41 @@
+"""The tracker loop's per-frame steps fused into few numba calls (issue 17).
+
+Why: a frame of PDFMHT does little arithmetic per call (15 objects, 4 detections on PointRCNN), so
+the cost of a frame was mostly the calls themselves: each numba call from Python pays a dispatch
+and per-argument unboxing, and each array it returns is boxed. The kernels here chain the existing
+kernels of :mod:`.motion`, :mod:`.integrator`, :mod:`.subgrid` and :mod:`.localisation` in the
+order the tracker called them, so every number is unchanged; they only remove the round trips to
+Python between them. Outputs are allocated by the caller where that is cheaper than boxing.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+from numpy.typing import NDArray
+
+from plugins.trackers.pdfmht import integrator, motion, subgrid
+
+
+@njit(cache=True)
+def predict_frame(mean: NDArray, cov: NDArray, exist: NDArray, genuity: NDArray, detectability: NDArray,
+                  rms: NDArray, stationary: NDArray, ego: NDArray, dt: float, q2dt: NDArray, damping_variance: float,
+                  recycle_std: float, survival: float, false_survival: float, slope: float, inner: NDArray,
+                  outer: NDArray, stationary_speed: float, min_stationary: float, a: float, d_star: float
+                  ) -> tuple[NDArray, NDArray]:
+    """Step 1 of SPEC §1.8: :func:`.motion.predict_slots`, :func:`.integrator.predict_kernel` (its constants
+    from ``survival`` on, :attr:`.integrator.Integrator.predict_constants`) and :func:`.motion.check_slots`."""
+    motion.predict_slots(mean, cov, exist, ego, dt, q2dt, damping_variance)
+    integrator.predict_kernel(exist, genuity, detectability, rms, stationary, mean, survival, false_survival, slope,
+                              inner, outer, stationary_speed, min_stationary, a, d_star)
+    return motion.check_slots(mean, cov, exist, recycle_std)
+
+
+@njit(cache=True)
+def view_kernel(mean: NDArray, cov: NDArray, live: NDArray, x0: float, y0: float, tile: float, tile_visibility: NDArray,
+                centre: NDArray, probs: NDArray, object_visibility: NDArray) -> None:
+    """Step 3's per-object part: :func:`.subgrid.slot_subgrid` of the ``live`` slots into ``centre``/``probs``
+    and :func:`.subgrid.slot_visibility` into ``object_visibility (K,)`` (zeros where not live)."""
+    object_visibility[:] = 0.0
+    if live.shape[0]:
+        subgrid.subgrid_kernel(mean, cov, live, x0, y0, tile, centre, probs)
+        subgrid.visibility_kernel(centre, probs, tile_visibility, live, object_visibility)
