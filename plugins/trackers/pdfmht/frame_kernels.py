@@ -10,10 +10,11 @@ Python between them. Outputs are allocated by the caller where that is cheaper t
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from plugins.trackers.pdfmht import integrator, motion, subgrid
+from plugins.trackers.pdfmht import integrator, localisation, motion, slots, subgrid
 
 
 @njit(cache=True)
@@ -39,3 +40,30 @@ def view_kernel(mean: NDArray, cov: NDArray, live: NDArray, x0: float, y0: float
     if live.shape[0]:
         subgrid.subgrid_kernel(mean, cov, live, x0, y0, tile, centre, probs)
         subgrid.visibility_kernel(centre, probs, tile_visibility, live, object_visibility)
+
+
+@njit(cache=True)
+def report_kernel(label: NDArray, mean: NDArray, cov: NDArray, exist: NDArray, genuity: NDArray, rows: NDArray,
+                  next_label: int, ids: NDArray, bev: NDArray, score: NDArray, exponents: NDArray, along: float,
+                  across: float, nodes: NDArray) -> int:
+    """Step 7's first half: :func:`.slots.report_rows_kernel` (labels, boxes, r·g of ``rows``; returns the next
+    label) and, when ``exponents`` has a row per reported object, :func:`.localisation.match_exponents` into it."""
+    next_label = slots.report_rows_kernel(label, mean, exist, genuity, rows, next_label, ids, bev, score)
+    if exponents.shape[0] == rows.shape[0] and rows.shape[0] > 0:
+        localisation.match_exponents(mean[:, 2], cov, rows, along, across, nodes, exponents)
+    return next_label
+
+
+@njit(cache=True)
+def finish_report(expm1: NDArray, score: NDArray, mean: NDArray, cov: NDArray, rows: NDArray, future_ego: NDArray,
+                  heading_scale: float, dt: float, q2dt: NDArray, damping_variance: float, ahead: NDArray) -> None:
+    """Step 7's second half: ``score`` × :func:`.localisation.disc_from_expm1` of ``expm1`` (of the exponents, when
+    it has a row per object), and, when ``ahead`` has a row per object, :func:`.motion.predict_rows_ahead` into it."""
+    n = rows.shape[0]
+    if expm1.shape[0] == n and n > 0:
+        inside = np.empty(n)
+        localisation.disc_from_expm1(expm1, inside)
+        for i in range(n):
+            score[i] = score[i] * inside[i]
+    if ahead.shape[0] == n and n > 0:
+        ahead[:, :] = motion.predict_rows_ahead(mean, cov, rows, future_ego, heading_scale, dt, q2dt, damping_variance)

@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 
 #: Midpoint nodes over half a period of cos s (the integrand is even in s); at most 128 (:func:`_numpy_mean`).
 NODES = 48
-_COS = np.cos((np.arange(NODES) + 0.5) * np.pi / NODES)
+COS = np.cos((np.arange(NODES) + 0.5) * np.pi / NODES)
 
 
 @njit(cache=True, error_model="numpy")
@@ -89,7 +89,7 @@ def _numpy_mean(row: NDArray) -> float:
 
 
 @njit(cache=True)
-def _disc_from_expm1(e: NDArray, out: NDArray) -> None:
+def disc_from_expm1(e: NDArray, out: NDArray) -> None:
     """``out[i] = clip(mean_j(−e[i, j]), 0, 1)``: P(inside) from ``e = expm1(exponents)`` (np.clip's NaN rule)."""
     for i in range(e.shape[0]):
         x = _numpy_mean(e[i])
@@ -104,7 +104,7 @@ def _disc_exponents(cov: NDArray, nodes: NDArray, out: NDArray) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _match_exponents(heading: NDArray, cov: NDArray, rows: NDArray, along: float, across: float, nodes: NDArray,
+def match_exponents(heading: NDArray, cov: NDArray, rows: NDArray, along: float, across: float, nodes: NDArray,
                      out: NDArray) -> None:
     """:func:`_exponents` of the match ellipse of ``rows`` of ``heading (K,)``/``cov (K, ≥2, ≥2)``: the x-y
     covariance turned into the heading's frame and scaled by the semi-axes (:func:`match_probability`)."""
@@ -122,7 +122,7 @@ def _match_exponents(heading: NDArray, cov: NDArray, rows: NDArray, along: float
 def _from_exponents(exponents: NDArray) -> NDArray:
     out = np.empty(len(exponents))
     if len(exponents):
-        _disc_from_expm1(np.expm1(exponents), out)
+        disc_from_expm1(np.expm1(exponents), out)
     return out
 
 
@@ -130,7 +130,7 @@ def disc_probability(cov: NDArray) -> NDArray:
     """``(n,)`` probability that a zero-mean 2-D Gaussian of covariance ``cov (n, 2, 2)`` falls in the unit disc."""
     cov = np.ascontiguousarray(cov, np.float64)
     exponents = np.empty((len(cov), NODES))
-    _disc_exponents(cov, _COS, exponents)
+    _disc_exponents(cov, COS, exponents)
     return _from_exponents(exponents)
 
 
@@ -147,5 +147,5 @@ def slot_match_probability(heading: NDArray, cov: NDArray, rows: NDArray, along:
     """:func:`match_probability` of objects ``rows`` read in place: ``heading (K,)``, covariance ``cov (K, n, n)``
     whose top-left 2 × 2 is the x-y block (the tracker's state arrays, no copies)."""
     exponents = np.empty((len(rows), NODES))
-    _match_exponents(heading, cov, rows, float(along), float(across), _COS, exponents)
+    match_exponents(heading, cov, rows, float(along), float(across), COS, exponents)
     return _from_exponents(exponents)

@@ -61,7 +61,7 @@ def _where_alive(exist: NDArray, alive: bool) -> NDArray:
 
 
 @njit(cache=True)
-def _report_rows(label: NDArray, mean: NDArray, exist: NDArray, genuity: NDArray, rows: NDArray, next_label: int,
+def report_rows_kernel(label: NDArray, mean: NDArray, exist: NDArray, genuity: NDArray, rows: NDArray, next_label: int,
                  ids: NDArray, bev: NDArray, score: NDArray) -> int:
     """Label the unlabelled ``rows`` in order from ``next_label``; fill their ids, boxes and r·g; the next label."""
     for i in range(rows.shape[0]):
@@ -127,7 +127,7 @@ class Slots:
         """(labels, boxes ``(n, 5)``, existence·genuity) of ``rows``; unlabelled rows get the next labels, in order."""
         n = len(rows)
         ids, bev, score = np.empty(n, np.int64), np.empty((n, 5)), np.empty(n)
-        self.next_label = _report_rows(self.label, self.mean, self.exist, self.genuity, rows, self.next_label,
+        self.next_label = report_rows_kernel(self.label, self.mean, self.exist, self.genuity, rows, self.next_label,
                                        ids, bev, score)
         return ids, bev, score
 

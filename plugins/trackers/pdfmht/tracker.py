@@ -68,7 +68,7 @@ from plugins.trackers.pdfmht import frame_kernels, motion
 from plugins.trackers.pdfmht.association import Association, SingleHypothesis
 from plugins.trackers.pdfmht.camera import CameraBatch, CameraUpdate, FrameView, SensorUpdate
 from plugins.trackers.pdfmht.integrator import Integrator
-from plugins.trackers.pdfmht.localisation import slot_match_probability
+from plugins.trackers.pdfmht.localisation import COS, NODES
 from plugins.trackers.pdfmht.mht import MurtyMHT
 from plugins.trackers.pdfmht.multisensor import Fusion, split_batches
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
@@ -151,6 +151,7 @@ class PDFMHT(Tracker):
         self.spec = GridSpec()
         self.check = check_tiles(self.spec)
         self._grid_origin = (float(self.spec.x0), float(self.spec.y0), float(self.spec.tile))
+        self._heading_scale = math.sqrt(params.prediction_heading_variance_scale)
         self.q2dt = np.square(np.asarray(params.process_noise, np.float64)) * params.dt
         self.occupancy = OccupancyGrid(self.spec, OccupancyParams(entry=params.occupancy_entry))
         self.slots = Slots(params.n_objects)
@@ -271,23 +272,32 @@ class PDFMHT(Tracker):
         runner checks the estimates once at the plugin boundary.
         """
         p, s = self.params, self.slots
-        reported = self.association.reported(p.report_cutoff)
-        ids, bev, score = s.report_rows(reported)
-        if p.report_score == "localised":  # × P(within match distance), issue 15; the reported set is unchanged
-            score = score * slot_match_probability(s.mean[:, 2], s.cov, reported, p.report_match_along,
-                                                   p.report_match_across)
-        elif p.report_score != "existence":
+        localised = p.report_score == "localised"  # × P(within match distance), issue 15; same reported set
+        if not localised and p.report_score != "existence":
             raise ConfigError(f"tracker.report_score must be existence or localised; got {p.report_score!r}")
-        predicted = {}
+        reported = self.association.reported(p.report_cutoff)
+        n = len(reported)
+        ids, bev, score = np.empty(n, np.int64), np.empty((n, 5)), np.empty(n)
+        exponents = np.empty((n if localised else 0, NODES))
+        s.next_label = frame_kernels.report_kernel(s.label, s.mean, s.cov, s.exist, s.genuity, reported, s.next_label,
+                                                   ids, bev, score, exponents, p.report_match_along,
+                                                   p.report_match_across, COS)
         horizon = inputs.horizon  # eval.prediction_frames: the horizon is set in one place
-        if horizon > 0 and len(inputs.future_ego) >= horizon:
-            predicted[horizon] = self.predict_ahead(reported, inputs.future_ego[:horizon])
+        ahead = horizon > 0 and len(inputs.future_ego) >= horizon
+        if n and (localised or ahead):
+            boxes_ahead = np.empty((n if ahead else 0, 5))
+            # numpy's expm1, not numba's: they differ in the last bit for some arguments (localisation module)
+            frame_kernels.finish_report(np.expm1(exponents), score, s.mean, s.cov, reported,
+                                        inputs.future_ego[:horizon], self._heading_scale, p.dt, self.q2dt,
+                                        p.turn_damping_variance, boxes_ahead)
+        else:
+            boxes_ahead = np.empty((0, 5))
+        predicted = {horizon: Boxes.trusted(boxes_ahead)} if ahead else {}
         return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev), score, predicted)
 
     def predict_ahead(self, slots: NDArray, future_ego: NDArray) -> Boxes:
         """Each object's box ``len(future_ego)`` frames ahead, in that frame (SPEC §1.8 prediction mode)."""
         p = self.params
-        scale = math.sqrt(p.prediction_heading_variance_scale)
         return Boxes.trusted(motion.predict_rows_ahead(self.slots.mean, self.slots.cov, slots,
-                                                       np.ascontiguousarray(future_ego), scale, p.dt, self.q2dt,
-                                                       p.turn_damping_variance))
+                                                       np.ascontiguousarray(future_ego), self._heading_scale, p.dt,
+                                                       self.q2dt, p.turn_damping_variance))
