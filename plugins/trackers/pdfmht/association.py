@@ -17,7 +17,7 @@ from numba import njit
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from plugins.trackers.pdfmht import lapack, motion
+from plugins.trackers.pdfmht import integrator, lapack, motion
 from plugins.trackers.pdfmht.integrator import Integrator, miss_odd
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
@@ -177,11 +177,81 @@ def _split(rows: NDArray, pair_rows: NDArray, pair_cols: NDArray, n_cols: int) -
     return matched, missed, new
 
 
+@njit(cache=True)
+def _apply_kernel(mean: NDArray, cov: NDArray, exist: NDArray, genuity: NDArray, detectability: NDArray,
+                  count: NDArray, rms: NDArray, stationary: NDArray, label: NDArray, bias: NDArray, rows: NDArray,
+                  pair_rows: NDArray, pair_cols: NDArray, bev: NDArray, noise: NDArray, probability: NDArray,
+                  occupancy: NDArray, obj_vis: NDArray, constants: NDArray, use_genuity: bool, window: int,
+                  matched: NDArray, missed: NDArray, new_cols: NDArray, weights: NDArray, new_exist: NDArray
+                  ) -> int:
+    """Everything :meth:`SingleHypothesis.update` does after the assignment, in its order, in one call (issue 17).
+
+    Fills ``matched`` / ``missed`` / ``new_cols`` (:func:`_split`), applies the Kalman updates
+    (:func:`.motion.update_pairs`), the matched and missed rules (``weights`` gets the prune weights),
+    fills ``new_exist`` (:meth:`.integrator.Integrator.new_existence`) and, when the new objects fit in the
+    free slots, starts them there (:meth:`SingleHypothesis._birth` but the lasers). ``constants`` is
+    (flip tolerance, exist_object_ratio, new speed variance, new turn variance). Returns the number of
+    objects started, or −1 when they do not fit (nothing started: the caller prunes first).
+    """
+    flip_tolerance, q, speed_variance, turn_variance = constants[0], constants[1], constants[2], constants[3]
+    is_missed = np.ones(rows.shape[0], np.bool_)
+    is_new = np.ones(bev.shape[0], np.bool_)
+    for a in range(pair_rows.shape[0]):
+        matched[a] = rows[pair_rows[a]]
+        is_missed[pair_rows[a]] = False
+        is_new[pair_cols[a]] = False
+    n = 0
+    for a in range(rows.shape[0]):
+        if is_missed[a]:
+            missed[n] = rows[a]
+            n += 1
+    n = 0
+    for b in range(bev.shape[0]):
+        if is_new[b]:
+            new_cols[n] = b
+            n += 1
+    if matched.shape[0]:
+        motion.update_pairs(mean, cov, matched, pair_cols, bev, noise, flip_tolerance)
+        integrator.matched_kernel(exist, genuity, detectability, count, rms, stationary, matched,
+                                  probability[pair_cols], use_genuity, window, weights)
+    if missed.shape[0]:
+        integrator.missed_kernel(exist, detectability, missed, obj_vis[missed])
+    n_new = new_cols.shape[0]
+    if n_new == 0:
+        return 0
+    for a in range(n_new):  # Integrator.new_existence, term by term as numpy evaluates it
+        o = occupancy[new_cols[a]]
+        r = q * o / (q * o + (1.0 - q))
+        new_exist[a] = r if use_genuity else r * probability[new_cols[a]]
+    free = np.empty(n_new, np.int64)
+    n = 0
+    for k in range(exist.shape[0]):
+        if not exist[k] > 0:
+            if n == n_new:
+                break
+            free[n] = k
+            n += 1
+    if n < n_new:
+        return -1
+    motion.birth(mean, cov, free, bev[new_cols], noise[new_cols], speed_variance, turn_variance)
+    for a in range(n_new):
+        label[free[a]] = 0
+    integrator.born_kernel(exist, genuity, rms, detectability, count, stationary, free, new_exist,
+                           probability[new_cols], use_genuity)
+    for a in range(n_new):
+        if new_exist[a] <= 0:
+            exist[free[a]] = 0.0
+        bias[free[a]] = 1.0
+    return n_new
+
+
 class SingleHypothesis:
     """The paper's single-hypothesis association (SPEC §1.7): one best assignment per frame."""
 
     def __init__(self, params: PDFMHTParams, rules: Integrator, slots: Slots) -> None:
         self.params, self.rules, self.slots = params, rules, slots
+        self._constants = np.array([params.flip_tolerance, params.exist_object_ratio, params.new_speed_variance,
+                                    params.new_turn_variance], np.float64)
 
     def reset(self, capacity: int) -> None:
         """Nothing is remembered between frames."""
@@ -201,10 +271,34 @@ class SingleHypothesis:
         With ``range_bias`` (fusion), a matched detection updates its object as the debiased
         measurement z/b with noise R/b² (the same likelihood as comparing b·x with z).
         """
-        p, s, rules = self.params, self.slots, self.rules
+        s, rules = self.slots, self.rules
         rows = s.live_slots()
         cost, _ = association_cost(s, rules, rows, z, obj_vis, range_bias)
         pair_rows, pair_cols = best_pairs(cost)
+        if range_bias is not None or s.lasers:
+            return self._apply(rows, pair_rows, pair_cols, z, obj_vis, range_bias)
+        k, m = len(pair_rows), len(z.bev)
+        matched_slots, missed_slots, new_cols = np.empty(k, np.int64), np.empty(len(rows) - k, np.int64), np.empty(
+            m - k, np.int64)
+        match_weights, new_exist = np.empty(k), np.empty(m - k)
+        started = _apply_kernel(s.mean, s.cov, s.exist, s.genuity, s.detectability, s.count, s.score_rms,
+                                s.stationary, s.label, s.bias, rows, pair_rows, pair_cols, z.bev, z.noise,
+                                z.probability, z.occupancy, obj_vis, self._constants, self.params.genuity,
+                                self.params.rms_window, matched_slots, missed_slots, new_cols, match_weights,
+                                new_exist)
+        if started < 0:  # more new objects than free slots: prune, then start the survivors
+            new_cols, new_exist = self._prune(new_cols, new_exist, z.probability, matched_slots, missed_slots,
+                                              match_weights)
+            slots = s.free_slots()[: len(new_cols)]
+            if len(slots):
+                self._birth(slots, z, new_cols, new_exist)
+        return matched_slots, pair_cols
+
+    def _apply(self, rows: NDArray, pair_rows: NDArray, pair_cols: NDArray, z: Measurements, obj_vis: NDArray,
+               range_bias: NDArray | None) -> tuple[NDArray, NDArray]:
+        """The updates of an assignment step by step (what :func:`_apply_kernel` fuses): the path of the fusion
+        (``range_bias``, laser detectability chains) and the reference the kernel is tested against."""
+        p, s, rules = self.params, self.slots, self.rules
         matched_slots, missed_slots, new_cols = _split(rows, pair_rows, pair_cols, len(z.bev))
 
         # Matched and missed updates (existing slots, in place).

@@ -91,7 +91,7 @@ def _miss_odds_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, vi
 
 
 @njit(cache=True)
-def _matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, count: NDArray, rms: NDArray,
+def matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, count: NDArray, rms: NDArray,
                     stationary: NDArray, slots: NDArray, probability: NDArray, use_genuity: bool,
                     window: int, weights: NDArray) -> None:
     """:meth:`Integrator.matched` in place; ``weights`` gets each slot's prune weight from its prior genuity."""
@@ -114,7 +114,7 @@ def _matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, co
 
 
 @njit(cache=True)
-def _born_kernel(exist: NDArray, genuity: NDArray, rms: NDArray, detectability: NDArray, count: NDArray,
+def born_kernel(exist: NDArray, genuity: NDArray, rms: NDArray, detectability: NDArray, count: NDArray,
                  stationary: NDArray, slots: NDArray, existence: NDArray, probability: NDArray,
                  use_genuity: bool) -> None:
     """:meth:`Integrator.born` in place."""
@@ -129,7 +129,7 @@ def _born_kernel(exist: NDArray, genuity: NDArray, rms: NDArray, detectability: 
 
 
 @njit(cache=True)
-def _missed_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, visibility: NDArray) -> None:
+def missed_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, visibility: NDArray) -> None:
     for a in range(slots.shape[0]):
         k = slots[a]
         r, d, v = exist[k], detectability[k], visibility[a]
@@ -178,7 +178,7 @@ class Integrator:
         from the already-updated genuity counted the detection's score twice (issue 15).
         """
         weights = np.empty(len(slots))  # prune_weight_match, computed in the kernel before each update
-        _matched_kernel(s.exist, s.genuity, s.detectability, s.count, s.score_rms, s.stationary,
+        matched_kernel(s.exist, s.genuity, s.detectability, s.count, s.score_rms, s.stationary,
                         slots, np.ascontiguousarray(probability, np.float64), self.params.genuity,
                         self.params.rms_window, weights)
         return weights
@@ -189,7 +189,7 @@ class Integrator:
         ``detectability`` (updated in place) replaces the default chain, e.g. a laser's in fusion.
         """
         d = s.detectability if detectability is None else detectability
-        _missed_kernel(s.exist, d, slots, visibility)
+        missed_kernel(s.exist, d, slots, visibility)
 
     def new_existence(self, occupancy: NDArray, probability: NDArray) -> NDArray:
         """Existence of objects born from detections in tiles of expected occupancy ``occupancy``."""
@@ -199,7 +199,7 @@ class Integrator:
 
     def born(self, s: Slots, slots: NDArray, existence: NDArray, probability: NDArray) -> None:
         """Start objects in ``slots`` (existence from :meth:`new_existence`)."""
-        _born_kernel(s.exist, s.genuity, s.score_rms, s.detectability, s.count, s.stationary, slots,
+        born_kernel(s.exist, s.genuity, s.score_rms, s.detectability, s.count, s.stationary, slots,
                      np.ascontiguousarray(existence, np.float64), np.ascontiguousarray(probability, np.float64),
                      self.params.genuity)
 
