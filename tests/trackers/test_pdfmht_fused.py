@@ -158,6 +158,39 @@ def test_nll_and_update_are_the_allocating_formulas() -> None:
     assert np.array_equal(m1, m2) and np.array_equal(c1, c2)
 
 
+@njit
+def _former_damping(mean, cov, alive, damping_variance):
+    """The turn-rate damping step of ``motion.predict`` as it was (every product and division of c cᵀ / g)."""
+    col = np.empty(7)
+    for k in range(mean.shape[0]):
+        if not alive[k]:
+            continue
+        p = cov[k]
+        gain_den = p[6, 6] + damping_variance
+        innovation = -mean[k, 6]
+        for i in range(7):
+            col[i] = p[i, 6]
+        for i in range(7):
+            mean[k, i] += col[i] / gain_den * innovation
+            for j in range(7):
+                p[i, j] -= col[i] * col[j] / gain_den
+
+
+def test_prediction_damping_is_the_full_outer_product() -> None:
+    rng = np.random.default_rng(9)
+    mean, cov = _state(rng)
+    mean[:, 5] = np.abs(mean[:, 5])  # no backward-motion flip
+    cov[:5] += rng.normal(size=(5, 7, 7)) * 1e-3  # not quite symmetric: the two halves are updated alike anyway
+    alive = np.ones(len(mean), np.bool_)
+    q2dt = np.zeros(7)
+    m1, c1 = mean.copy(), cov.copy()
+    motion.predict(m1, c1, alive, 0.0, q2dt, 6.69)  # dt = 0, no noise: the motion step changes nothing but θ's wrap
+    m2, c2 = mean.copy(), cov.copy()
+    _former_damping(m2, c2, alive, 6.69)
+    m2[:, 2] = (m2[:, 2] + math.pi) % motion.TWO_PI - math.pi
+    assert np.array_equal(m1, m2) and np.array_equal(c1, c2)
+
+
 # ------------------------------------------------------------------------------------------- assignment
 def _scipy_pairs(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rows, cols = linear_sum_assignment(np.minimum(cost, 0.0))

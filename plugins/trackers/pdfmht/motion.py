@@ -111,8 +111,12 @@ def predict(mean: FloatArray, cov: FloatArray, alive: np.ndarray, dt: float, q2d
             col[i] = p[i, 6]
         for i in range(7):
             mean[k, i] += col[i] / gain_den * innovation
-            for j in range(7):
-                p[i, j] -= col[i] * col[j] / gain_den
+        for i in range(7):  # P −= c cᵀ / g: c_i c_j = c_j c_i exactly, so each product and division once
+            for j in range(i, 7):
+                t = col[i] * col[j] / gain_den
+                p[i, j] -= t
+                if j != i:
+                    p[j, i] -= t
         mean[k, 2] = _wrap(mean[k, 2])
 
 
