@@ -15,7 +15,7 @@ from numba import njit
 from scipy.optimize import linear_sum_assignment
 
 from framework.geometry.grid import GridSpec
-from plugins.trackers.pdfmht import frame_kernels, lapack, motion
+from plugins.trackers.pdfmht import ahead, frame_kernels, lapack, motion
 from plugins.trackers.pdfmht.association import (
     Measurements,
     SingleHypothesis,
@@ -189,6 +189,26 @@ def test_prediction_damping_is_the_full_outer_product() -> None:
     _former_damping(m2, c2, alive, 6.69)
     m2[:, 2] = (m2[:, 2] + math.pi) % motion.TWO_PI - math.pi
     assert np.array_equal(m1, m2) and np.array_equal(c1, c2)
+
+
+def test_boxes_ahead_are_the_full_predictions_boxes() -> None:
+    """Including objects that turn, drive backwards (the heading flip) and egos that turn."""
+    rng = np.random.default_rng(10)
+    for trial in range(20):
+        mean, cov = _state(rng, 25)
+        mean[:8, 5] = rng.uniform(-12, -3, 8)  # some flip on the first step
+        mean[:, 6] = rng.normal(0, 0.5, 25)
+        future = np.tile(np.eye(4), (int(rng.integers(1, 12)), 1, 1))
+        yaw = rng.normal(0, 0.05, len(future))
+        future[:, 0, 0], future[:, 0, 1], future[:, 1, 0], future[:, 1, 1] = (np.cos(yaw), -np.sin(yaw), np.sin(yaw),
+                                                                               np.cos(yaw))
+        future[:, :2, 3] = rng.normal(0, 1, (len(future), 2))
+        rows = rng.permutation(25)[: int(rng.integers(0, 25))]
+        before = mean.copy(), cov.copy()
+        out = np.empty((len(rows), 5))
+        ahead.boxes_ahead(mean, cov, rows, future, 0.5, 0.1, Q2DT, 6.69, out)
+        assert np.array_equal(out, motion.predict_rows_ahead(mean, cov, rows, future, 0.5, 0.1, Q2DT, 6.69)), trial
+        assert np.array_equal(mean, before[0]) and np.array_equal(cov, before[1])
 
 
 # ------------------------------------------------------------------------------------------- assignment

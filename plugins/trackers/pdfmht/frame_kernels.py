@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from plugins.trackers.pdfmht import ahead as predict_ahead
 from plugins.trackers.pdfmht import integrator, localisation, motion, slots, subgrid
 
 
@@ -58,7 +59,8 @@ def report_kernel(label: NDArray, mean: NDArray, cov: NDArray, exist: NDArray, g
 def finish_report(expm1: NDArray, score: NDArray, mean: NDArray, cov: NDArray, rows: NDArray, future_ego: NDArray,
                   heading_scale: float, dt: float, q2dt: NDArray, damping_variance: float, ahead: NDArray) -> None:
     """Step 7's second half: ``score`` × :func:`.localisation.disc_from_expm1` of ``expm1`` (of the exponents, when
-    it has a row per object), and, when ``ahead`` has a row per object, :func:`.motion.predict_rows_ahead` into it."""
+    it has a row per object), and, when ``ahead`` has a row per object, the boxes of
+    :func:`.motion.predict_rows_ahead` into it (:func:`.ahead.boxes_ahead`, the same bits)."""
     n = rows.shape[0]
     if expm1.shape[0] == n and n > 0:
         inside = np.empty(n)
@@ -66,4 +68,4 @@ def finish_report(expm1: NDArray, score: NDArray, mean: NDArray, cov: NDArray, r
         for i in range(n):
             score[i] = score[i] * inside[i]
     if ahead.shape[0] == n and n > 0:
-        ahead[:, :] = motion.predict_rows_ahead(mean, cov, rows, future_ego, heading_scale, dt, q2dt, damping_variance)
+        predict_ahead.boxes_ahead(mean, cov, rows, future_ego, heading_scale, dt, q2dt, damping_variance, ahead)
