@@ -91,7 +91,8 @@ def association_cost(s: Slots, rules: Integrator, rows: NDArray, z: Measurements
     if range_bias is not None:
         mean, cov = motion.scale_position(mean, cov, range_bias)
     q = p.exist_object_ratio
-    new_mass = q * z.occupancy * (1.0 if p.genuity else z.probability) + (1.0 - q)
+    # x · 1.0 is x for every float, so with genuity the product by 1 is skipped
+    new_mass = (q * z.occupancy if p.genuity else q * z.occupancy * z.probability) + (1.0 - q)
     return _cost_kernel(mean, cov, rows, z.bev, z.noise, s.exist, s.detectability, obj_vis, np.log(new_mass),
                         p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost, p.match_nll_offset)
 
