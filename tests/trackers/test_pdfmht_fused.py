@@ -393,3 +393,29 @@ def test_fused_single_hypothesis_update_is_the_step_by_step_one(capacity: int, g
             assert np.array_equal(getattr(s, name), getattr(ref, name)), name
         births += int((s.count == 1).sum())
     assert births > 10
+
+
+def test_negative_only_cost_keeps_every_negative_entry_and_the_assignment() -> None:
+    """The single hypothesis skips solving pairs whose cost is certainly ≥ 0; what it assigns must not change."""
+    rng = np.random.default_rng(11)
+    params = PDFMHTParams()
+    rules = Integrator(params)
+    skipped = negatives = 0
+    for _ in range(30):
+        s = _slots(rng, 40)
+        s.cov[:] *= rng.uniform(1, 30)
+        live = s.live_slots()
+        m = int(rng.integers(1, 9))
+        bev = s.mean[rng.choice(live, m), :5] + rng.normal(size=(m, 5)) * rng.uniform(0.1, 2)
+        z = Measurements(bev, rng.uniform(0.05, 1, m), _spd(rng, 5, m) * 0.1, rng.uniform(0.01, 1.5, m))
+        obj_vis = rng.uniform(0, 1, 40)
+        exact, gated = association_cost(s, rules, live, z, obj_vis)
+        quick, _ = association_cost(s, rules, live, z, obj_vis, negative_only=True)
+        negative = exact < 0
+        assert np.array_equal(quick[negative], exact[negative]) and (quick[~negative] >= 0).all()
+        assert ((quick == exact) | ((quick == 0.0) & ~negative)).all()
+        skipped += int(((quick == 0.0) & (exact != 0.0) & ~gated).sum())
+        negatives += int(negative.sum())
+        for got, expected in zip(best_pairs(quick), best_pairs(exact), strict=True):
+            assert np.array_equal(got, expected)
+    assert skipped > 20 and negatives > 20

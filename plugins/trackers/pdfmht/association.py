@@ -52,11 +52,13 @@ class Association(Protocol):
 @njit(cache=True)
 def _cost_kernel(mean: NDArray, cov: NDArray, rows: NDArray, bev: NDArray, noise: NDArray, exist: NDArray,
                  detectability: NDArray, obj_vis: NDArray, log_new_mass: NDArray, gate2: float, flip_tolerance: float,
-                 flip_cost: float, offset: float) -> tuple[NDArray, NDArray]:
+                 flip_cost: float, offset: float, negative_only: bool) -> tuple[NDArray, NDArray]:
     """(cost, gated) of :func:`association_cost` from the "new or false" log-mass: one pass over the pairs.
 
     Each term is computed as before the fusion (issue 17), in the same order: nll + A_i, then + the new term
-    log(mass) − peak NLL + offset; gated pairs get :data:`.motion.GATED`.
+    log(mass) − peak NLL + offset; gated pairs get :data:`.motion.GATED`. With ``negative_only``, a pair whose
+    cost is certainly not negative (:func:`.motion.pair_nll_floor` in its place already gives a cost ≥ 0) is
+    not solved for: its entry is 0.0 and its gated flag False.
     """
     n, m = rows.shape[0], bev.shape[0]
     nll_new = motion.peak_nll_of_doubled_noise(noise)
@@ -67,22 +69,35 @@ def _cost_kernel(mean: NDArray, cov: NDArray, rows: NDArray, bev: NDArray, noise
     gated = np.empty((n, m), np.bool_)
     work = np.empty((4, 5, 5))
     pivots = np.empty(5, lapack.F_INT)
+    d = work[3, 0]
     for a in range(n):
         k = rows[a]
         miss = miss_odd(exist[k], detectability[k], obj_vis[k])
         for b in range(m):
-            nll = motion.pair_nll(mean, cov, k, bev, noise, b, work, pivots, gate2, flip_tolerance, flip_cost)
+            out_of_gate, flipped, logdet = motion.pair_factor(mean, cov, k, bev, noise, b, work, gate2,
+                                                              flip_tolerance)
+            if out_of_gate:
+                nll = motion.GATED
+            elif (negative_only and math.isfinite(d[0] + d[1] + d[2] + d[3] + d[4])
+                  and motion.pair_nll_floor(logdet, flipped, flip_cost) + miss + new[b] >= 0.0):
+                gated[a, b] = False
+                cost[a, b] = 0.0
+                continue
+            else:
+                nll = motion.pair_quadratic(work, pivots, logdet, flipped, flip_cost)
             gated[a, b] = nll >= motion.GATED
             cost[a, b] = motion.GATED if gated[a, b] else nll + miss + new[b]
     return cost, gated
 
 
 def association_cost(s: Slots, rules: Integrator, rows: NDArray, z: Measurements, obj_vis: NDArray,
-                     range_bias: NDArray | None = None) -> tuple[NDArray, NDArray]:
+                     range_bias: NDArray | None = None, negative_only: bool = False) -> tuple[NDArray, NDArray]:
     """Association cost of SPEC §1.7 (relative to "missed" and "new or false") of objects ``rows``, and gated pairs.
 
     ``range_bias (n_objects,)``: the camera's multiplicative range bias per object (fusion,
     SPEC §5.1): the object is compared with a detection as if it stood at b·(x, y).
+    ``negative_only``: only the negative entries need be exact, every other entry may be 0.0 with its gated flag
+    False (:func:`_cost_kernel`); the single hypothesis clips the cost at 0, so it cannot tell (:func:`best_pairs`).
     The logarithm of the new mass stays numpy's (its vectorised log differs in the last bit from the C
     library's that numba calls); everything else is one kernel (:func:`_cost_kernel`).
     """
@@ -94,7 +109,7 @@ def association_cost(s: Slots, rules: Integrator, rows: NDArray, z: Measurements
     # x · 1.0 is x for every float, so with genuity the product by 1 is skipped
     new_mass = (q * z.occupancy if p.genuity else q * z.occupancy * z.probability) + (1.0 - q)
     return _cost_kernel(mean, cov, rows, z.bev, z.noise, s.exist, s.detectability, obj_vis, np.log(new_mass),
-                        p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost, p.match_nll_offset)
+                        p.gate_sigma ** 2, p.flip_tolerance, p.flip_cost, p.match_nll_offset, negative_only)
 
 
 @njit(cache=True)
@@ -274,7 +289,7 @@ class SingleHypothesis:
         """
         s, rules = self.slots, self.rules
         rows = s.live_slots()
-        cost, _ = association_cost(s, rules, rows, z, obj_vis, range_bias)
+        cost, _ = association_cost(s, rules, rows, z, obj_vis, range_bias, negative_only=True)
         pair_rows, pair_cols = best_pairs(cost)
         if range_bias is not None or s.lasers:
             return self._apply(rows, pair_rows, pair_cols, z, obj_vis, range_bias)

@@ -213,13 +213,12 @@ def _angle_residual(d: float, tolerance: float) -> tuple[float, bool]:
 
 
 @njit(cache=True)
-def pair_nll(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, work: FloatArray,
-             pivots: np.ndarray, gate2: float, flip_tolerance: float, flip_cost: float) -> float:
-    """NLL of detection ``z[b]`` (noise ``r[b]``) for object slot ``k``, or :data:`GATED`.
+def pair_factor(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, work: FloatArray,
+                gate2: float, flip_tolerance: float) -> tuple[bool, bool, float]:
+    """The first half of :func:`pair_nll`: (gated, flipped, log det S) of detection ``z[b]`` and object slot ``k``.
 
-    ``work (4, 5, 5)`` and ``pivots (5,)`` of :data:`.lapack.F_INT` are scratch: the innovation covariance,
-    its Cholesky factor, LAPACK's copy, and the residual and whitened residual in ``work[3]``. The
-    factorisation and solve are ``np.linalg.cholesky``/``solve``'s own LAPACK calls (:mod:`.lapack`).
+    Leaves the residual in ``work[3, 0]`` and, unless gated, the Cholesky factor of S in ``work[1]``
+    (``np.linalg.cholesky``'s own LAPACK call, :mod:`.lapack`) for :func:`pair_quadratic`.
     """
     d = work[3, 0]
     for i in range(5):
@@ -227,17 +226,47 @@ def pair_nll(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatA
     d[2], flipped = _angle_residual(d[2], flip_tolerance)
     for i in range(5):
         if d[i] * d[i] > gate2 * (cov[k, i, i] + r[b, i, i]):
-            return GATED
-    s, chol, y = work[0], work[1], work[3, 1]
+            return True, flipped, 0.0
+    s, chol = work[0], work[1]
     for i in range(5):
         for j in range(5):
             s[i, j] = cov[k, i, j] + r[b, i, j]
     lapack.cholesky_into(s, chol)
-    lapack.solve_vector_into(chol, d, work[2], pivots, y)
     logdet = 0.0
     for i in range(5):
         logdet += 2.0 * math.log(chol[i, i])
+    return False, flipped, logdet
+
+
+@njit(cache=True)
+def pair_nll_floor(logdet: float, flipped: bool, flip_cost: float) -> float:
+    """:func:`pair_nll` without its quadratic term dᵀS⁻¹d ≥ 0, summed in the same order: a lower bound of
+    the computed NLL (IEEE rounding is monotone, so dropping a non-negative term cannot raise the sum)."""
+    return 0.5 * (logdet + 5.0 * LOG_2PI + (flip_cost if flipped else 0.0))
+
+
+@njit(cache=True)
+def pair_quadratic(work: FloatArray, pivots: np.ndarray, logdet: float, flipped: bool, flip_cost: float) -> float:
+    """The second half of :func:`pair_nll` after :func:`pair_factor`: solve L y = d (``np.linalg.solve``'s LAPACK
+    call) and the NLL 0.5 (y·y + log det S + 5 log 2π + flip cost)."""
+    y = work[3, 1]
+    lapack.solve_vector_into(work[1], work[3, 0], work[2], pivots, y)
     return 0.5 * (np.dot(y, y) + logdet + 5.0 * LOG_2PI + (flip_cost if flipped else 0.0))
+
+
+@njit(cache=True)
+def pair_nll(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, work: FloatArray,
+             pivots: np.ndarray, gate2: float, flip_tolerance: float, flip_cost: float) -> float:
+    """NLL of detection ``z[b]`` (noise ``r[b]``) for object slot ``k``, or :data:`GATED`.
+
+    ``work (4, 5, 5)`` and ``pivots (5,)`` of :data:`.lapack.F_INT` are scratch: the innovation covariance,
+    its Cholesky factor, LAPACK's copy, and the residual and whitened residual in ``work[3]``
+    (:func:`pair_factor`, then :func:`pair_quadratic`).
+    """
+    gated, flipped, logdet = pair_factor(mean, cov, k, z, r, b, work, gate2, flip_tolerance)
+    if gated:
+        return GATED
+    return pair_quadratic(work, pivots, logdet, flipped, flip_cost)
 
 
 @njit(cache=True)
