@@ -137,7 +137,7 @@ def _former_update(mean, cov, rows, z, r, flip_tolerance):
                     if j != i:
                         cov[k, i, j] = -cov[k, i, j]
                         cov[k, j, i] = -cov[k, j, i]
-        mean[k, 2] = motion._wrap(mean[k, 2])
+        mean[k, 2] = motion.wrap_angle(mean[k, 2])
 
 
 def test_nll_and_update_are_the_allocating_formulas() -> None:

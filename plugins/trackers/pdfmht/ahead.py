@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from plugins.trackers.pdfmht.motion import TWO_PI, _wrap
+from plugins.trackers.pdfmht.motion import TWO_PI, wrap_angle
 
 
 @njit(cache=True)
@@ -62,7 +62,7 @@ def _predict_one(m: NDArray, p: NDArray, col: NDArray, dt: float, q2dt: NDArray,
                 p[j, i] -= t
     p[0, 6] -= col[0] * col[6] / gain_den
     p[1, 6] -= col[1] * col[6] / gain_den
-    m[2] = _wrap(m[2])
+    m[2] = wrap_angle(m[2])
 
 
 @njit(cache=True)
@@ -92,7 +92,7 @@ def boxes_ahead(mean: NDArray, cov: NDArray, rows: NDArray, future_ego: NDArray,
             x, y = m[0], m[1]
             m[0] = r00 * x + r01 * y + e[0, 3]
             m[1] = r10 * x + r11 * y + e[1, 3]
-            m[2] = _wrap(m[2] + yaw[h])
+            m[2] = wrap_angle(m[2] + yaw[h])
             u, w = p[0, 6], p[1, 6]
             p[0, 6] = r00 * u + r01 * w
             p[1, 6] = r10 * u + r11 * w

@@ -33,7 +33,8 @@ GATED = 100.0
 
 
 @njit(cache=True)
-def _wrap(angle: float) -> float:
+def wrap_angle(angle: float) -> float:
+    """``angle`` wrapped to [-π, π) (every kernel of the state wraps the heading the same way)."""
     return (angle + math.pi) % TWO_PI - math.pi
 
 
@@ -49,7 +50,7 @@ def reorient(mean: FloatArray, cov: FloatArray, alive: np.ndarray, motion: Float
         x, y = mean[k, 0], mean[k, 1]
         mean[k, 0] = r00 * x + r01 * y + tx
         mean[k, 1] = r10 * x + r11 * y + ty
-        mean[k, 2] = _wrap(mean[k, 2] + yaw)
+        mean[k, 2] = wrap_angle(mean[k, 2] + yaw)
         p = cov[k]
         for j in range(7):  # rows 0, 1 ← R · rows 0, 1
             a, b = p[0, j], p[1, j]
@@ -117,7 +118,7 @@ def predict(mean: FloatArray, cov: FloatArray, alive: np.ndarray, dt: float, q2d
                 p[i, j] -= t
                 if j != i:
                     p[j, i] -= t
-        mean[k, 2] = _wrap(mean[k, 2])
+        mean[k, 2] = wrap_angle(mean[k, 2])
 
 
 @njit(cache=True)
@@ -338,7 +339,7 @@ def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: Flo
                 if j != i:
                     cov[k, i, j] = -cov[k, i, j]
                     cov[k, j, i] = -cov[k, j, i]
-    mean[k, 2] = _wrap(mean[k, 2])
+    mean[k, 2] = wrap_angle(mean[k, 2])
 
 
 @njit(cache=True)
