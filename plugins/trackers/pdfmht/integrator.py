@@ -31,7 +31,7 @@ from plugins.trackers.pdfmht.slots import Slots
 
 
 @njit(cache=True)
-def _predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rms: NDArray, stationary: NDArray,
+def predict_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, rms: NDArray, stationary: NDArray,
                     mean: NDArray, survival: float, false_survival: float, slope: float,
                     inner: NDArray, outer: NDArray, stationary_speed: float, min_stationary: float, a: float,
                     d_star: float) -> None:
@@ -91,7 +91,7 @@ def _miss_odds_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, vi
 
 
 @njit(cache=True)
-def _matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, count: NDArray, rms: NDArray,
+def matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, count: NDArray, rms: NDArray,
                     stationary: NDArray, slots: NDArray, probability: NDArray, use_genuity: bool,
                     window: int, weights: NDArray) -> None:
     """:meth:`Integrator.matched` in place; ``weights`` gets each slot's prune weight from its prior genuity."""
@@ -114,7 +114,7 @@ def _matched_kernel(exist: NDArray, genuity: NDArray, detectability: NDArray, co
 
 
 @njit(cache=True)
-def _born_kernel(exist: NDArray, genuity: NDArray, rms: NDArray, detectability: NDArray, count: NDArray,
+def born_kernel(exist: NDArray, genuity: NDArray, rms: NDArray, detectability: NDArray, count: NDArray,
                  stationary: NDArray, slots: NDArray, existence: NDArray, probability: NDArray,
                  use_genuity: bool) -> None:
     """:meth:`Integrator.born` in place."""
@@ -129,7 +129,7 @@ def _born_kernel(exist: NDArray, genuity: NDArray, rms: NDArray, detectability: 
 
 
 @njit(cache=True)
-def _missed_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, visibility: NDArray) -> None:
+def missed_kernel(exist: NDArray, detectability: NDArray, slots: NDArray, visibility: NDArray) -> None:
     for a in range(slots.shape[0]):
         k = slots[a]
         r, d, v = exist[k], detectability[k], visibility[a]
@@ -147,18 +147,19 @@ class Integrator:
 
     def __init__(self, params: PDFMHTParams) -> None:
         self.params = params
+        p = params
+        a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
+        #: the constant arguments of :func:`predict_kernel` after the slot arrays (made once, not per frame)
+        self.predict_constants = (p.survival, min(p.false_survival, p.survival), p.roi_slope,
+                                  np.asarray(p.roi_inner, np.float64), np.asarray(p.roi_outer, np.float64),
+                                  p.stationary_speed, p.min_stationaryness, a, p.detectability_steady_state)
 
     def predict(self, s: Slots) -> None:
         """Survival, region-of-interest decay, motion-based genuity and the detectability chain of every slot.
 
         Uses the predicted means (current ego frame) of ``s``.
         """
-        p = self.params
-        a = p.detectability_timestep_ratio if p.detectability else p.no_detectability_ratio
-        _predict_kernel(s.exist, s.genuity, s.detectability, s.score_rms, s.stationary, s.mean, p.survival,
-                        min(p.false_survival, p.survival), p.roi_slope, np.asarray(p.roi_inner, np.float64),
-                        np.asarray(p.roi_outer, np.float64), p.stationary_speed, p.min_stationaryness, a,
-                        p.detectability_steady_state)
+        predict_kernel(s.exist, s.genuity, s.detectability, s.score_rms, s.stationary, s.mean, *self.predict_constants)
 
     def miss_odds(self, s: Slots, slots: NDArray, visibility: NDArray, detectability: NDArray | None = None
                   ) -> NDArray:
@@ -177,7 +178,7 @@ class Integrator:
         from the already-updated genuity counted the detection's score twice (issue 15).
         """
         weights = np.empty(len(slots))  # prune_weight_match, computed in the kernel before each update
-        _matched_kernel(s.exist, s.genuity, s.detectability, s.count, s.score_rms, s.stationary,
+        matched_kernel(s.exist, s.genuity, s.detectability, s.count, s.score_rms, s.stationary,
                         slots, np.ascontiguousarray(probability, np.float64), self.params.genuity,
                         self.params.rms_window, weights)
         return weights
@@ -188,7 +189,7 @@ class Integrator:
         ``detectability`` (updated in place) replaces the default chain, e.g. a laser's in fusion.
         """
         d = s.detectability if detectability is None else detectability
-        _missed_kernel(s.exist, d, slots, visibility)
+        missed_kernel(s.exist, d, slots, visibility)
 
     def new_existence(self, occupancy: NDArray, probability: NDArray) -> NDArray:
         """Existence of objects born from detections in tiles of expected occupancy ``occupancy``."""
@@ -198,7 +199,7 @@ class Integrator:
 
     def born(self, s: Slots, slots: NDArray, existence: NDArray, probability: NDArray) -> None:
         """Start objects in ``slots`` (existence from :meth:`new_existence`)."""
-        _born_kernel(s.exist, s.genuity, s.score_rms, s.detectability, s.count, s.stationary, slots,
+        born_kernel(s.exist, s.genuity, s.score_rms, s.detectability, s.count, s.stationary, slots,
                      np.ascontiguousarray(existence, np.float64), np.ascontiguousarray(probability, np.float64),
                      self.params.genuity)
 

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 from framework.api import FloatArray
+from plugins.trackers.pdfmht import lapack
 
 TWO_PI = 2.0 * math.pi
 LOG_2PI = math.log(2.0 * math.pi)
@@ -32,7 +33,8 @@ GATED = 100.0
 
 
 @njit(cache=True)
-def _wrap(angle: float) -> float:
+def wrap_angle(angle: float) -> float:
+    """``angle`` wrapped to [-π, π) (every kernel of the state wraps the heading the same way)."""
     return (angle + math.pi) % TWO_PI - math.pi
 
 
@@ -48,7 +50,7 @@ def reorient(mean: FloatArray, cov: FloatArray, alive: np.ndarray, motion: Float
         x, y = mean[k, 0], mean[k, 1]
         mean[k, 0] = r00 * x + r01 * y + tx
         mean[k, 1] = r10 * x + r11 * y + ty
-        mean[k, 2] = _wrap(mean[k, 2] + yaw)
+        mean[k, 2] = wrap_angle(mean[k, 2] + yaw)
         p = cov[k]
         for j in range(7):  # rows 0, 1 ← R · rows 0, 1
             a, b = p[0, j], p[1, j]
@@ -110,9 +112,13 @@ def predict(mean: FloatArray, cov: FloatArray, alive: np.ndarray, dt: float, q2d
             col[i] = p[i, 6]
         for i in range(7):
             mean[k, i] += col[i] / gain_den * innovation
-            for j in range(7):
-                p[i, j] -= col[i] * col[j] / gain_den
-        mean[k, 2] = _wrap(mean[k, 2])
+        for i in range(7):  # P −= c cᵀ / g: c_i c_j = c_j c_i exactly, so each product and division once
+            for j in range(i, 7):
+                t = col[i] * col[j] / gain_den
+                p[i, j] -= t
+                if j != i:
+                    p[j, i] -= t
+        mean[k, 2] = wrap_angle(mean[k, 2])
 
 
 @njit(cache=True)
@@ -155,8 +161,13 @@ def predict_rows_ahead(mean: FloatArray, cov: FloatArray, rows: np.ndarray, futu
 def peak_nll_of_doubled_noise(r: FloatArray) -> FloatArray:
     """NLL at the peak of a Gaussian with covariance 2R, per detection (the "new or false" density)."""
     out = np.empty(r.shape[0])
+    doubled = np.empty((5, 5))
+    chol = np.empty((5, 5))
     for b in range(r.shape[0]):
-        chol = np.linalg.cholesky(2.0 * r[b])
+        for i in range(5):
+            for j in range(5):
+                doubled[i, j] = 2.0 * r[b, i, j]
+        lapack.cholesky_into(doubled, chol)
         logdet = 0.0
         for i in range(5):
             logdet += 2.0 * math.log(chol[i, i])
@@ -203,22 +214,60 @@ def _angle_residual(d: float, tolerance: float) -> tuple[float, bool]:
 
 
 @njit(cache=True)
-def pair_nll(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, d: FloatArray,
-             gate2: float, flip_tolerance: float, flip_cost: float) -> float:
-    """NLL of detection ``z[b]`` (noise ``r[b]``) for object slot ``k``, or :data:`GATED`; ``d (5,)`` is scratch."""
+def pair_factor(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, work: FloatArray,
+                gate2: float, flip_tolerance: float) -> tuple[bool, bool, float]:
+    """The first half of :func:`pair_nll`: (gated, flipped, log det S) of detection ``z[b]`` and object slot ``k``.
+
+    Leaves the residual in ``work[3, 0]`` and, unless gated, the Cholesky factor of S in ``work[1]``
+    (``np.linalg.cholesky``'s own LAPACK call, :mod:`.lapack`) for :func:`pair_quadratic`.
+    """
+    d = work[3, 0]
     for i in range(5):
         d[i] = z[b, i] - mean[k, i]
     d[2], flipped = _angle_residual(d[2], flip_tolerance)
     for i in range(5):
         if d[i] * d[i] > gate2 * (cov[k, i, i] + r[b, i, i]):
-            return GATED
-    s = cov[k, :5, :5] + r[b]
-    chol = np.linalg.cholesky(s)
-    y = np.linalg.solve(chol, d)
+            return True, flipped, 0.0
+    s, chol = work[0], work[1]
+    for i in range(5):
+        for j in range(5):
+            s[i, j] = cov[k, i, j] + r[b, i, j]
+    lapack.cholesky_into(s, chol)
     logdet = 0.0
     for i in range(5):
         logdet += 2.0 * math.log(chol[i, i])
+    return False, flipped, logdet
+
+
+@njit(cache=True)
+def pair_nll_floor(logdet: float, flipped: bool, flip_cost: float) -> float:
+    """:func:`pair_nll` without its quadratic term dᵀS⁻¹d ≥ 0, summed in the same order: a lower bound of
+    the computed NLL (IEEE rounding is monotone, so dropping a non-negative term cannot raise the sum)."""
+    return 0.5 * (logdet + 5.0 * LOG_2PI + (flip_cost if flipped else 0.0))
+
+
+@njit(cache=True)
+def pair_quadratic(work: FloatArray, pivots: np.ndarray, logdet: float, flipped: bool, flip_cost: float) -> float:
+    """The second half of :func:`pair_nll` after :func:`pair_factor`: solve L y = d (``np.linalg.solve``'s LAPACK
+    call) and the NLL 0.5 (y·y + log det S + 5 log 2π + flip cost)."""
+    y = work[3, 1]
+    lapack.solve_vector_into(work[1], work[3, 0], work[2], pivots, y)
     return 0.5 * (np.dot(y, y) + logdet + 5.0 * LOG_2PI + (flip_cost if flipped else 0.0))
+
+
+@njit(cache=True)
+def pair_nll(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, work: FloatArray,
+             pivots: np.ndarray, gate2: float, flip_tolerance: float, flip_cost: float) -> float:
+    """NLL of detection ``z[b]`` (noise ``r[b]``) for object slot ``k``, or :data:`GATED`.
+
+    ``work (4, 5, 5)`` and ``pivots (5,)`` of :data:`.lapack.F_INT` are scratch: the innovation covariance,
+    its Cholesky factor, LAPACK's copy, and the residual and whitened residual in ``work[3]``
+    (:func:`pair_factor`, then :func:`pair_quadratic`).
+    """
+    gated, flipped, logdet = pair_factor(mean, cov, k, z, r, b, work, gate2, flip_tolerance)
+    if gated:
+        return GATED
+    return pair_quadratic(work, pivots, logdet, flipped, flip_cost)
 
 
 @njit(cache=True)
@@ -230,18 +279,34 @@ def nll_matrix(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArra
     """
     n, m = rows.shape[0], z.shape[0]
     out = np.empty((n, m))
-    d = np.empty(5)
+    work = np.empty((4, 5, 5))
+    pivots = np.empty(5, lapack.F_INT)
     for a in range(n):
         for b in range(m):
-            out[a, b] = pair_nll(mean, cov, rows[a], z, r, b, d, gate2, flip_tolerance, flip_cost)
+            out[a, b] = pair_nll(mean, cov, rows[a], z, r, b, work, pivots, gate2, flip_tolerance, flip_cost)
     return out
 
 
 @njit(cache=True)
-def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int, d: FloatArray,
+def _update_scratch() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray]:
+    """The scratch of :func:`_update_one`, allocated once per call of :func:`update` / :func:`update_pairs`."""
+    return (np.empty(5), np.empty((5, 7)), np.empty((5, 5)), np.empty((5, 5)), np.empty((7, 5)),
+            np.empty(5, lapack.F_INT))
+
+
+@njit(cache=True)
+def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: FloatArray, b: int,
+                work: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray],
                 flip_tolerance: float) -> None:
-    """Kalman update of object slot ``k`` with detection ``z[b]`` (noise ``r[b]``); ``d (5,)`` is scratch."""
+    """Kalman update of object slot ``k`` with detection ``z[b]`` (noise ``r[b]``).
+
+    ``work`` is C-ordered scratch (:func:`_update_scratch`): the residual ``(5,)``, H P ``(5, 7)``, S and
+    LAPACK's copy of it ``(5, 5)``, the gain ``(7, 5)`` and the pivots. The gain is
+    ``np.linalg.solve``'s own LAPACK call (:mod:`.lapack`), and the products stay numba's matrix products on
+    C-ordered arrays of the same shapes, so every bit is as with the numpy expressions.
+    """
     p = cov[k]
+    d, top, s, lapack_work, gain, pivots = work  # gain (7, 5) = P Hᵀ S⁻¹ (S symmetric): LAPACK's (5, 7) solution
     for i in range(5):
         d[i] = z[b, i] - mean[k, i]
     dth = (d[2] + math.pi) % TWO_PI - math.pi
@@ -250,12 +315,23 @@ def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: Flo
     elif dth < -math.pi + flip_tolerance:
         dth += math.pi
     d[2] = dth
-    top = np.ascontiguousarray(p[:5, :])  # H P
-    s = top[:, :5] + r[b]
-    gain = np.ascontiguousarray(np.linalg.solve(s, top).T)  # (7, 5) = P Hᵀ S⁻¹ (S symmetric)
+    for i in range(5):
+        for j in range(7):
+            top[i, j] = p[i, j]
+    for i in range(5):
+        for j in range(5):
+            s[i, j] = top[i, j] + r[b, i, j]
+    lapack.solve_into(s, top, lapack_work, pivots, gain)
     mean[k] += gain @ d
-    cov[k] = p - gain @ top
-    cov[k] = 0.5 * (cov[k] + cov[k].T)
+    correction = gain @ top
+    for i in range(7):
+        for j in range(7):
+            p[i, j] = p[i, j] - correction[i, j]
+    for i in range(7):  # 0.5 (P + Pᵀ)
+        for j in range(i, 7):
+            sym = 0.5 * (p[i, j] + p[j, i])
+            p[i, j] = sym
+            p[j, i] = sym
     for i in (3, 4):  # a negative half size: take its absolute value and flip its correlations
         if mean[k, i] < 0:
             mean[k, i] = -mean[k, i]
@@ -263,25 +339,25 @@ def _update_one(mean: FloatArray, cov: FloatArray, k: int, z: FloatArray, r: Flo
                 if j != i:
                     cov[k, i, j] = -cov[k, i, j]
                     cov[k, j, i] = -cov[k, j, i]
-    mean[k, 2] = _wrap(mean[k, 2])
+    mean[k, 2] = wrap_angle(mean[k, 2])
 
 
 @njit(cache=True)
 def update(mean: FloatArray, cov: FloatArray, rows: np.ndarray, z: FloatArray, r: FloatArray,
            flip_tolerance: float) -> None:
     """Kalman update of object ``rows[i]`` with detection ``z[i]`` (H = [I5 0]), in place (SPEC §1.3)."""
-    d = np.empty(5)
+    work = _update_scratch()
     for a in range(rows.shape[0]):
-        _update_one(mean, cov, rows[a], z, r, a, d, flip_tolerance)
+        _update_one(mean, cov, rows[a], z, r, a, work, flip_tolerance)
 
 
 @njit(cache=True)
 def update_pairs(mean: FloatArray, cov: FloatArray, rows: np.ndarray, cols: np.ndarray, z: FloatArray, r: FloatArray,
                  flip_tolerance: float) -> None:
     """:func:`update` of object ``rows[i]`` with detection ``z[cols[i]]``, reading the detections in place."""
-    d = np.empty(5)
+    work = _update_scratch()
     for a in range(rows.shape[0]):
-        _update_one(mean, cov, rows[a], z, r, cols[a], d, flip_tolerance)
+        _update_one(mean, cov, rows[a], z, r, cols[a], work, flip_tolerance)
 
 
 @njit(cache=True)

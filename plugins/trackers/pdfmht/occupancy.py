@@ -83,7 +83,10 @@ def _predict_kernel(occ: NDArray, pad: NDArray, kernel: NDArray, entry: float, h
     """In place: occ ← correlate(occ, kernel, padding) + entry, then zero the host tiles.
 
     ``pad`` is ``(nx + 2hx, ny + 2hy)`` whose border already holds the outer value; only its
-    interior is written here, so the correlation needs no bounds checks.
+    interior is written here, so the correlation needs no bounds checks. Each tile sums
+    entry + Σ_a Σ_b kernel[a, b]·pad[i + a, j + b] in that order; the loops run over a whole row
+    of tiles (``j``) innermost so that the compiler vectorises across tiles (issue 17) without
+    reordering any tile's own sum.
     """
     nx, ny = occ.shape
     kx, ky = kernel.shape
@@ -91,13 +94,18 @@ def _predict_kernel(occ: NDArray, pad: NDArray, kernel: NDArray, entry: float, h
     for i in range(nx):
         for j in range(ny):
             pad[i + hx, j + hy] = occ[i, j]
+    row = np.empty(ny)
     for i in range(nx):
         for j in range(ny):
-            acc = entry
-            for a in range(kx):
-                for b in range(ky):
-                    acc += kernel[a, b] * pad[i + a, j + b]
-            occ[i, j] = acc
+            row[j] = entry
+        for a in range(kx):
+            for b in range(ky):
+                w = kernel[a, b]
+                src = pad[i + a, b:b + ny]
+                for j in range(ny):
+                    row[j] += w * src[j]
+        for j in range(ny):
+            occ[i, j] = row[j]
     for h in range(host.shape[0]):
         occ[host[h, 0], host[h, 1]] = 0.0
 
@@ -165,6 +173,16 @@ def _reorient_kernel(
         for q in range(3):
             acc[r, q] = 1.0 if r == q else 0.0
     return 1
+
+
+@njit(cache=True)
+def _advance_kernel(acc: NDArray, ego: NDArray, occ: NDArray, buf: NDArray, geometry: NDArray, warp_distance: float,
+                    border: float, pad: NDArray, kernel: NDArray, entry: float, host: NDArray) -> int:
+    """:func:`_reorient_kernel` then, unless ``ego`` is not finite (−1, nothing changed), :func:`_predict_kernel`."""
+    status = _reorient_kernel(acc, ego, occ, buf, geometry, warp_distance, border)
+    if status >= 0:
+        _predict_kernel(occ, pad, kernel, entry, host)
+    return status
 
 
 @njit(cache=True)
@@ -237,6 +255,10 @@ class OccupancyGrid:
         self._pad = np.full((self.spec.nx + 2 * hx, self.spec.ny + 2 * hy), float(self.params.outer))
         self._geometry = np.array([self.spec.x0, self.spec.y0, self.spec.tile], dtype=np.float64)
         self._accumulated = np.eye(3)
+        # the scalar constants of the kernels, as floats once (the parameters are frozen)
+        self._warp_distance = float(self.params.warp_distance)
+        self._outer = float(self.params.outer)
+        self._entry = float(self.params.entry)
         self.reset()
 
     def reset(self) -> None:
@@ -286,6 +308,19 @@ class OccupancyGrid:
             raise ValueError(f"ego transform must be a (4, 4) array; got shape {ego.shape}")
         status = _reorient_kernel(self._accumulated, ego, self._occ, self._buf, self._geometry,
                                   float(self.params.warp_distance), float(self.params.outer))
+        if status < 0:
+            raise ValueError("ego transform contains NaN or infinity")
+        return bool(status)
+
+    def advance(self, ego: NDArray) -> bool:
+        """:meth:`reorient` then :meth:`predict` in one call (the tracker's step 2); ``ego`` a C-ordered float64
+        ``(4, 4)`` (as :attr:`framework.types.FrameInputs.ego_from_previous`). Returns whether the grid was warped."""
+        if not (isinstance(ego, np.ndarray) and ego.dtype == np.float64 and ego.flags.c_contiguous):
+            ego = np.ascontiguousarray(ego, dtype=np.float64)
+        if ego.shape != (4, 4):
+            raise ValueError(f"ego transform must be a (4, 4) array; got shape {ego.shape}")
+        status = _advance_kernel(self._accumulated, ego, self._occ, self._buf, self._geometry, self._warp_distance,
+                                 self._outer, self._pad, self._kernel, self._entry, self._host)
         if status < 0:
             raise ValueError("ego transform contains NaN or infinity")
         return bool(status)

@@ -64,17 +64,17 @@ from framework.api import (
 )
 from framework.geometry.grid import GridSpec, check_tiles
 from framework.tracking.common import stack_detections
-from plugins.trackers.pdfmht import motion
+from plugins.trackers.pdfmht import frame_kernels, motion
 from plugins.trackers.pdfmht.association import Association, SingleHypothesis
 from plugins.trackers.pdfmht.camera import CameraBatch, CameraUpdate, FrameView, SensorUpdate
 from plugins.trackers.pdfmht.integrator import Integrator
-from plugins.trackers.pdfmht.localisation import slot_match_probability
+from plugins.trackers.pdfmht.localisation import COS, NODES
 from plugins.trackers.pdfmht.mht import MurtyMHT
 from plugins.trackers.pdfmht.multisensor import Fusion, split_batches
 from plugins.trackers.pdfmht.occupancy import OccupancyGrid, OccupancyParams
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
-from plugins.trackers.pdfmht.subgrid import gaussian_to_subgrid, slot_subgrid, slot_visibility
+from plugins.trackers.pdfmht.subgrid import SUBGRID, gaussian_to_subgrid
 from plugins.trackers.pdfmht.visibility import constant_visibility, track_visibility
 
 VISIBILITY_MODES = ("tracks", "constant", "lidar")
@@ -150,6 +150,8 @@ class PDFMHT(Tracker):
         self.params = params
         self.spec = GridSpec()
         self.check = check_tiles(self.spec)
+        self._grid_origin = (float(self.spec.x0), float(self.spec.y0), float(self.spec.tile))
+        self._heading_scale = math.sqrt(params.prediction_heading_variance_scale)
         self.q2dt = np.square(np.asarray(params.process_noise, np.float64)) * params.dt
         self.occupancy = OccupancyGrid(self.spec, OccupancyParams(entry=params.occupancy_entry))
         self.slots = Slots(params.n_objects)
@@ -201,24 +203,24 @@ class PDFMHT(Tracker):
     def predict_and_view(self, inputs: FrameInputs) -> FrameView:
         """Steps 1–3 of SPEC §1.8: ego motion, prediction, occupancy prediction, visibility."""
         p, s = self.params, self.slots
-        # 1. ego motion and prediction
-        motion.predict_slots(s.mean, s.cov, s.exist, np.ascontiguousarray(inputs.ego_from_previous, np.float64),
-                             p.dt, self.q2dt, p.turn_damping_variance)
-        self.rules.predict(s)
-        live, recycle = motion.check_slots(s.mean, s.cov, s.exist, p.recycle_std)
+        # 1. ego motion and prediction (motion, integrator rules, invalid and too uncertain objects: one kernel)
+        ego = np.ascontiguousarray(inputs.ego_from_previous, np.float64)
+        live, recycle = frame_kernels.predict_frame(s.mean, s.cov, s.exist, s.genuity, s.detectability, s.score_rms,
+                                                    s.stationary, ego, p.dt, self.q2dt, p.turn_damping_variance,
+                                                    p.recycle_std, *self.rules.predict_constants)
 
         # 2. occupancy prediction
-        self.occupancy.reorient(inputs.ego_from_previous)
-        self.occupancy.predict()
+        self.occupancy.advance(ego)
 
         # 3. visibility
         tile_vis = self.tile_visibility(inputs, live, recycle)
         self._tile_visibility = tile_vis
         if inputs.tile_mask is not None:  # undetected tiles give no negative information (SPEC §6)
             tile_vis = tile_vis * inputs.tile_mask
-        centre, probs = slot_subgrid(s.mean, s.cov, live, self.spec)
-        return FrameView(live, recycle, tile_vis, centre, probs,
-                         slot_visibility(centre, probs, tile_vis, live, self.params.n_objects))
+        n = len(live)
+        centre, probs, obj_vis = np.empty((n, 2), np.int64), np.empty((n, SUBGRID, SUBGRID)), np.empty(s.capacity)
+        frame_kernels.view_kernel(s.mean, s.cov, live, *self._grid_origin, tile_vis, centre, probs, obj_vis)
+        return FrameView(live, recycle, tile_vis, centre, probs, obj_vis)
 
     def tile_visibility(self, inputs: FrameInputs, live: NDArray, recycle: NDArray) -> NDArray:
         """Step 3: the tile visibility of ``tracker.visibility``; the ``live`` slots not to ``recycle`` may cast
@@ -270,23 +272,32 @@ class PDFMHT(Tracker):
         runner checks the estimates once at the plugin boundary.
         """
         p, s = self.params, self.slots
-        reported = self.association.reported(p.report_cutoff)
-        ids, bev, score = s.report_rows(reported)
-        if p.report_score == "localised":  # × P(within match distance), issue 15; the reported set is unchanged
-            score = score * slot_match_probability(s.mean[:, 2], s.cov, reported, p.report_match_along,
-                                                   p.report_match_across)
-        elif p.report_score != "existence":
+        localised = p.report_score == "localised"  # × P(within match distance), issue 15; same reported set
+        if not localised and p.report_score != "existence":
             raise ConfigError(f"tracker.report_score must be existence or localised; got {p.report_score!r}")
-        predicted = {}
+        reported = self.association.reported(p.report_cutoff)
+        n = len(reported)
+        ids, bev, score = np.empty(n, np.int64), np.empty((n, 5)), np.empty(n)
+        exponents = np.empty((n if localised else 0, NODES))
+        s.next_label = frame_kernels.report_kernel(s.label, s.mean, s.cov, s.exist, s.genuity, reported, s.next_label,
+                                                   ids, bev, score, exponents, p.report_match_along,
+                                                   p.report_match_across, COS)
         horizon = inputs.horizon  # eval.prediction_frames: the horizon is set in one place
-        if horizon > 0 and len(inputs.future_ego) >= horizon:
-            predicted[horizon] = self.predict_ahead(reported, inputs.future_ego[:horizon])
+        ahead = horizon > 0 and len(inputs.future_ego) >= horizon
+        if n and (localised or ahead):
+            boxes_ahead = np.empty((n if ahead else 0, 5))
+            # numpy's expm1, not numba's: they differ in the last bit for some arguments (localisation module)
+            frame_kernels.finish_report(np.expm1(exponents), score, s.mean, s.cov, reported,
+                                        inputs.future_ego[:horizon], self._heading_scale, p.dt, self.q2dt,
+                                        p.turn_damping_variance, boxes_ahead)
+        else:
+            boxes_ahead = np.empty((0, 5))
+        predicted = {horizon: Boxes.trusted(boxes_ahead)} if ahead else {}
         return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev), score, predicted)
 
     def predict_ahead(self, slots: NDArray, future_ego: NDArray) -> Boxes:
         """Each object's box ``len(future_ego)`` frames ahead, in that frame (SPEC §1.8 prediction mode)."""
         p = self.params
-        scale = math.sqrt(p.prediction_heading_variance_scale)
         return Boxes.trusted(motion.predict_rows_ahead(self.slots.mean, self.slots.cov, slots,
-                                                       np.ascontiguousarray(future_ego), scale, p.dt, self.q2dt,
-                                                       p.turn_damping_variance))
+                                                       np.ascontiguousarray(future_ego), self._heading_scale, p.dt,
+                                                       self.q2dt, p.turn_damping_variance))
