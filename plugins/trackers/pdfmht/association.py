@@ -15,8 +15,8 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 
+from framework.assignment import linear_sum_assignment
 from plugins.trackers.pdfmht import integrator, lapack, motion
 from plugins.trackers.pdfmht.integrator import Integrator, miss_odd
 from plugins.trackers.pdfmht.params import PDFMHTParams
