@@ -133,6 +133,11 @@ def _one_line(error: BaseException) -> str:
 
 
 if __name__ == "__main__":
+    if {"--help", "-h"} & set(sys.argv[1:]):  # ours, not Hydra's (framework/cli_help.py says why)
+        from framework.cli_help import help_text
+
+        print(help_text(REGISTRY, CONF_DIR), end="")
+        sys.exit(0)
     _check_plugin_choice(sys.argv[1:], REGISTRY)
     # Hydra would print a composition error over several lines and exit 1; with HYDRA_FULL_ERROR it
     # raises instead, and the error is reported here in one line with exit status 2, like our own.
