@@ -55,5 +55,6 @@ def four_panel(curves: dict[str, tuple[pd.DataFrame, pd.DataFrame]], path: Path,
     # provenance lines can be long (stand-ins are spelled out): wrap them instead of clipping them
     wrapped = "\n".join(textwrap.wrap(notes, 220)) if notes else ""
     fig.suptitle(title + (f"\n{wrapped}" if wrapped else ""), fontsize=9)
-    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110))
+    # zlib level 1: a larger file than the default 6, written several times faster (the PNG is every run's)
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, pil_kwargs={"compress_level": 1}))
     plt.close(fig)

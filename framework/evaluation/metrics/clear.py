@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from framework.assignment import linear_sum_assignment
+from framework.assignment import forced_pairs, linear_sum_assignment
 from framework.evaluation.metrics.data import SequenceMatches, dense_ids
 
 #: Tolerance of the threshold tests, as in TrackEval (machine epsilon of float64).
@@ -124,7 +124,10 @@ def _match_frame(previous: np.ndarray, trk: np.ndarray, sim: np.ndarray, thresho
     continuing = previous[:, np.newaxis] == trk[np.newaxis, :]
     score = CONTINUATION_BONUS * continuing + sim
     score[sim < threshold - EPS] = 0.0
-    rows, cols = linear_sum_assignment(-score)
+    # Forced (the positive scores form a matching): every optimum holds them; the solver's extra pairs
+    # score 0 and are dropped by the `> EPS` test, as are the forced pairs' below it.
+    pairs = forced_pairs(score > 0)
+    rows, cols = pairs if pairs is not None else linear_sum_assignment(-score)
     kept = score[rows, cols] > EPS
     return rows[kept], cols[kept]
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from framework.assignment import linear_sum_assignment
+from framework.assignment import forced_pairs, linear_sum_assignment
 from framework.evaluation.metrics.data import DenseIds, SequenceMatches, dense_ids
 
 #: Tolerance of the threshold tests, as in TrackEval (machine epsilon of float64).
@@ -116,7 +116,7 @@ def _match_frames(res: dict[str, Any], ids: DenseIds, seq: SequenceMatches, alig
             res["FP"] += len(trk)
             continue
         score = alignment[gt[:, np.newaxis], trk[np.newaxis, :]] * sim
-        rows, cols = linear_sum_assignment(-score)
+        rows, cols = _hota_matches(score, sim)
         matched_sim = sim[rows, cols]
         is_tp = matched_sim[np.newaxis, :] >= ALPHAS[:, np.newaxis] - EPS  # (n_alpha, n_matched)
         num_tp = is_tp.sum(1)
@@ -127,6 +127,20 @@ def _match_frames(res: dict[str, Any], ids: DenseIds, seq: SequenceMatches, alig
         a_idx, m_idx = np.nonzero(is_tp)
         match_count[a_idx, gt[rows[m_idx]], trk[cols[m_idx]]] += 1  # (α, i, j) triples are distinct
     return match_count
+
+
+def _hota_matches(score: np.ndarray, sim: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The maximum-``score`` assignment's pairs, as far as they can count: without the solver when forced.
+
+    Forced: the positive scores form a matching that already covers every row or every column. Every
+    optimum then holds exactly these pairs (the solver returns min(rows, columns) pairs, so it has no
+    zero-score pair to add), and they come in row order, as the solver gives them: the same arrays, so
+    the same sums. Otherwise the solver decides.
+    """
+    pairs = forced_pairs(score > 0)
+    if pairs is not None and len(pairs[0]) == min(score.shape):
+        return pairs
+    return linear_sum_assignment(-score)
 
 
 def _final_fields(res: dict[str, Any]) -> dict[str, Any]:
