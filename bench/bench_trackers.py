@@ -15,6 +15,7 @@ import argparse
 import dataclasses
 import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -78,30 +79,37 @@ def parse_tracker(item: str) -> tuple[str, dict]:
     return name, values
 
 
-def tracker_rates(name: str, values: dict, scenes: list, repeats: int) -> list[float]:
-    """Frames/s of one tracker in each of ``repeats`` passes over all scenes (a fresh tracker each pass).
+def frame_times(name: str, values: dict, scenes: list, passes: int,
+                clock: Callable[[], int] = time.perf_counter_ns) -> np.ndarray:
+    """``(passes, frames)`` nanoseconds of ``Tracker.step``, a fresh tracker per pass.
 
     The first frames of the first scene are stepped once before each pass, outside the timing, so
-    numba compilation (or loading its cache) is not counted.
+    numba compilation (or loading its cache) is not counted (as :func:`tracker_rates` relies on).
     """
     spec = build_registry().get("tracker", name)
     n_frames = sum(len(frames) for _, frames in scenes)
-    rates = []
-    for _ in range(repeats):
+    times = np.zeros((passes, n_frames), np.int64)
+    for p in range(passes):
         tracker = spec.build(values)
-        warm_info, warm_frames = scenes[0]  # compile numba kernels outside the timing
+        warm_info, warm_frames = scenes[0]
         tracker.start_sequence(warm_info)
         for inputs, batches in warm_frames[:3]:
             tracker.step(inputs, batches)
-        seconds = 0.0
+        column = 0
         for info, frames in scenes:
             tracker.start_sequence(info)
             for inputs, batches in frames:
-                start = time.perf_counter()
+                start = clock()
                 tracker.step(inputs, batches)
-                seconds += time.perf_counter() - start
-        rates.append(n_frames / seconds)
-    return rates
+                times[p, column] = clock() - start
+                column += 1
+    return times
+
+
+def tracker_rates(name: str, values: dict, scenes: list, repeats: int) -> list[float]:
+    """Frames/s of one tracker in each of ``repeats`` passes over all scenes (:func:`frame_times`)."""
+    times = frame_times(name, values, scenes, repeats)
+    return [times.shape[1] / (row.sum() / 1e9) for row in times]
 
 
 def time_tracker(name: str, values: dict, scenes: list, repeats: int) -> tuple[float, float, float]:

@@ -21,8 +21,6 @@ import argparse
 import json
 import os
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,35 +28,7 @@ import numpy as np
 
 sys.path.append(str(Path(__file__).resolve().parent))
 import bench_trackers
-
-from framework.plugins import build_registry
-
-
-def frame_times(name: str, values: dict, scenes: list, passes: int,
-                clock: Callable[[], int] = time.perf_counter_ns) -> np.ndarray:
-    """``(passes, frames)`` nanoseconds of ``Tracker.step``, a fresh tracker per pass.
-
-    The first frames of the first scene are stepped once before each pass, outside the timing, so
-    numba compilation (or loading its cache) is not counted (as :func:`bench_trackers.tracker_rates`).
-    """
-    spec = build_registry().get("tracker", name)
-    n_frames = sum(len(frames) for _, frames in scenes)
-    times = np.zeros((passes, n_frames), np.int64)
-    for p in range(passes):
-        tracker = spec.build(values)
-        warm_info, warm_frames = scenes[0]
-        tracker.start_sequence(warm_info)
-        for inputs, batches in warm_frames[:3]:
-            tracker.step(inputs, batches)
-        column = 0
-        for info, frames in scenes:
-            tracker.start_sequence(info)
-            for inputs, batches in frames:
-                start = clock()
-                tracker.step(inputs, batches)
-                times[p, column] = clock() - start
-                column += 1
-    return times
+from bench_trackers import frame_times
 
 
 def clean_figures(times: np.ndarray) -> dict[str, Any]:
