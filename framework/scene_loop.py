@@ -93,11 +93,16 @@ class _LiveDetections:
     first: int
     collect: list[tuple[Detections, ...]] | None
 
+    def __post_init__(self) -> None:
+        # Once per scene: isinstance against runtime-checkable protocols costs microseconds a frame.
+        self.selects_tiles = isinstance(self.detector, TileSelectingDetector) and isinstance(
+            self.tracker, PrioritisingTracker)
+
     def __call__(self, inputs: FrameInputs) -> tuple[FrameInputs, tuple[Detections, ...]]:
         frame = inputs.frame
         try:
             with self.watch.timing(counted=frame != self.first):
-                if isinstance(self.detector, TileSelectingDetector) and isinstance(self.tracker, PrioritisingTracker):
+                if self.selects_tiles:
                     mask = self.detector.select_tiles(inputs, self.tracker.detection_priorities())
                     if mask is not None:
                         inputs = dataclasses.replace(inputs, tile_mask=mask)
