@@ -119,6 +119,17 @@ class Detector(ABC):
     def start_sequence(self, info: SequenceInfo) -> None:  # noqa: B027 - optional hook
         """Prepare for a new sequence (load files, reset state). Default: nothing."""
 
+    def probability_cutoffs(self) -> dict[str, tuple[float, str | None]]:
+        """Settings that only drop the detections of probability ≤ their value, as the last step of
+        :meth:`detect`: setting path within ``detector.*`` → (this detector's value, the sensor of the batches
+        it cuts, or None for every batch). Default: none.
+
+        Declaring one is a promise that the detections at value ``t`` are, in order and bit for bit, those
+        at 0 with the rows of probability ≤ ``t`` removed. A cacheable detector then computes each scene
+        once for every value (:mod:`framework.probability_cuts`).
+        """
+        return {}
+
     @abstractmethod
     def detect(self, inputs: FrameInputs) -> Detections | Sequence[Detections]:
         """Detections of frame ``inputs.frame``: one batch, or one batch per sensor."""

@@ -35,10 +35,12 @@ from framework.plugin_checks import (  # noqa: F401  (detection_batches, checked
     plugin_fault,
 )
 from framework.plugins import PluginSpec, Registry, build_registry
+from framework.probability_cuts import ProbabilityCuts
 from framework.provenance import data_provenance
 from framework.scene_loop import frame_inputs, run_scene, scene_motions  # noqa: F401  (re-exported)
 from framework.timing import CompileClock, StartupClock, Stopwatch
 from framework.types import SequenceInfo, TrackEstimates
+from framework.warmup import EvaluationWarmup
 
 log = logging.getLogger(__name__)
 
@@ -239,7 +241,25 @@ def execute(plan: RunPlan) -> dict[str, Any]:
     return metrics
 
 
-def _run_scene_with_cache(cache: DetectionCache, plan: RunPlan, ledger: Any, detector: Detector, tracker: Tracker,
+class _FloorDetector:
+    """The run's detector and, built on the first cache miss, the same detector with its probability
+    cutoffs at the floor (the one whose detections a cache entry holds)."""
+
+    def __init__(self, configured: Detector, spec: PluginSpec, settings: Mapping[str, Any]) -> None:
+        self.configured = configured
+        self.cuts = ProbabilityCuts.of(configured.probability_cutoffs())
+        self.spec = spec
+        #: The settings that name the cache entry: the run's, with every cutoff at the floor.
+        self.settings = self.cuts.floor_settings(settings) if self.cuts.cuts else dict(settings)
+        self._floor: Detector | None = None if self.cuts.active else configured
+
+    def floor(self) -> Detector:
+        if self._floor is None:
+            self._floor = self.spec.build(self.settings)
+        return self._floor
+
+
+def _run_scene_with_cache(cache: DetectionCache, plan: RunPlan, ledger: Any, detector: _FloorDetector, tracker: Tracker,
                           info: SequenceInfo, watches: tuple[Stopwatch, Stopwatch]
                           ) -> tuple[list[TrackEstimates], int, float | None]:
     """:func:`run_scene` with the detections read from, or written to, ``cache``.
@@ -248,10 +268,14 @@ def _run_scene_with_cache(cache: DetectionCache, plan: RunPlan, ledger: Any, det
     measured when it was computed (None when computed now). The files the entry's computation read are
     put back into this run's input ledger, so the run's inputs (and its own cache key) are the same either
     way; when only the detector read lidar, the sweeps are not even loaded.
+
+    The entry holds the detections with the detector's probability cutoffs at their floor, and this run's
+    cuts are applied on the way to the tracker (:mod:`framework.probability_cuts`).
     """
     settings = plan.settings
     sequence, first, end = info.sequence, int(info.frames[0]), int(info.frames[-1]) + 1
-    parts = {"code": plan.identity.get("code"), "detector": plan.det_spec.name, "settings": settings.detector,
+    cuts = detector.cuts
+    parts = {"code": plan.identity.get("code"), "detector": plan.det_spec.name, "settings": detector.settings,
              "dataset_root": str(settings.dataset_root), "scene": [sequence, first, end], "seed": info.seed,
              "lidar": plan.identity.get("lidar_per_scene", {}).get(f"{sequence:04d}"),
              "horizon": settings.prediction_frames}
@@ -263,12 +287,14 @@ def _run_scene_with_cache(cache: DetectionCache, plan: RunPlan, ledger: Any, det
         if hit is not None:
             ledger.replay(hit.files, hit.derived)
             tracker_lidar = needs_lidar(plan.trk_spec, settings.tracker)
-            estimates, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
-                                         lidar=plan.lidar if tracker_lidar else None, cached=hit.batches, **common)
+            batches = [cuts.apply(frame) for frame in hit.batches] if cuts.active else hit.batches
+            estimates, timed = run_scene(detector.configured, tracker, info, first, end, settings.prediction_frames,
+                                         lidar=plan.lidar if tracker_lidar else None, cached=batches, **common)
             return estimates, timed, hit.seconds
         before, collect, seconds = dict(ledger.files), [], watches[1].seconds
-        estimates, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
-                                     lidar=plan.lidar, collect=collect, **common)
+        estimates, timed = run_scene(detector.floor(), tracker, info, first, end, settings.prediction_frames,
+                                     lidar=plan.lidar, collect=collect, cut=cuts.apply if cuts.active else None,
+                                     **common)
         read = ledger.digests_since(before)
         cache.store(key, collect, read, sorted(ledger.derived & set(read)), watches[1].seconds - seconds)
     return estimates, timed, None
@@ -276,6 +302,7 @@ def _run_scene_with_cache(cache: DetectionCache, plan: RunPlan, ledger: Any, det
 
 def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dict[str, Any]:
     settings, det_spec, trk_spec = plan.settings, plan.det_spec, plan.trk_spec
+    warmup = EvaluationWarmup.start()  # the evaluation's kernels compile on the other core meanwhile
     detector = det_spec.build(settings.detector)
     tracker = trk_spec.build(settings.tracker)
     root, scenes, lidar = plan.root, plan.scenes, plan.lidar
@@ -285,6 +312,7 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
     scene_data, frames_done, pose_sources = [], 0, set()
     tracker_watch, detector_watch = Stopwatch(clock), Stopwatch(clock)
     cache = DetectionCache(settings.detection_cache) if settings.detection_cache and detector.cacheable else None
+    floor = _FloorDetector(detector, det_spec, settings.detector) if cache is not None else None
     cache_use, cached_seconds = {"computed": 0, "from_cache": 0}, 0.0
     for sequence, first, end in tqdm(scenes, desc="scenes", disable=not settings.progress):
         scene = load_scene(root, sequence, first, end, settings.seed)
@@ -295,7 +323,8 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
                                          settings.progress, lidar, tracker_watch, detector_watch,
                                          detector_name=det_spec.name, tracker_name=trk_spec.name)
         else:
-            estimates, timed, seconds = _run_scene_with_cache(cache, plan, ledger, detector, tracker, info,
+            assert floor is not None
+            estimates, timed, seconds = _run_scene_with_cache(cache, plan, ledger, floor, tracker, info,
                                                               (tracker_watch, detector_watch))
             cache_use["from_cache" if seconds is not None else "computed"] += 1
             cached_seconds += seconds or 0.0
@@ -311,6 +340,7 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
             EstimateTable.read_kitti_text(out / "predictions" / f"{sequence:04d}.txt") if len(pred) else None,
         ))
 
+    warmup.wait()
     eval_watch = Stopwatch(clock)
     with eval_watch.timing():
         metrics, curves, pred_curves = evaluate_scenes(scene_data, settings.eval, metrics=plan.metrics)

@@ -7,7 +7,7 @@ used on its own by the persistence analysis, the tests and the benchmarks.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,7 +47,9 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
               horizon: int, progress: bool = False, lidar: Any = None, tracker_watch: Stopwatch | None = None,
               detector_watch: Stopwatch | None = None, detector_name: str | None = None,
               tracker_name: str | None = None, cached: Sequence[tuple[Detections, ...]] | None = None,
-              collect: list[tuple[Detections, ...]] | None = None) -> tuple[list[TrackEstimates], int]:
+              collect: list[tuple[Detections, ...]] | None = None,
+              cut: Callable[[Sequence[Detections]], tuple[Detections, ...]] | None = None,
+              ) -> tuple[list[TrackEstimates], int]:
     """Run one scene frame by frame.
 
     Returns the estimates and the number of frames timed. ``tracker_watch`` accumulates the time
@@ -60,7 +62,9 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     names; the class names when not given).
 
     ``cached``: the scene's batches, frame by frame, from :mod:`framework.detection_cache` — the detector
-    is then not called at all; ``collect``: a list that receives each frame's checked batches (to store).
+    is then not called at all; ``collect``: a list that receives each frame's checked batches (to store);
+    ``cut``: applied to the detector's batches before the tracker sees them (``collect`` gets them uncut:
+    :mod:`framework.probability_cuts`).
     """
     det_name = detector_name or type(detector).__name__
     trk_name = tracker_name or type(tracker).__name__
@@ -69,7 +73,7 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     detector_watch = detector_watch or Stopwatch(clock)
     if cached is None:
         detector.start_sequence(info)
-        source: Any = _LiveDetections(detector, tracker, detector_watch, det_name, first, collect)
+        source: Any = _LiveDetections(detector, tracker, detector_watch, det_name, first, collect, cut)
     else:
         source = _CachedDetections(cached, first)
     tracker.start_sequence(info)
@@ -92,6 +96,7 @@ class _LiveDetections:
     name: str
     first: int
     collect: list[tuple[Detections, ...]] | None
+    cut: Callable[[Sequence[Detections]], tuple[Detections, ...]] | None = None
 
     def __post_init__(self) -> None:
         # Once per scene: isinstance against runtime-checkable protocols costs microseconds a frame.
@@ -112,7 +117,7 @@ class _LiveDetections:
         batches = checked_batches(result, frame, self.name)
         if self.collect is not None:
             self.collect.append(batches)
-        return inputs, batches
+        return inputs, batches if self.cut is None else self.cut(batches)
 
 
 @dataclass

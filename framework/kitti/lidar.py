@@ -97,8 +97,8 @@ def read_velodyne(path: str | Path, record: bool = True) -> NDArray[np.float32]:
     if path.name.endswith(COMPRESSED_SUFFIX):
         data = _decompressed(path, data)
     points = np.frombuffer(data, dtype="<f4").reshape(-1, 4).astype(np.float32)
-    bad = ~np.isfinite(points).all(axis=1)
-    if bad.any():
+    if not np.isfinite(points).all():  # one pass over the buffer; the per-point pass only to name the point
+        bad = ~np.isfinite(points).all(axis=1)
         raise InputError(path, f"expected finite point coordinates, point {int(np.argmax(bad))} has NaN or inf")
     return points
 

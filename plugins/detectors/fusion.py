@@ -57,6 +57,11 @@ class Fusion(Detector):
         """As cacheable as both detectors it fuses."""
         return bool(self.camera.cacheable and self.lidar.cacheable)
 
+    def probability_cutoffs(self) -> dict[str, tuple[float, str | None]]:
+        """The camera detector's cutoffs, under ``camera_params``, on the camera batch (``sparse_lidar`` has none)."""
+        return {f"camera_params.{path}": (value, "camera")
+                for path, (value, _) in self.camera.probability_cutoffs().items()}
+
     def start_sequence(self, info: SequenceInfo) -> None:
         """Both detectors read this sequence's inputs."""
         self.camera.start_sequence(info)

@@ -296,6 +296,10 @@ class Mono3D(Detector):
             self.label_folder = (Path(params.label_path) if params.label_path
                                  else default_root() / "training" / "label_02")
 
+    def probability_cutoffs(self) -> dict[str, tuple[float, str | None]]:
+        """``min_probability`` is one more row-wise condition of the final mask (:meth:`detect`)."""
+        return {"min_probability": (self.params.min_probability, None)}
+
     def start_sequence(self, info: SequenceInfo) -> None:
         """Read this sequence's 2-D detection file and keep its calibration (P2, velodyne → BEV)."""
         if not self.folder.is_dir():

@@ -242,6 +242,10 @@ class VoxelJones(Detector):
         """Full mode is a function of the sweep and the calibration alone; subselection follows the tracker."""
         return self.params.subselect <= 0
 
+    def probability_cutoffs(self) -> dict[str, tuple[float, str | None]]:
+        """``min_probability`` is applied last, after NMS, row by row (:meth:`_detect_points`)."""
+        return {"min_probability": (self.params.min_probability, None)}
+
     def start_sequence(self, info: SequenceInfo) -> None:
         """Keep the sequence's calibration (velodyne → BEV)."""
         self._calibration = info.calibration

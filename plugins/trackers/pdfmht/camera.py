@@ -72,6 +72,21 @@ def check_tiles_of(check: NDArray, inputs: FrameInputs) -> NDArray:
     return check if inputs.tile_mask is None else check & inputs.tile_mask
 
 
+def _read_only(array: NDArray) -> NDArray:
+    """``array`` as a read-only C-contiguous array (a view when it is one already).
+
+    Why: numba compiles a kernel once per argument type, and a read-only, a writable and a broadcast
+    (non-contiguous) covariance are three types. A batch arrives as any of them (read-only columns of a
+    checked batch, fresh copies after the check-tile cut, PointRCNN's broadcast noise), so without this
+    the association kernels were compiled four times on the first run (≈15 s of the README's first run).
+    """
+    array = np.ascontiguousarray(array)
+    if array.flags.writeable:
+        array = array.view()
+        array.flags.writeable = False
+    return array
+
+
 class CameraUpdate:
     """Steps 4–6: keep detections in the check tiles, tag them with occupancy, negative information, association.
 
@@ -101,6 +116,7 @@ class CameraUpdate:
         keep = in_check_tiles(bev, check_tiles_of(self.check, inputs), self.spec.x0, self.spec.y0, self.spec.tile)
         if not keep.all():
             bev, probability, noise = bev[keep], probability[keep], noise[keep]
+        bev, probability, noise = _read_only(bev), _read_only(probability), _read_only(noise)
         return Measurements(bev, probability, noise, self.occupancy.occupancy_at(bev))
 
     def observe_and_recycle(self, view: FrameView) -> None:
