@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from framework.errors import ConfigError, InputError
 from framework.kitti.lidar import POINT_BYTES, read_velodyne, sweep_names, velodyne_path
 from framework.lidar.cache import LidarCache
+from framework.lidar.disk_need import check_disk_for
 from framework.lidar.simulator import SimulatorParams
 
 FloatArray = NDArray[np.float64]
@@ -211,6 +212,8 @@ class SimulatedLidar(_SingleSource):
         super().__init__(scenes)
         self.root = Path(root)
         self.cache = LidarCache(cache_dir, params)
+        if scenes:  # said before any sweep is simulated (framework/lidar/disk_need.py)
+            check_disk_for(self.cache.directory, [(int(s), int(a), int(b)) for s, a, b in scenes])
 
     def provenance(self) -> str:
         """``simulated [STAND-IN]: …, seed N``."""
