@@ -6,11 +6,13 @@ Run from this folder after ``pip install .``: ``python -m pytest -q tests``. The
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from persistbench_example import csv_cars, nearest
 
-from framework.api import Boxes, Detections, FrameInputs, Tracker
+from framework.api import Boxes, Detections, FrameInputs, InputError, Tracker
 from framework.plugins import build_registry, make_plugin_manager
 from framework.testing import check_detector, check_tracker, contract_scene
 
@@ -74,3 +76,11 @@ def _car(frame: int, x: float) -> Detections:
 def _inputs(frame: int) -> FrameInputs:
     """The inputs of ``frame`` for a parked ego car, with the paper's 1-second prediction horizon."""
     return FrameInputs(frame, np.eye(4), np.tile(np.eye(4), (10, 1, 1)), horizon=10)
+
+
+def test_a_malformed_line_names_the_file_and_the_line(tmp_path: Path) -> None:
+    good = "0,2,1,1,2,2,5,1.5,1.6,4,0,1.6,10,0,0"
+    (tmp_path / "0000.txt").write_text(f"{good}\n{good.replace(',5,', ',five,')}\n")
+    detector = csv_cars.CsvCars(csv_cars.CsvCarsParams(path=str(tmp_path)))
+    with pytest.raises(InputError, match=r"0000\.txt:2: expected 15 comma-separated finite numbers$"):
+        detector.start_sequence(contract_scene(frames=1).info)
