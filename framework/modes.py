@@ -42,11 +42,14 @@ def run_mode(cfg: DictConfig, context: ModeContext) -> None:
 
 
 def report_mode(cfg: DictConfig, context: ModeContext) -> None:
-    """``mode=report``: every ``metrics.json`` under ``results/`` into ``table.md`` / ``.csv`` and figures."""
+    """``mode=report``: every ``metrics.json`` under ``results/`` into ``table.md`` / ``.csv``, figures and
+    ``report/index.html`` (the browsable page, :mod:`framework.reports.html`)."""
+    from framework.reports.html import report_from_config
     from framework.reports.tables import write_report
 
     table = write_report(Path(cfg.results_dir))
     print(f"{len(table)} runs -> {Path(cfg.results_dir) / 'table.md'}")
+    print(f"report page -> {report_from_config(cfg)}")
 
 
 def check_mode(cfg: DictConfig, context: ModeContext) -> int:
