@@ -50,6 +50,15 @@ figure { display: inline-block; margin: 0.5em 1em 0.5em 0; vertical-align: top; 
 figcaption { font-size: 0.85em; max-width: 40em; } img.panel { max-width: 60em; width: 100%; }
 """
 
+#: In ``<head>``: any script or resource error while the page loads is written into ``data-errors``.
+ERROR_SCRIPT = """
+window.addEventListener('error', function (event) {
+  var what = event.message || (event.target && (event.target.src || event.target.href)) || 'error';
+  document.documentElement.setAttribute('data-errors',
+    (document.documentElement.getAttribute('data-errors') || '') + what + '; ');
+}, true);
+"""
+
 CHECK_SCRIPT = """
 window.addEventListener('load', function () {
   var images = Array.prototype.slice.call(document.images);
@@ -125,10 +134,28 @@ def is_stand_in(metrics: dict, data_label: str) -> bool:
     return bool((metrics.get("data") or {}).get("stand_ins")) or "stand-in" in data_label.lower()
 
 
+def scene_records(metrics: dict) -> list[dict] | None:
+    """``metrics.json["per_scene"]`` as one dict per scene, or None when the run has no per-scene results.
+
+    Accepts a list of dicts and the column form (a dict of equal-length lists); older runs hold only the
+    bootstrap's per-unit counts there (no MOTA per scene), which count as no per-scene results.
+    """
+    scenes = metrics.get("per_scene")
+    needed = {key for _, key in SCENE_COLUMNS if key} | {"first_frame", "end_frame"}
+    if isinstance(scenes, dict) and needed <= scenes.keys():
+        try:
+            scenes = [dict(zip(scenes, row, strict=True)) for row in zip(*scenes.values(), strict=True)]
+        except (TypeError, ValueError):
+            return None
+    if isinstance(scenes, list) and scenes and all(isinstance(s, dict) and needed <= s.keys() for s in scenes):
+        return scenes
+    return None
+
+
 def per_scene_html(metrics: dict) -> str:
     """The run's per-scene table, or :data:`NO_PER_SCENE` for a run written before per-scene results."""
-    scenes = metrics.get("per_scene")
-    if not isinstance(scenes, list) or not all(isinstance(s, dict) and "sequence" in s for s in scenes):
+    scenes = scene_records(metrics)
+    if scenes is None:
         return f"<p><i>{NO_PER_SCENE}</i></p>"
     rows = []
     for s in scenes:
@@ -207,7 +234,7 @@ def write_html_report(results_dir: Path, options: AnimationOptions | None = None
             if animate else "animations switched off (report.animate=false)"
         body.append(_run_section(dirs[rel], rel, metrics_of[rel], table["data"][k], report_dir, animation))
     page = (f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>PersistBench report</title>"
-            f"<style>{STYLE}</style></head><body>\n" + "\n".join(body) +
+            f"<style>{STYLE}</style><script>{ERROR_SCRIPT}</script></head><body>\n" + "\n".join(body) +
             f"\n<script>{CHECK_SCRIPT}</script></body></html>\n")
     out = report_dir / "index.html"
     atomic_write_text(out, page)
