@@ -33,7 +33,7 @@ report:                     # mode=report: also results/report/index.html, a sta
   animate: true             # draw each run's bird's-eye GIF of one scene (cached next to the run); false = none
   scene: 0                  # which of a run's scenes is animated: an index into the run's scenes (0 = its first)
   max_frames: 150           # frames drawn, from the start of that scene (keeps a GIF small)
-  dpi: 60                   # GIF resolution (60: about 280 x 300 pixels)
+  dpi: 72                   # GIF resolution (72: 331 x 360 pixels)
 tune:                       # mode=tune: a detection cutoff chosen on scenes 10-20 for every row of a block
   block: null               # pointrcnn | voxeljones | monogrnet (required)
   values: [0, 0.08, 0.15, 0.25, 0.35, 0.5, 0.65, 0.8]

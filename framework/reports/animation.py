@@ -43,7 +43,7 @@ class AnimationOptions:
 
     scene: int = 0  #: index into the run's scenes (metrics.json["scenes"])
     max_frames: int = 150  #: the first frames of the scene that are drawn (a GIF stays small)
-    dpi: int = 60
+    dpi: int = 72
     fps: int = 10
 
 
@@ -72,13 +72,20 @@ def _file_digest(path: Path | None) -> str:
     return "none" if path is None else hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _detection_file(metrics: dict, sequence: int) -> Path | None:
-    """The saved detections of ``sequence`` the run's detector replays, or None (none on disk)."""
+def saved_detections(metrics: dict, sequence: int) -> tuple[Path | None, dict | None]:
+    """The file and the 3-D detections of ``sequence`` the run's detector replays, or ``(None, None)``.
+
+    A detector with a ``path`` of files that are not 3-D detections (MonoGRNet's camera detector reads
+    2-D boxes there) counts as one without saved detections: the animation says so instead of failing.
+    """
     folder = (metrics.get("config") or {}).get("detector", {}).get("path")
-    if not folder:
-        return None
-    path = Path(folder) / f"{sequence:04d}.txt"
-    return path if path.is_file() else None
+    path = Path(folder) / f"{sequence:04d}.txt" if folder else None
+    if path is None or not path.is_file():
+        return None, None
+    try:
+        return path, read_detections(path.parent, sequence)
+    except InputError:
+        return None, None
 
 
 def cache_key(files: list[Path | None], options: AnimationOptions, scene: tuple[int, int, int]) -> str:
@@ -91,7 +98,7 @@ def cache_key(files: list[Path | None], options: AnimationOptions, scene: tuple[
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
-def animate_run(run_dir: Path, metrics: dict, options: AnimationOptions = AnimationOptions()) -> Animation:
+def animate_run(run_dir: Path, metrics: dict, options: AnimationOptions | None = None) -> Animation:
     """Draw (or reuse) the bird's-eye GIF of the chosen scene of the run in ``run_dir``.
 
     Raises
@@ -99,13 +106,14 @@ def animate_run(run_dir: Path, metrics: dict, options: AnimationOptions = Animat
     InputError
         The run has no estimates file for the scene, or the labels cannot be read.
     """
+    options = options or AnimationOptions()
     sequence, first, end = chosen_scene(metrics, options.scene)
     last = min(end, first + options.max_frames - 1)
     estimates = Path(run_dir) / "estimates" / f"{sequence:04d}.txt"
     if not estimates.is_file():
         raise InputError(estimates, "no estimates for the scene chosen by report.scene")
     labels = Path(metrics.get("config", {}).get("dataset_root", "")) / "training" / "label_02" / f"{sequence:04d}.txt"
-    detections = _detection_file(metrics, sequence)
+    detections, saved = saved_detections(metrics, sequence)
     key = cache_key([estimates, labels, detections], options, (sequence, first, last))
     out = Path(run_dir) / "animation" / f"bev_{sequence:04d}_{key[:16]}.gif"
     threshold = float(metrics.get("threshold") or 0.0)
@@ -117,7 +125,6 @@ def animate_run(run_dir: Path, metrics: dict, options: AnimationOptions = Animat
     table = EstimateTable.read_kitti_text(estimates)
     keep = table.score >= threshold
     truth = read_tracking_labels(labels)
-    saved = read_detections(detections.parent, sequence) if detections else None
     for old in out.parent.glob(f"bev_{sequence:04d}_*.gif"):
         old.unlink()
     with atomic_path(out) as tmp:
@@ -149,20 +156,26 @@ def corners(bev: np.ndarray) -> np.ndarray:
 
 def _draw(path: Path, frames: range, table: EstimateTable, keep: np.ndarray, truth: dict, saved: dict | None,
           options: AnimationOptions, title: str) -> None:
-    """Write the GIF frame by frame (collections are updated in place: a frame costs a redraw, not a rebuild)."""
+    """Write the GIF frame by frame.
+
+    Why blitting: drawing the axes, ticks and labels is most of a full matplotlib redraw, and they never
+    change. They are drawn once; each frame restores them and draws only the boxes and labels (as
+    matplotlib's blitting guide does), then the frames go to Pillow, as ``PillowWriter`` would write them.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.animation import PillowWriter
     from matplotlib.collections import PolyCollection
+    from PIL import Image
 
-    fig, ax = plt.subplots(figsize=(4.6, 5.0))
+    fig, ax = plt.subplots(figsize=(4.6, 5.0), dpi=options.dpi)
     ax.set_xlim(-Y_RANGE[1], -Y_RANGE[0])
     ax.set_ylim(*X_RANGE)
     ax.set_aspect("equal")
     ax.set_xlabel("← left      lateral [m]      right →")
     ax.set_ylabel("x forward [m]")
+    ax.set_title(f"{title}\n", fontsize=8)
     ax.plot([0], [0], marker="^", color="black", markersize=7)
     layers = {
         "dets": PolyCollection([], facecolors="none", edgecolors="0.45", linestyles="--", linewidths=0.8),
@@ -171,29 +184,39 @@ def _draw(path: Path, frames: range, table: EstimateTable, keep: np.ndarray, tru
         "tracks": PolyCollection([], facecolors="none", linewidths=1.6),
     }
     for layer in layers.values():
+        layer.set_animated(True)
         ax.add_collection(layer)
+    clock = ax.text(0.5, 1.01, "", transform=ax.transAxes, ha="center", va="bottom", fontsize=8, animated=True)
     colours = plt.get_cmap("tab10")
-    labels: list = []
-    writer = PillowWriter(fps=options.fps)
-    with writer.saving(fig, str(path), options.dpi):
-        for frame in frames:
-            gt = truth.get(frame)
-            category = gt.category if gt is not None else np.zeros(0, np.int8)
-            layers["truth"].set_verts(list(corners(gt.boxes.bev[category == CAR])) if len(category) else [])
-            other = (category != CAR) & (category != DONTCARE)
-            layers["other"].set_verts(list(corners(gt.boxes.bev[other])) if other.any() else [])
-            raw = saved.get(frame) if saved else None
-            layers["dets"].set_verts(list(corners(raw.boxes.bev)) if raw is not None and len(raw) else [])
-            rows = table.rows_of_frame(frame)
-            rows = rows[keep[rows]]
-            boxes = corners(table.boxes.bev[rows])
-            ids = table.track_id[rows]
-            layers["tracks"].set_verts(list(boxes))
-            layers["tracks"].set_edgecolors([colours(int(i) % 10) for i in ids])
-            for text in labels:
-                text.remove()
-            labels = [ax.text(b[:, 0].mean(), b[:, 1].max() + 0.8, str(int(i)), fontsize=7, ha="center",
-                              color=colours(int(i) % 10), clip_on=True) for b, i in zip(boxes, ids, strict=True)]
-            ax.set_title(f"{title}\nframe {frame}", fontsize=8)
-            writer.grab_frame()
+    canvas = fig.canvas
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for frame in frames:
+        gt = truth.get(frame)
+        category = gt.category if gt is not None else np.zeros(0, np.int8)
+        layers["truth"].set_verts(list(corners(gt.boxes.bev[category == CAR])) if len(category) else [])
+        other = (category != CAR) & (category != DONTCARE)
+        layers["other"].set_verts(list(corners(gt.boxes.bev[other])) if other.any() else [])
+        raw = saved.get(frame) if saved else None
+        layers["dets"].set_verts(list(corners(raw.boxes.bev)) if raw is not None and len(raw) else [])
+        rows = table.rows_of_frame(frame)
+        rows = rows[keep[rows]]
+        boxes = corners(table.boxes.bev[rows])
+        ids = table.track_id[rows]
+        layers["tracks"].set_verts(list(boxes))
+        layers["tracks"].set_edgecolors([colours(int(i) % 10) for i in ids])
+        labels = [ax.text(b[:, 0].mean(), b[:, 1].max() + 0.8, str(int(i)), fontsize=7, ha="center",
+                          color=colours(int(i) % 10), clip_on=True, animated=True)
+                  for b, i in zip(boxes, ids, strict=True)]
+        clock.set_text(f"frame {frame}")
+        canvas.restore_region(background)
+        for artist in [*layers.values(), *labels, clock]:
+            ax.draw_artist(artist)
+        width, height = canvas.get_width_height()
+        images.append(Image.frombuffer("RGBA", (width, height), bytes(canvas.buffer_rgba()), "raw", "RGBA", 0, 1))
+        for text in labels:
+            text.remove()
     plt.close(fig)
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / options.fps),
+                   loop=0)
