@@ -47,7 +47,9 @@ tr.standin td { background: #fff3cd; }
 .badge { background: #b45309; color: white; border-radius: 3px; padding: 0 0.3em; font-size: 0.8em; }
 section.run { border-top: 2px solid #ccc; margin-top: 1.5em; }
 figure { display: inline-block; margin: 0.5em 1em 0.5em 0; vertical-align: top; }
-figcaption { font-size: 0.85em; max-width: 40em; } img.panel { max-width: 60em; width: 100%; }
+figcaption { font-size: 0.85em; max-width: 40em; } img.panel { width: 56em; max-width: 100%; }
+figure.animation { max-width: 24em; }
+div.figures { display: flex; flex-wrap: wrap; align-items: flex-start; }
 """
 
 #: In ``<head>``: any script or resource error while the page loads is written into ``data-errors``.
@@ -85,13 +87,14 @@ def _cell(value: object, digits: int = 1) -> str:
     return str(value)
 
 
-def table_html(headers: list[str], rows: list[list[str]], classes: list[str] | None = None) -> str:
-    """An HTML table of already formatted cells (escaped here); text cells are left-aligned."""
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
+def table_html(headers: list[str], rows: list[list[str]], classes: list[str] | None = None,
+               markup: Callable[[str], str] = html.escape) -> str:
+    """An HTML table of already formatted cells (made safe by ``markup``); text cells are left-aligned."""
+    head = "".join(f"<th>{markup(h)}</th>" for h in headers)
     body = []
     for k, row in enumerate(rows):
         css = f' class="{classes[k]}"' if classes and classes[k] else ""
-        cells = "".join(f'<td{"" if _numeric(c) else " class=text"}>{html.escape(c)}</td>' for c in row)
+        cells = "".join(f'<td{"" if _numeric(c) else " class=text"}>{markup(c)}</td>' for c in row)
         body.append(f"<tr{css}>{cells}</tr>")
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
@@ -118,7 +121,7 @@ def markdown_html(text: str) -> str:
                      if not re.fullmatch(r"\|(\s*:?-+:?\s*\|)+", line.strip())]
             if table:
                 marks = ["standin" if "stand-in" in " ".join(row).lower() else "" for row in table[1:]]
-                out.append(table_html(table[0], table[1:], marks))
+                out.append(table_html(table[0], table[1:], marks, _inline))
         elif lines[0].startswith("#"):
             level = min(len(lines[0]) - len(lines[0].lstrip("#")) + 1, 6)
             out.append(f"<h{level}>{_inline(lines[0].lstrip('#').strip())}</h{level}>")
@@ -187,16 +190,18 @@ def _run_section(run_dir: Path, rel: str, m: dict, data_label: str, report_dir: 
     parts = [f'<section class="run" id="{html.escape(_anchor(rel))}"><h3>{html.escape(title)}{badge}</h3>',
              f"<p>Run folder <code>{html.escape(rel)}</code>. Data: {html.escape(data_label)}</p>",
              "<h4>Per scene</h4>", per_scene_html(m)]
+    parts.append('<div class="figures">')
     figure = run_dir / "four_panel.png"
     if figure.is_file():
         parts.append(f'<figure><img class="panel" src="{_link(figure, report_dir)}" alt="four-panel figure">'
                      "<figcaption>The run's four-panel figure.</figcaption></figure>")
     if isinstance(animation, Animation):
-        parts.append(f'<figure><img src="{_link(animation.path, report_dir)}" alt="bird\'s-eye animation">'
+        parts.append(f'<figure class="animation"><img src="{_link(animation.path, report_dir)}" '
+                     'alt="bird\'s-eye animation">'
                      f"<figcaption>{html.escape(animation.caption)}</figcaption></figure>")
     elif animation:
         parts.append(f"<p><i>No animation: {html.escape(animation)}</i></p>")
-    return "\n".join(parts) + "</section>"
+    return "\n".join(parts) + "</div></section>"
 
 
 def _anchor(rel: str) -> str:
@@ -216,19 +221,23 @@ def write_html_report(results_dir: Path, options: AnimationOptions | None = None
             f"<code>{html.escape(str(results_dir))}</code>. MOTA, MOTP, HOTA and IDF1 in percent (CLEAR at BEV "
             "IoU 0.3, each run at its chosen score threshold). Rows marked STAND-IN (shaded) use stand-in "
             "inputs, not the paper's detector or sensor.</p>"]
+    body.append('<p>Contents: <a href="#paper-table">paper table</a> · <a href="#figures">figures</a> · '
+                '<a href="#runs">every run</a> · <a href="#sections">each run: per-scene results, figure, '
+                "animation</a></p>")
     paper = results_dir / "paper_table.md"
     if paper.is_file():
         body.append('<section id="paper-table">' + markdown_html(paper.read_text()) + "</section>")
     else:
-        body.append("<p><i>No paper table yet (python run.py mode=paper_table).</i></p>")
+        body.append('<p id="paper-table"><i>No paper table yet (python run.py mode=paper_table).</i></p>')
+    body.append('<h2 id="figures">Figures</h2>')
     for figure in sorted(results_dir.glob("four_panel_*.png")):
         body.append(f'<figure><img class="panel" src="{_link(figure, report_dir)}" alt="{figure.stem}">'
                     f"<figcaption>{html.escape(figure.name)}</figcaption></figure>")
     rows, classes = _run_rows(table, metrics_of)
     links = [f'<a href="#{_anchor(r)}">{k + 1}</a>' for k, r in enumerate(table["run_dir"])]
-    body.append("<h2>Every run</h2>" + table_html(["#"] + [h for h, _ in RUN_COLUMNS],
+    body.append('<h2 id="runs">Every run</h2>' + table_html(["#"] + [h for h, _ in RUN_COLUMNS],
                                                  [[str(k + 1), *r] for k, r in enumerate(rows)], classes))
-    body.append("<p>Run sections: " + " ".join(links) + "</p>")
+    body.append('<p id="sections">Run sections: ' + " ".join(links) + "</p>")
     for k, rel in enumerate(table["run_dir"]):
         animation = _animation(dirs[rel], metrics_of[rel], options, echo, f"{k + 1}/{len(table)} {rel}") \
             if animate else "animations switched off (report.animate=false)"

@@ -74,7 +74,7 @@ def _fixture_metrics() -> dict:
 def test_the_page_shows_the_runs_metrics_figure_and_animation(real_results: Path) -> None:
     text = (real_results / "report" / "index.html").read_text()
     run_dir, metrics = _the_run(real_results)
-    assert "<h2>Every run</h2>" in text and "ab3dmot" in text
+    assert "Every run</h2>" in text and "ab3dmot" in text
     assert f"{metrics['mota']:.1f}" in text and f"{metrics['hota']:.1f}" in text
     assert "real PointRCNN detections" in text and "STAND-IN</span>" not in text
     gifs = list((run_dir / "animation").glob("bev_0000_*.gif"))
@@ -162,7 +162,7 @@ def test_the_page_loads_in_headless_chromium_with_every_image(real_results: Path
                          capture_output=True, text=True, timeout=120, check=True).stdout
     n_images = len(re.findall(r"<img ", index.read_text()))
     assert n_images >= 2 and f'data-images="{n_images}/{n_images}"' in dom, dom[:500]
-    assert not re.search(r"<html[^>]*data-errors", dom) and "<h2>Every run</h2>" in dom and "ab3dmot" in dom
+    assert not re.search(r"<html[^>]*data-errors", dom) and "Every run</h2>" in dom and "ab3dmot" in dom
     shot = tmp_path / "page.png"
     subprocess.run([*common, f"--user-data-dir={tmp_path / 'profile2'}", "--window-size=1280,1600",
                     f"--screenshot={shot}", index.as_uri()], capture_output=True, timeout=120, check=True)
