@@ -187,7 +187,12 @@ def _draw(path: Path, frames: range, table: EstimateTable, keep: np.ndarray, tru
         layer.set_animated(True)
         ax.add_collection(layer)
     clock = ax.text(0.5, 1.01, "", transform=ax.transAxes, ha="center", va="bottom", fontsize=8, animated=True)
-    colours = plt.get_cmap("tab10")
+    tab10 = plt.get_cmap("tab10")
+    palette = [tab10(k) for k in (0, 1, 3, 4, 5, 6, 8, 9)]  # no green or grey: those are the ground truth
+
+    def colours(track_id: int) -> tuple:
+        return palette[track_id % len(palette)]
+
     canvas = fig.canvas
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
@@ -205,9 +210,9 @@ def _draw(path: Path, frames: range, table: EstimateTable, keep: np.ndarray, tru
         boxes = corners(table.boxes.bev[rows])
         ids = table.track_id[rows]
         layers["tracks"].set_verts(list(boxes))
-        layers["tracks"].set_edgecolors([colours(int(i) % 10) for i in ids])
+        layers["tracks"].set_edgecolors([colours(int(i)) for i in ids])
         labels = [ax.text(b[:, 0].mean(), b[:, 1].max() + 0.8, str(int(i)), fontsize=7, ha="center",
-                          color=colours(int(i) % 10), clip_on=True, animated=True)
+                          color=colours(int(i)), clip_on=True, animated=True)
                   for b, i in zip(boxes, ids, strict=True)]
         clock.set_text(f"frame {frame}")
         canvas.restore_region(background)
