@@ -238,6 +238,11 @@ class TrackEstimates:
         Optional horizon (frames) → boxes aligned row by row with ``track_id``: the tracker's
         prediction of where each object will be ``horizon`` frames later, expressed in the BEV
         frame of that future frame (true future ego motion applied, paper footnote 1).
+    bbox2d
+        Optional ``(N, 4)`` float64 image box (x1, y1, x2, y2 px in camera 2) per row, typically the
+        associated detection's (``Detections.extras["bbox2d"]``); a row of NaN means "none". Only the
+        KITTI text output uses it (where none is given, the 3-D box's projection is written), so the
+        standard KITTI 2-D evaluation sees the tracker's image box; the paper evaluation never reads it.
     """
 
     frame: int
@@ -245,10 +250,13 @@ class TrackEstimates:
     boxes: Boxes
     score: FloatArray
     predicted: Mapping[int, Boxes] = field(default_factory=dict)
+    bbox2d: FloatArray | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "track_id", frozen_column(self.track_id, np.int64, "track_id"))
         object.__setattr__(self, "score", frozen_column(self.score, np.float64, "estimate score"))
+        if self.bbox2d is not None:
+            object.__setattr__(self, "bbox2d", read_only(np.array(self.bbox2d, dtype=np.float64)))
         self._check_rows()
         object.__setattr__(self, "predicted", MappingProxyType(dict(self.predicted)))
 
@@ -264,15 +272,31 @@ class TrackEstimates:
         for horizon, boxes in self.predicted.items():
             if len(boxes) != n:
                 raise RecordError(f"prediction at horizon {horizon} has {len(boxes)} rows, expected {n}")
+        if self.bbox2d is not None:
+            self._check_bbox2d(n)
+
+    def _check_bbox2d(self, n: int) -> None:
+        """``bbox2d``: float64 ``(n, 4)``, each row all NaN (none) or finite with x1 <= x2 and y1 <= y2."""
+        b = self.bbox2d
+        if not isinstance(b, np.ndarray) or b.dtype != np.float64 or b.shape != (n, 4):
+            shape = getattr(b, "shape", None)
+            raise RecordError(f"frame {self.frame}: bbox2d must be a float64 array of shape ({n}, 4), got "
+                              f"{getattr(b, 'dtype', type(b).__name__)} {shape}")
+        finite = np.isfinite(b)
+        if not (finite.all(axis=1) | np.isnan(b).all(axis=1)).all():
+            raise RecordError(f"frame {self.frame}: a bbox2d row must be 4 finite numbers or 4 NaN (none)")
+        if ((b[:, 2] < b[:, 0]) | (b[:, 3] < b[:, 1])).any():
+            raise RecordError(f"frame {self.frame}: bbox2d rows must have x1 <= x2 and y1 <= y2")
 
     def __len__(self) -> int:
         return len(self.boxes)
 
     @classmethod
     def trusted(cls, frame: int, track_id: IntArray, boxes: Boxes, score: FloatArray,
-                predicted: Mapping[int, Boxes] | None = None) -> TrackEstimates:
+                predicted: Mapping[int, Boxes] | None = None, bbox2d: FloatArray | None = None) -> TrackEstimates:
         """Estimates around arrays the tracker just made, not copied or checked (see the module docstring)."""
         out = object.__new__(cls)
+        object.__setattr__(out, "bbox2d", None if bbox2d is None else read_only(bbox2d))
         object.__setattr__(out, "frame", frame)
         object.__setattr__(out, "track_id", read_only(track_id))
         object.__setattr__(out, "boxes", boxes)

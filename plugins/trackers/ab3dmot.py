@@ -110,6 +110,7 @@ from framework.assignment import linear_sum_assignment
 from framework.geometry.iou import giou3d_matrix, iou3d_matrix
 from plugins.trackers.ab3dmot_frame import centre_affinity, frame_finish, frame_start
 from plugins.trackers.ab3dmot_settings import PRESETS, AB3DMOTParams, AB3DMOTSettings
+from plugins.trackers.image_boxes import BoxesById, stacked_bbox2d
 
 __all__ = ["AB3DMOT", "PRESETS", "AB3DMOTParams", "AB3DMOTSettings", "greedy_assignment", "orientation_correction",
            "persistbench_trackers"]
@@ -179,6 +180,7 @@ class AB3DMOT(Tracker):
         self._motion = np.eye(4)                    # frame_start's motion into frame k + horizon
         self._x, self._P = np.zeros((0, _DIM_X)), np.zeros((0, _DIM_X, _DIM_X))
         self._counts, self._raw, self._z = np.zeros((0, 4), np.int64), np.zeros(0), np.zeros((0, 7))
+        self._image_boxes = BoxesById()             # the last matched detection's 2-D box, by internal id
         self.start_sequence(None)
         self._reserve(_START_CAPACITY, _START_CAPACITY)
 
@@ -187,6 +189,8 @@ class AB3DMOT(Tracker):
         self._n = 0                                 # tracks: the first _n rows of the state buffers
         self._next_id = 0
         self._frame_count = 0
+        self._image_boxes.reset()
+        self._kept_boxes = False
 
     def _reserve(self, tracks: int, detections: int) -> None:
         """Room for ``tracks`` tracks in the state buffers and ``detections`` measurement rows (tracks kept).
@@ -248,6 +252,9 @@ class AB3DMOT(Tracker):
                                       s.ego_compensation, np.asarray(inputs.future_ego, dtype=np.float64), horizon,
                                       motion)
         affinity, rows, cols = self._assign(columns)
+        image = stacked_bbox2d(detections)
+        if image is not None:
+            self._keep_image_boxes(image, affinity, rows, cols)
         yaw = float(np.arctan2(motion[1, 0], motion[0, 0])) if known else 0.0   # NumPy's, as move_boxes
         ids, bev, z, half_height, score, a_bev, a_z, self._n, self._next_id = frame_finish(
             self._x, self._P, self._counts, self._raw, self._n, self._z, raw, affinity, rows, cols, self._threshold,
@@ -256,7 +263,25 @@ class AB3DMOT(Tracker):
         # Without ego compensation (2019) the velocity is relative to the moving ego car: the prediction
         # removes the apparent velocity of a static point, or the true ego motion would count twice.
         predicted = {horizon: Boxes.trusted(a_bev, a_z, half_height)} if known else {}
-        return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev, z, half_height), score, predicted)
+        # The reported 2-D box is the last matched detection's, as the authors' code reports its stored info.
+        bbox2d = self._image_boxes.read(ids - 1) if self._kept_boxes else None
+        return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev, z, half_height), score, predicted,
+                                      bbox2d)
+
+    def _keep_image_boxes(self, image: NDArray, affinity: NDArray, rows: NDArray, cols: NDArray) -> None:
+        """Store this frame's detection image boxes under the ids of the tracks they update or start.
+
+        Mirrors :func:`frame_finish`'s bookkeeping before it runs: pairs at or above the threshold update
+        their track (internal id ``counts[track, 0]``), every other detection starts a track with the next
+        ids in detection order.
+        """
+        self._kept_boxes = True
+        matched = affinity[rows, cols] >= self._threshold if len(rows) else np.zeros(0, bool)
+        det, trk = rows[matched], cols[matched]
+        self._image_boxes.write(self._counts[trk, 0], image[det])
+        born = np.ones(len(image), bool)
+        born[det] = False
+        self._image_boxes.write(self._next_id + np.arange(int(born.sum())), image[born])
 
 
 @hookimpl

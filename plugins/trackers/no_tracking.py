@@ -30,6 +30,7 @@ from framework.api import (
     hookimpl,
 )
 from plugins.trackers.ego_boxes import compose_motion, motion_yaw, moved_and_scored, positive_scores
+from plugins.trackers.image_boxes import stacked_bbox2d
 
 
 @dataclass
@@ -62,17 +63,18 @@ class NoTracking(Tracker):
         else:
             boxes, raw = concatenate_batches(detections)
         n = len(raw)
+        bbox2d = stacked_bbox2d(detections)      # each estimate is its detection: its image box too
         ids = np.arange(self._next_id + 1, self._next_id + n + 1, dtype=np.int64)
         self._next_id += n
         horizon = inputs.horizon
         known, motion = compose_motion(np.asarray(inputs.future_ego, dtype=np.float64), horizon)
         # The detections were checked when read, the rest is made here: no second check (the runner's).
         if not known:
-            return TrackEstimates.trusted(inputs.frame, ids, boxes, positive_scores(raw))
+            return TrackEstimates.trusted(inputs.frame, ids, boxes, positive_scores(raw), bbox2d=bbox2d)
         z = np.zeros(n) if boxes.z is None else boxes.z
         bev, moved_z, score = moved_and_scored(boxes.bev, z, raw, motion, motion_yaw(motion))
         moved = Boxes.trusted(bev, moved_z, boxes.half_height) if boxes.has_height else Boxes.trusted(bev)
-        return TrackEstimates.trusted(inputs.frame, ids, boxes, score, {horizon: moved})
+        return TrackEstimates.trusted(inputs.frame, ids, boxes, score, {horizon: moved}, bbox2d)
 
 
 @hookimpl
