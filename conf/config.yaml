@@ -6,7 +6,7 @@ defaults:
   - eval: paper             # the paper's evaluation policy (SPEC §2)
   - _self_
 
-mode: run                   # run | check | report | paper_table | persistence | lidar_check | detector_check | detector_table | train_detector | tune
+mode: run                   # run | check | report | paper_table | persistence | lidar_check | export | detector_check | detector_table | train_detector | tune
 seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
 progress: true              # progress bars (tqdm); set false in logs
 results_dir: results        # where runs and reports go (relative to the working directory)
@@ -16,6 +16,9 @@ lidar_check:                # mode=lidar_check: the real KITTI object frames the
   object_root: ${pb_data:kitti_object}
   out_dir: ${results_dir}/lidar
   tracking_frames: null     # frames of sequence 0000 compared with their real sweeps (dataset.root); null = all 0-153
+export:                     # mode=export: a run's estimates as a KITTI tracking benchmark submission (<out>/data/NNNN.txt)
+  run: null                 # the run directory (results/runs/<detector>/<tracker>...), required
+  out: null                 # the submission folder; null = <run>/kitti_submission
 
 hydra:
   run:

@@ -115,6 +115,20 @@ def lidar_check_mode(cfg: DictConfig, context: ModeContext) -> int:
     return 0 if passed else 1
 
 
+def export_mode(cfg: DictConfig, context: ModeContext) -> None:
+    """``mode=export``: a run's estimates above its chosen threshold as a KITTI benchmark submission folder."""
+    from framework.errors import ConfigError
+    from framework.export import export_run
+
+    run = OmegaConf.select(cfg, "export.run", default=None)
+    if not run:
+        raise ConfigError("export.run is required: python run.py mode=export export.run=<run dir> [export.out=<dir>]")
+    out = OmegaConf.select(cfg, "export.out", default=None) or Path(run) / "kitti_submission"
+    done = export_run(Path(run), Path(out))
+    print(f"exported {done['rows']} of {done['rows_in_run']} rows (score >= {done['threshold']:.6g}) of "
+          f"{len(done['sequences'])} sequence(s) -> {Path(out) / 'data'}")
+
+
 #: The framework's modes; plugins add theirs with the ``persistbench_modes`` hook.
 FRAMEWORK_MODES = [
     ModeSpec("run", run_mode, "run a detector and a tracker, evaluate, write the run directory (default)"),
@@ -124,6 +138,7 @@ FRAMEWORK_MODES = [
     ModeSpec("persistence", persistence_mode, "how persistent the detector's failures are"),
     ModeSpec("lidar_check", lidar_check_mode, "compare simulated lidar sweeps with real ones"),
     ModeSpec("tune", tune_mode, "choose a block's detection cutoff on scenes 10-20"),
+    ModeSpec("export", export_mode, "a run's estimates as a KITTI tracking benchmark submission folder"),
 ]
 
 
@@ -137,6 +152,7 @@ def persistbench_modes() -> list[ModeSpec]:
 __all__ = [
     "FRAMEWORK_MODES",
     "check_mode",
+    "export_mode",
     "lidar_check_mode",
     "paper_table_mode",
     "persistbench_modes",
