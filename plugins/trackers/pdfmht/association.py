@@ -17,7 +17,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from framework.assignment import linear_sum_assignment
-from plugins.trackers.pdfmht import integrator, lapack, motion
+from plugins.trackers.pdfmht import heights, integrator, lapack, motion
 from plugins.trackers.pdfmht.integrator import Integrator, miss_odd
 from plugins.trackers.pdfmht.params import PDFMHTParams
 from plugins.trackers.pdfmht.slots import Slots
@@ -30,6 +30,7 @@ class Measurements(NamedTuple):
     probability: NDArray
     noise: NDArray
     occupancy: NDArray
+    outline: NDArray | None = None  # (N, 6) z, half height, image box of :mod:`.heights`, or None
 
 
 class Association(Protocol):
@@ -198,8 +199,8 @@ def _apply_kernel(mean: NDArray, cov: NDArray, exist: NDArray, genuity: NDArray,
                   count: NDArray, rms: NDArray, stationary: NDArray, label: NDArray, bias: NDArray, rows: NDArray,
                   pair_rows: NDArray, pair_cols: NDArray, bev: NDArray, noise: NDArray, probability: NDArray,
                   occupancy: NDArray, obj_vis: NDArray, constants: NDArray, use_genuity: bool, window: int,
-                  matched: NDArray, missed: NDArray, new_cols: NDArray, weights: NDArray, new_exist: NDArray
-                  ) -> int:
+                  matched: NDArray, missed: NDArray, new_cols: NDArray, weights: NDArray, new_exist: NDArray,
+                  born: NDArray) -> int:
     """Everything :meth:`SingleHypothesis.update` does after the assignment, in its order, in one call (issue 17).
 
     Fills ``matched`` / ``missed`` / ``new_cols`` (:func:`_split`), applies the Kalman updates
@@ -207,7 +208,8 @@ def _apply_kernel(mean: NDArray, cov: NDArray, exist: NDArray, genuity: NDArray,
     fills ``new_exist`` (:meth:`.integrator.Integrator.new_existence`) and, when the new objects fit in the
     free slots, starts them there (:meth:`SingleHypothesis._birth` but the lasers). ``constants`` is
     (flip tolerance, exist_object_ratio, new speed variance, new turn variance). Returns the number of
-    objects started, or −1 when they do not fit (nothing started: the caller prunes first).
+    objects started, or −1 when they do not fit (nothing started: the caller prunes first); ``born`` gets
+    the slots they were started in, in ``new_cols`` order.
     """
     flip_tolerance, q, speed_variance, turn_variance = constants[0], constants[1], constants[2], constants[3]
     is_missed = np.ones(rows.shape[0], np.bool_)
@@ -249,6 +251,7 @@ def _apply_kernel(mean: NDArray, cov: NDArray, exist: NDArray, genuity: NDArray,
             n += 1
     if n < n_new:
         return -1
+    born[:n_new] = free
     motion.birth(mean, cov, free, bev[new_cols], noise[new_cols], speed_variance, turn_variance)
     for a in range(n_new):
         label[free[a]] = 0
@@ -296,18 +299,21 @@ class SingleHypothesis:
         k, m = len(pair_rows), len(z.bev)
         matched_slots, missed_slots, new_cols = np.empty(k, np.int64), np.empty(len(rows) - k, np.int64), np.empty(
             m - k, np.int64)
-        match_weights, new_exist = np.empty(k), np.empty(m - k)
+        match_weights, new_exist, born = np.empty(k), np.empty(m - k), np.empty(m - k, np.int64)
         started = _apply_kernel(s.mean, s.cov, s.exist, s.genuity, s.detectability, s.count, s.score_rms,
                                 s.stationary, s.label, s.bias, rows, pair_rows, pair_cols, z.bev, z.noise,
                                 z.probability, z.occupancy, obj_vis, self._constants, self.params.genuity,
                                 self.params.rms_window, matched_slots, missed_slots, new_cols, match_weights,
-                                new_exist)
+                                new_exist, born)
         if started < 0:  # more new objects than free slots: prune, then start the survivors
             new_cols, new_exist = self._prune(new_cols, new_exist, z.probability, matched_slots, missed_slots,
                                               match_weights)
             slots = s.free_slots()[: len(new_cols)]
             if len(slots):
                 self._birth(slots, z, new_cols, new_exist)
+        else:
+            heights.observe(s.outline, born, z.outline, new_cols, born=True)
+        heights.observe(s.outline, matched_slots, z.outline, pair_cols)
         return matched_slots, pair_cols
 
     def _apply(self, rows: NDArray, pair_rows: NDArray, pair_cols: NDArray, z: Measurements, obj_vis: NDArray,
@@ -328,6 +334,7 @@ class SingleHypothesis:
             match_weights = rules.matched(s, matched_slots, z.probability[pair_cols])
         if len(missed_slots):
             rules.missed(s, missed_slots, obj_vis[missed_slots])
+        heights.observe(s.outline, matched_slots, z.outline, pair_cols)
         if len(new_cols) == 0:  # every detection matched: no birth, no pruning
             return matched_slots, pair_cols
         new_exist = rules.new_existence(z.occupancy[new_cols], z.probability[new_cols])
@@ -366,6 +373,7 @@ class SingleHypothesis:
         p, s = self.params, self.slots
         motion.birth(s.mean, s.cov, slots, z.bev[cols], z.noise[cols], p.new_speed_variance, p.new_turn_variance)
         s.label[slots] = 0
+        heights.observe(s.outline, slots, z.outline, cols, born=True)
         self.rules.born(s, slots, existence, z.probability[cols])
         s.kill(slots[existence <= 0])
         s.bias[slots] = 1.0

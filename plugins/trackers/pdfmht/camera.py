@@ -46,6 +46,7 @@ class CameraBatch(NamedTuple):
     bev: NDArray
     probability: NDArray
     noise: NDArray
+    outline: NDArray | None = None  # (N, 6) z, half height, image box (:mod:`.heights`), or None
 
 
 class SensorUpdate(Protocol):
@@ -104,20 +105,22 @@ class CameraUpdate:
 
     def update(self, inputs: FrameInputs, view: FrameView, batch: CameraBatch) -> None:
         """Steps 4–6 of SPEC §1.8 for the stacked camera batch."""
-        z = self.tag(inputs, *batch)
+        z = self.tag(inputs, batch.bev, batch.probability, batch.noise, batch.outline)
         self.observe_and_recycle(view)
         slots, cols = self.association.update(z, view.object_visibility, self.range_bias)
         self.matched = slots
         if self.range_bias is not None:
             self.matched_range = np.hypot(z.bev[cols, 0], z.bev[cols, 1])
 
-    def tag(self, inputs: FrameInputs, bev: NDArray, probability: NDArray, noise: NDArray) -> Measurements:
+    def tag(self, inputs: FrameInputs, bev: NDArray, probability: NDArray, noise: NDArray,
+            outline: NDArray | None = None) -> Measurements:
         """Step 4: keep detections in the (masked) check tiles, tagged with their tile's predicted occupancy."""
         keep = in_check_tiles(bev, check_tiles_of(self.check, inputs), self.spec.x0, self.spec.y0, self.spec.tile)
         if not keep.all():
             bev, probability, noise = bev[keep], probability[keep], noise[keep]
+            outline = None if outline is None else outline[keep]
         bev, probability, noise = _read_only(bev), _read_only(probability), _read_only(noise)
-        return Measurements(bev, probability, noise, self.occupancy.occupancy_at(bev))
+        return Measurements(bev, probability, noise, self.occupancy.occupancy_at(bev), outline)
 
     def observe_and_recycle(self, view: FrameView) -> None:
         """Step 5: negative information o ← o·(1 − v), then recycled objects' mass back into the grid."""

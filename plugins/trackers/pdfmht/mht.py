@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from plugins.trackers.pdfmht import motion
+from plugins.trackers.pdfmht import heights, motion
 from plugins.trackers.pdfmht.association import Measurements, association_cost
 from plugins.trackers.pdfmht.integrator import Integrator
 from plugins.trackers.pdfmht.mht_kernels import children, merge, miss_probability, priors, prune_keep, split_children
@@ -119,6 +119,7 @@ class MurtyMHT:
         if len(matched):
             motion.update_pairs(children.mean, children.cov, matched, det[matched], z.bev, z.noise, p.flip_tolerance)
             weight[matched] = rules.matched(children, matched, z.probability[det[matched]])
+            heights.observe(children.outline, matched, z.outline, det[matched])
         if len(missed):
             rules.missed(children, missed, obj_vis[parent[missed]])
         new_det = det[new]
@@ -127,6 +128,7 @@ class MurtyMHT:
             motion.birth(children.mean, children.cov, new, z.bev[new_det], z.noise[new_det],
                          p.new_speed_variance, p.new_turn_variance)
             rules.born(children, new, new_exist, z.probability[new_det])
+            heights.observe(children.outline, new, z.outline, new_det, born=True)
             children.label[new] = np.arange(children.next_label, children.next_label + len(new))
             children.next_label += len(new)
         weight[missed] = children.reported_score[missed]

@@ -9,7 +9,8 @@ existence 0 is free.
 Fields: ``mean (K, 7)`` and ``cov (K, 7, 7)`` (SPEC §1.2), ``label`` (0 = not yet reported),
 existence ``exist``, ``genuity``, ``detectability``, the score statistics ``count``, ``score_rms``,
 ``stationary`` (SPEC §1.5), the camera range ``bias`` (fusion, SPEC §5.1) and one detectability chain
-per laser in ``lasers`` (fusion, SPEC §5.3). ``next_label`` is the sequence's label counter.
+per laser in ``lasers`` (fusion, SPEC §5.3), and ``outline (K, 6)``: what the output carries beside the BEV
+state, centre height, half height and image box x1, y1, x2, y2 (:mod:`.heights`; NaN where none). ``next_label`` is the sequence's label counter.
 
 The per-frame reads of the report (:meth:`Slots.reported_slots`, :meth:`Slots.report_rows`) are numba
 kernels: one call each instead of a chain of numpy masks and fancy-index copies (issue 17).
@@ -89,6 +90,7 @@ class Slots:
         self.mean = np.zeros((k, 7))
         self.cov = np.tile(np.eye(7), (k, 1, 1))
         self.label = np.zeros(k, np.int64)
+        self.outline = np.full((k, 6), np.nan)
         for name, value in FIELDS.items():
             setattr(self, name, np.full(k, value))
         self.lasers = {}
@@ -139,6 +141,7 @@ class Slots:
         """A new record whose slot ``i`` is a copy of slot ``index[i]`` (indices may repeat: MHT children)."""
         out = Slots.__new__(Slots)
         out.mean, out.cov, out.label = self.mean[index], self.cov[index], self.label[index]
+        out.outline = self.outline[index]
         for name in FIELDS:
             setattr(out, name, getattr(self, name)[index])
         out.lasers = {sensor: d[index] for sensor, d in self.lasers.items()}
@@ -150,6 +153,7 @@ class Slots:
         n = other.capacity
         self.reset()
         self.mean[:n], self.cov[:n], self.label[:n] = other.mean, other.cov, other.label
+        self.outline[:n] = other.outline
         for name in FIELDS:
             getattr(self, name)[:n] = getattr(other, name)
         self.lasers = {sensor: np.concatenate([d, np.ones(self.capacity - n)]) for sensor, d in other.lasers.items()}

@@ -64,7 +64,8 @@ from framework.api import (
 )
 from framework.geometry.grid import GridSpec, check_tiles
 from framework.tracking.common import stack_detections
-from plugins.trackers.pdfmht import frame_kernels, motion
+from plugins.trackers.image_boxes import stacked_bbox2d
+from plugins.trackers.pdfmht import frame_kernels, heights, motion
 from plugins.trackers.pdfmht.association import Association, SingleHypothesis
 from plugins.trackers.pdfmht.camera import CameraBatch, CameraUpdate, FrameView, SensorUpdate
 from plugins.trackers.pdfmht.integrator import Integrator
@@ -181,11 +182,13 @@ class PDFMHT(Tracker):
         cameras, lasers = split_batches(detections)
         camera = stack_detections(cameras)
         bev, probability, noise = camera.boxes.bev, camera.probability, camera.covariance
+        outline = heights.detection_outline(camera.boxes, stacked_bbox2d(cameras))  # carried, not filtered
         p = self.params
         if not p.genuity and p.no_genuity_min_probability > 0:  # module docstring: the no-genuity cut
             confident = probability > p.no_genuity_min_probability
             bev, probability, noise = bev[confident], probability[confident], noise[confident]
-        updates: list[tuple[SensorUpdate, object]] = [(self.camera, CameraBatch(bev, probability, noise))]
+            outline = None if outline is None else outline[confident]
+        updates: list[tuple[SensorUpdate, object]] = [(self.camera, CameraBatch(bev, probability, noise, outline))]
         if lasers:
             if self.fusion is None:
                 self.fusion = Fusion(self.params, self.spec, self.check, self.slots, self.rules)
@@ -292,8 +295,11 @@ class PDFMHT(Tracker):
                                         p.turn_damping_variance, boxes_ahead)
         else:
             boxes_ahead = np.empty((0, 5))
-        predicted = {horizon: Boxes.trusted(boxes_ahead)} if ahead else {}
-        return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev), score, predicted)
+        # Heights and image boxes carried from the associated detections (:mod:`.heights`); predictions keep
+        # the current heights (KITTI's ground is flat to centimetres over a second).
+        z, half_height, bbox2d = heights.reported_outline(s.outline, reported)
+        predicted = {horizon: Boxes.trusted(boxes_ahead, z, half_height)} if ahead else {}
+        return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev, z, half_height), score, predicted, bbox2d)
 
     def predict_ahead(self, slots: NDArray, future_ego: NDArray) -> Boxes:
         """Each object's box ``len(future_ego)`` frames ahead, in that frame (SPEC §1.8 prediction mode)."""
