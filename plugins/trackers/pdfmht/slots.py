@@ -10,7 +10,8 @@ Fields: ``mean (K, 7)`` and ``cov (K, 7, 7)`` (SPEC §1.2), ``label`` (0 = not y
 existence ``exist``, ``genuity``, ``detectability``, the score statistics ``count``, ``score_rms``,
 ``stationary`` (SPEC §1.5), the camera range ``bias`` (fusion, SPEC §5.1) and one detectability chain
 per laser in ``lasers`` (fusion, SPEC §5.3), and ``outline (K, 6)``: what the output carries beside the BEV
-state, centre height, half height and image box x1, y1, x2, y2 (:mod:`.heights`; NaN where none). ``next_label`` is the sequence's label counter.
+state, centre height, half height and image box x1, y1, x2, y2 (:mod:`.heights`; NaN where none).
+``next_label`` is the sequence's label counter.
 
 The per-frame reads of the report (:meth:`Slots.reported_slots`, :meth:`Slots.report_rows`) are numba
 kernels: one call each instead of a chain of numpy masks and fancy-index copies (issue 17).
