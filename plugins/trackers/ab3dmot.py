@@ -264,7 +264,7 @@ class AB3DMOT(Tracker):
         # removes the apparent velocity of a static point, or the true ego motion would count twice.
         predicted = {horizon: Boxes.trusted(a_bev, a_z, half_height)} if known else {}
         # The reported 2-D box is the last matched detection's, as the authors' code reports its stored info.
-        bbox2d = self._image_boxes.read(ids - 1) if self._kept_boxes else None
+        bbox2d = self._image_boxes.read(ids, 1) if self._kept_boxes else None
         return TrackEstimates.trusted(inputs.frame, ids, Boxes.trusted(bev, z, half_height), score, predicted,
                                       bbox2d)
 
@@ -276,12 +276,7 @@ class AB3DMOT(Tracker):
         ids in detection order.
         """
         self._kept_boxes = True
-        matched = affinity[rows, cols] >= self._threshold if len(rows) else np.zeros(0, bool)
-        det, trk = rows[matched], cols[matched]
-        self._image_boxes.write(self._counts[trk, 0], image[det])
-        born = np.ones(len(image), bool)
-        born[det] = False
-        self._image_boxes.write(self._next_id + np.arange(int(born.sum())), image[born])
+        self._image_boxes.store(self._counts[:, 0], image, affinity, rows, cols, self._threshold, self._next_id)
 
 
 @hookimpl

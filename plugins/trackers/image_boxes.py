@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from framework.api import Detections
@@ -32,11 +33,36 @@ def stacked_bbox2d(detections: Sequence[Detections]) -> NDArray | None:
                            else np.full((len(d), 4), np.nan) for d in parts])
 
 
+@njit(cache=True)
+def _store(table: NDArray, track_ids: NDArray, image: NDArray, affinity: NDArray, rows: NDArray, cols: NDArray,
+           threshold: float, next_id: int) -> None:
+    """Matched pairs (affinity >= threshold) store their detection's box under their track's id, every other
+    detection under the next new id, in detection order (AB3DMOT's births)."""
+    born = np.ones(image.shape[0], np.bool_)
+    for p in range(rows.shape[0]):
+        if affinity[rows[p], cols[p]] >= threshold:
+            born[rows[p]] = False
+            table[track_ids[cols[p]]] = image[rows[p]]
+    b = 0
+    for d in range(image.shape[0]):
+        if born[d]:
+            table[next_id + b] = image[d]
+            b += 1
+
+
+@njit(cache=True)
+def _gather(table: NDArray, numbers: NDArray, offset: int) -> NDArray:
+    out = np.empty((numbers.shape[0], 4))
+    for i in range(numbers.shape[0]):
+        out[i] = table[numbers[i] - offset]
+    return out
+
+
 class BoxesById:
     """The last associated detection's image box of every track, indexed by a per-sequence track number.
 
-    A growing ``(capacity, 4)`` table (NaN = none): one fancy-indexed write per frame for the matched and
-    new tracks and one read for the reported ones, so no per-object Python loop.
+    A growing ``(capacity, 4)`` table (NaN = none), written and read by one numba call per frame each (a
+    frame's handful of tracks made the equivalent NumPy calls cost more than the tracker's own step).
     """
 
     def __init__(self) -> None:
@@ -46,20 +72,19 @@ class BoxesById:
         """Forget every box (a new sequence)."""
         self._table[:] = np.nan
 
-    def write(self, numbers: NDArray, boxes: NDArray) -> None:
-        """Store ``boxes`` (rows) under track ``numbers`` (non-negative ints)."""
-        if len(numbers) == 0:
-            return
-        top = int(numbers.max()) + 1
+    def store(self, track_ids: NDArray, image: NDArray, affinity: NDArray, rows: NDArray, cols: NDArray,
+              threshold: float, next_id: int) -> None:
+        """This frame's boxes: matched pairs under ``track_ids[col]``, the rest under ``next_id, next_id + 1, ...``.
+
+        ``track_ids`` are the numbers of the tracks before the frame (all below ``next_id``).
+        """
+        top = next_id + len(image)
         if top > len(self._table):
             grown = np.full((max(top, 2 * len(self._table)), 4), np.nan)
             grown[:len(self._table)] = self._table
             self._table = grown
-        self._table[numbers] = boxes
+        _store(self._table, track_ids, image, affinity, rows, cols, threshold, next_id)
 
-    def read(self, numbers: NDArray) -> NDArray:
-        """``(len(numbers), 4)`` the stored boxes (NaN where none)."""
-        out = np.full((len(numbers), 4), np.nan)
-        inside = numbers < len(self._table)
-        out[inside] = self._table[numbers[inside]]
-        return out
+    def read(self, numbers: NDArray, offset: int = 0) -> NDArray:
+        """``(len(numbers), 4)`` the boxes stored under ``numbers - offset`` (NaN where none)."""
+        return _gather(self._table, numbers, offset)

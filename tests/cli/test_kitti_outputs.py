@@ -88,13 +88,13 @@ def test_export_keeps_the_rows_at_or_above_the_runs_threshold(run_dir: Path, tmp
 def test_export_refuses_what_is_not_a_run(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="no such run directory"):
         export_run(tmp_path / "missing", tmp_path / "out")
-    with pytest.raises(InputError, match="metrics.json"):
+    with pytest.raises(InputError, match=r"metrics\.json"):
         export_run(tmp_path, tmp_path / "out")
     (tmp_path / "metrics.json").write_text('{"scenes": [[0, 0, 10]], "threshold": null}')
     with pytest.raises(InputError, match="threshold"):
         export_run(tmp_path, tmp_path / "out")
     (tmp_path / "metrics.json").write_text('{"scenes": [[0, 0, 10]], "threshold": 0.5}')
-    with pytest.raises(InputError, match="0000.txt"):
+    with pytest.raises(InputError, match=r"0000\.txt"):
         export_run(tmp_path, tmp_path / "out")
     result = run_cli("mode=export", cwd=tmp_path)
     lines = [line for line in result.stderr.splitlines() if line.strip()]

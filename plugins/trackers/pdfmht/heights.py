@@ -24,16 +24,28 @@ from framework.api import Boxes
 GAIN = 0.5
 
 
+_NONE = np.zeros(0)
+_NO_BOXES = np.zeros((0, 4))
+
+
+@njit(cache=True)
+def _outline(n: int, z: NDArray, half_height: NDArray, bbox2d: NDArray) -> NDArray:
+    out = np.full((n, 6), np.nan)
+    for i in range(z.shape[0]):
+        out[i, 0], out[i, 1] = z[i], half_height[i]
+    for i in range(bbox2d.shape[0]):
+        for j in range(4):
+            out[i, 2 + j] = bbox2d[i, j]
+    return out
+
+
 def detection_outline(boxes: Boxes, bbox2d: NDArray | None) -> NDArray | None:
     """``(N, 6)`` z, half height, image box of stacked detections (NaN where missing); None when all missing."""
     if not boxes.has_height and bbox2d is None:
         return None
-    out = np.full((len(boxes), 6), np.nan)
-    if boxes.has_height:
-        out[:, 0], out[:, 1] = boxes.z, boxes.half_height
-    if bbox2d is not None:
-        out[:, 2:] = bbox2d
-    return out
+    tall = boxes.has_height
+    return _outline(len(boxes), boxes.z if tall else _NONE, boxes.half_height if tall else _NONE,
+                    _NO_BOXES if bbox2d is None else bbox2d)
 
 
 @njit(cache=True)
@@ -60,17 +72,25 @@ def observe(outline: NDArray, slots: NDArray, measured: NDArray | None, cols: ND
         observe_kernel(outline, slots, measured, cols, born)
 
 
+@njit(cache=True)
+def _reported(outline: NDArray, rows: NDArray) -> tuple[NDArray, NDArray, NDArray, bool, bool]:
+    n = rows.shape[0]
+    z, hh, boxes = np.empty(n), np.empty(n), np.empty((n, 4))
+    all_heights, any_box = n > 0, False
+    for i in range(n):
+        k = rows[i]
+        z[i], hh[i] = outline[k, 0], outline[k, 1]
+        all_heights = all_heights and not (np.isnan(z[i]) or np.isnan(hh[i]))
+        box = outline[k, 2:]
+        if np.isnan(box).any():
+            boxes[i] = np.nan
+        else:
+            boxes[i] = box
+            any_box = True
+    return z, hh, boxes, all_heights, any_box
+
+
 def reported_outline(outline: NDArray, rows: NDArray) -> tuple[NDArray | None, NDArray | None, NDArray | None]:
     """``(z, half_height, bbox2d)`` of reported ``rows``: heights only when every row has them, boxes when any."""
-    part = outline[rows]
-    heights = part[:, :2]
-    z = hh = None
-    if len(rows) and not np.isnan(heights).any():
-        z, hh = np.ascontiguousarray(heights[:, 0]), np.ascontiguousarray(heights[:, 1])
-    boxes = part[:, 2:]
-    has_box = ~np.isnan(boxes).any(axis=1)
-    if not has_box.any():
-        return z, hh, None
-    if not has_box.all():
-        boxes = np.where(has_box[:, None], boxes, np.nan)
-    return z, hh, np.ascontiguousarray(boxes)
+    z, hh, boxes, all_heights, any_box = _reported(outline, rows)
+    return (z if all_heights else None), (hh if all_heights else None), (boxes if any_box else None)
