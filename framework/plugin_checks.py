@@ -55,7 +55,8 @@ def checked_estimates(est: Any, frame: int, horizon: int, name: str) -> TrackEst
     """``Tracker.step``'s result, or a :class:`PluginError` naming tracker ``name``.
 
     Checks the record's values once (:meth:`TrackEstimates.check`: a built-in may have built it with
-    ``TrackEstimates.trusted``), its type, its frame, and that predictions are keyed by the run's
+    ``TrackEstimates.trusted``; the optional per-row image boxes ``bbox2d`` included, since they go
+    straight into the KITTI text output), its type, its frame, and that predictions are keyed by the run's
     horizon (``FrameInputs.horizon``; a prediction at any other horizon would be dropped silently by
     the evaluation, leaving an empty prediction panel).
     """
