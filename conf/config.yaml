@@ -25,6 +25,7 @@ hydra:
     dir: ${results_dir}/runs
     subdir: ${detector.name}/${tracker.name}${pb_suffix:${detector.name},${tracker.name}}
   job:
+    name: run               # run.log in each run directory, for python run.py and persistbench alike
     chdir: false
   callbacks:
     progress:               # runs done / to do, and results/paper_table.* when a multirun ends

@@ -11,6 +11,9 @@ flag away (``--hydra-help``), and ``--cfg job`` prints every key of a run with i
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 from framework.plugins import Registry
 
@@ -65,6 +68,39 @@ def help_text(registry: Registry, conf_dir: Path) -> str:
     lines += _rows(list(COMMON_SETTINGS))
     lines += ["", "more:",
               *_rows([("python run.py tracker=pdfmht --cfg job", "every key of that run, with its value"),
+                      ("python run.py tracker=pdfmht --help", "every key of that tracker (or detector=<name>): "
+                       "default, range, meaning"),
                       ("python run.py --hydra-help", "Hydra's own options"),
                       ("README.md", "what each result means")])]
     return "\n".join(lines) + "\n"
+
+
+def _value(text: str) -> Any:
+    """A command-line value as Hydra would read it (``true``, ``0.5``, ``[1, 2]``), or the text itself."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def page_for(argv: list[str], registry: Registry, conf_dir: Path) -> str:
+    """What ``run.py <argv> --help`` prints: the plugin pages of the ``detector=``/``tracker=`` choices given
+    (:mod:`framework.param_help`), else the overview (:func:`help_text`).
+
+    ``tracker.<key>=<value>`` arguments are shown as that key's value (and resolve presets).
+    """
+    from framework.param_help import plugin_page
+
+    pages = []
+    for kind, table in (("detector", registry.detectors), ("tracker", registry.trackers)):
+        overrides = {}
+        for arg in (a.lstrip("+") for a in argv if "=" in a):
+            key, value = arg.split("=", 1)
+            if key.startswith(f"{kind}.") and "." not in key[len(kind) + 1:]:
+                overrides[key[len(kind) + 1:]] = _value(value)
+        for arg in argv:
+            if arg.startswith(f"{kind}="):
+                for name in arg.split("=", 1)[1].split(","):
+                    if name in table:
+                        pages.append(plugin_page(table[name], kind, conf_dir, overrides))
+    return "\n".join(pages) if pages else help_text(registry, conf_dir)
