@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from framework.api import Detector, Tracker
 from framework.detection_cache import DetectionCache, scene_key
@@ -36,6 +35,7 @@ from framework.plugin_checks import (  # noqa: F401  (detection_batches, checked
 )
 from framework.plugins import PluginSpec, Registry, build_registry
 from framework.probability_cuts import ProbabilityCuts
+from framework.progress import RunProgress
 from framework.provenance import data_provenance
 from framework.scene_loop import frame_inputs, run_scene, scene_motions  # noqa: F401  (re-exported)
 from framework.timing import CompileClock, StartupClock, Stopwatch
@@ -260,7 +260,8 @@ class _FloorDetector:
 
 
 def _run_scene_with_cache(cache: DetectionCache, plan: RunPlan, ledger: Any, detector: _FloorDetector, tracker: Tracker,
-                          info: SequenceInfo, watches: tuple[Stopwatch, Stopwatch]
+                          info: SequenceInfo, watches: tuple[Stopwatch, Stopwatch],
+                          progress: RunProgress | bool = False,
                           ) -> tuple[list[TrackEstimates], int, float | None]:
     """:func:`run_scene` with the detections read from, or written to, ``cache``.
 
@@ -280,7 +281,7 @@ def _run_scene_with_cache(cache: DetectionCache, plan: RunPlan, ledger: Any, det
              "lidar": plan.identity.get("lidar_per_scene", {}).get(f"{sequence:04d}"),
              "horizon": settings.prediction_frames}
     key = scene_key(parts, ledger.files)
-    common = {"progress": settings.progress, "tracker_watch": watches[0], "detector_watch": watches[1],
+    common = {"progress": progress, "tracker_watch": watches[0], "detector_watch": watches[1],
               "detector_name": plan.det_spec.name, "tracker_name": plan.trk_spec.name}
     with cache.locked(key):
         hit = cache.load(key, end - first)
@@ -314,18 +315,19 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
     cache = DetectionCache(settings.detection_cache) if settings.detection_cache and detector.cacheable else None
     floor = _FloorDetector(detector, det_spec, settings.detector) if cache is not None else None
     cache_use, cached_seconds = {"computed": 0, "from_cache": 0}, 0.0
-    for sequence, first, end in tqdm(scenes, desc="scenes", disable=not settings.progress):
+    progress = RunProgress(scenes, settings.progress)  # one bar for the run, or plain lines in a log
+    for sequence, first, end in progress.scenes():
         scene = load_scene(root, sequence, first, end, settings.seed)
         info, labels, calibration = scene.info, scene.labels, scene.info.calibration
         pose_sources.add(scene.pose_source)
         if cache is None:
             estimates, timed = run_scene(detector, tracker, info, first, end, settings.prediction_frames,
-                                         settings.progress, lidar, tracker_watch, detector_watch,
+                                         progress, lidar, tracker_watch, detector_watch,
                                          detector_name=det_spec.name, tracker_name=trk_spec.name)
         else:
             assert floor is not None
             estimates, timed, seconds = _run_scene_with_cache(cache, plan, ledger, floor, tracker, info,
-                                                              (tracker_watch, detector_watch))
+                                                              (tracker_watch, detector_watch), progress)
             cache_use["from_cache" if seconds is not None else "computed"] += 1
             cached_seconds += seconds or 0.0
         frames_done += timed

@@ -13,11 +13,11 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from tqdm import tqdm
 
 from framework.api import Detector, PrioritisingTracker, TileSelectingDetector, Tracker
 from framework.errors import RecordError
 from framework.plugin_checks import checked_batches, checked_estimates, plugin_fault
+from framework.progress import RunProgress, scene_progress
 from framework.timing import CompileClock, CompileNotice, StartupClock, Stopwatch
 from framework.types import Detections, FrameInputs, SequenceInfo, TrackEstimates
 
@@ -44,7 +44,8 @@ def frame_inputs(info: SequenceInfo, frame: int, first: int, horizon: int, motio
 
 
 def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: int, end: int,
-              horizon: int, progress: bool = False, lidar: Any = None, tracker_watch: Stopwatch | None = None,
+              horizon: int, progress: bool | RunProgress = False, lidar: Any = None,
+              tracker_watch: Stopwatch | None = None,
               detector_watch: Stopwatch | None = None, detector_name: str | None = None,
               tracker_name: str | None = None, cached: Sequence[tuple[Detections, ...]] | None = None,
               collect: list[tuple[Detections, ...]] | None = None,
@@ -79,10 +80,11 @@ def run_scene(detector: Detector, tracker: Tracker, info: SequenceInfo, first: i
     tracker.start_sequence(info)
     motions = scene_motions(info, first)
     StartupClock.mark_first_frame()
-    frames = range(first, end)
-    bar = tqdm(frames, desc=f"scene {info.sequence:04d}", leave=False, disable=not progress)
-    with clock.observed(CompileNotice(bar)):
-        estimates = _frame_loop(bar, source, tracker, info, first, horizon, motions, lidar, tracker_watch, trk_name)
+    with scene_progress(progress, info.sequence, first, end) as run_progress:
+        frames, bar = run_progress.frames(first, end)
+        with clock.observed(CompileNotice(bar)):
+            estimates = _frame_loop(frames, source, tracker, info, first, horizon, motions, lidar, tracker_watch,
+                                    trk_name)
     return estimates, max(end - first - 1, 0)
 
 

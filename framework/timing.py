@@ -105,6 +105,9 @@ class CompileNotice:
         bar = self.bar
         if getattr(bar, "disable", True):
             return
+        if hasattr(bar, "notice"):  # plain log lines (framework.progress.PlainLines): no bar to rewrite
+            bar.notice(name)
+            return
         if name is not None:
             bar.bar_format = self.PAUSED_FORMAT
             bar.set_description_str(f"{self.description}: compiling {name} (numba, first run only)", refresh=True)
