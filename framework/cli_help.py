@@ -22,7 +22,8 @@ COMMON_SETTINGS = (
     ("dataset.scenes=paper", "paper | train | all | [0, 3] | [\"1:181-447\"] (sequence 1, frames 181..446)"),
     ("dataset.lidar=auto", "auto | real | simulated (a stand-in) | none"),
     ("dataset.root=<folder>", "a KITTI tracking tree (default: the embedded copy in data/kitti)"),
-    ("results_dir=results", "where runs, tables, figures and caches are written"),
+    ("results_dir=results", "where runs, tables, figures and caches are written (relative to the working "
+                            "directory)"),
     ("progress=false", "plain log lines instead of progress bars"),
     ("force=true", "rerun even when a finished run has the same cache key"),
     ("seed=0", "the seed of every random draw (simulated lidar, subselection)"),
@@ -54,7 +55,8 @@ def help_text(registry: Registry, conf_dir: Path) -> str:
     lines = ["PersistBench: vehicle multi-object trackers and 3-D detectors on the KITTI tracking benchmark.", "",
              "usage: python run.py [mode=<mode>] [detector=<name>] [tracker=<name>] [key=value ...]",
              "       python run.py -m key=a,b ...      a grid (Hydra multirun); add hydra/launcher=joblib "
-             "hydra.launcher.n_jobs=2", ""]
+             "hydra.launcher.n_jobs=2",
+             "       persistbench ...                  the same command, from any directory (pip install -e .)", ""]
     lines += ["modes (mode=..., default run):"]
     lines += _rows([(name, spec.summary) for name, spec in sorted(registry.modes.items())])
     lines += ["", "detectors (detector=..., default pointrcnn):"]

@@ -128,14 +128,21 @@ def _resolved(params_type: type, values: dict[str, Any]) -> Any:
         return None
 
 
+def _as_declared(value: Any, rule: Any) -> Any:
+    """A command-line value read as YAML (``2022`` an int) converted as Hydra would for a string key."""
+    if rule is not None and rule.kind.base == "str" and not rule.kind.sequence and value is not None:
+        return str(value)
+    return value
+
+
 def plugin_keys(spec: Any, kind: str, conf_dir: Path, overrides: dict[str, Any] | None = None) -> list[KeyHelp]:
     """Every key ``<kind>.<field>`` of plugin ``spec`` (a :class:`framework.api.PluginSpec`), in field order.
 
     ``overrides`` (field → value from the command line) are shown as the value and passed to the
     params' ``resolve()``, so ``tracker=ab3dmot tracker.preset=2022 --help`` shows the 2022 values.
     """
-    overrides = overrides or {}
     declared, docs = rules(spec.params), field_docs(spec.params)
+    overrides = {key: _as_declared(value, declared.get(key)) for key, value in (overrides or {}).items()}
     from_yaml = _yaml_values(conf_dir, kind, spec.name)
     known = {f.name for f in dataclasses.fields(spec.params)}
     resolved = _resolved(spec.params, {k: v for k, v in overrides.items() if k in known})
