@@ -315,8 +315,7 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
     cache = DetectionCache(settings.detection_cache) if settings.detection_cache and detector.cacheable else None
     floor = _FloorDetector(detector, det_spec, settings.detector) if cache is not None else None
     cache_use, cached_seconds = {"computed": 0, "from_cache": 0}, 0.0
-    progress = RunProgress(scenes, settings.progress)  # one bar for the run, or plain lines in a log
-    for sequence, first, end in progress.scenes():
+    for sequence, first, end in (progress := RunProgress(scenes, settings.progress)).scenes():  # one bar a run
         scene = load_scene(root, sequence, first, end, settings.seed)
         info, labels, calibration = scene.info, scene.labels, scene.info.calibration
         pose_sources.add(scene.pose_source)
