@@ -1,5 +1,9 @@
 """PersistBench command line: ``python run.py detector=<name> tracker=<name> [key=value ...]``.
 
+``persistbench ...`` (installed by ``pip install -e .``) is the same command from any directory: both call
+:func:`framework.cli.cli`. ``--help`` lists what can run; ``tracker=<name> --help`` (or ``detector=``)
+lists every key of that plugin with its default, range and meaning.
+
 Modes (``mode=``):
 
 * ``run`` (default): run a detector and a tracker on the chosen scenes, evaluate, write

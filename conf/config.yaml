@@ -8,7 +8,7 @@ defaults:
 
 mode: run                   # run | check | report | paper_table | persistence | lidar_check | detector_check | detector_table | train_detector | tune
 seed: 0                     # seeds every random choice (per sequence: SeedSequence([seed, sequence]))
-progress: true              # progress bars (tqdm); set false in logs
+progress: true              # one bar per run on a terminal, one line per scene in a log; false: neither
 results_dir: results        # where runs and reports go (relative to the working directory)
 debug: false               # true: tracebacks instead of one-line errors (as HYDRA_FULL_ERROR=1)
 force: false                # true: rerun even when metrics.json exists for the same resolved config (hash)

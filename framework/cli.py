@@ -110,12 +110,12 @@ def _one_line(error: BaseException) -> str:
 
 def cli() -> None:
     """``persistbench <args>``: the same as ``python run.py <args>``."""
+    _check_plugin_choice(sys.argv[1:], REGISTRY)
     if {"--help", "-h"} & set(sys.argv[1:]):  # ours, not Hydra's (framework/cli_help.py says why)
         from framework.cli_help import page_for
 
         print(page_for(sys.argv[1:], REGISTRY, CONF_DIR), end="")
         sys.exit(0)
-    _check_plugin_choice(sys.argv[1:], REGISTRY)
     # Hydra would print a composition error over several lines and exit 1; with HYDRA_FULL_ERROR it
     # raises instead, and the error is reported here in one line with exit status 2, like our own.
     # HYDRA_FULL_ERROR=1 set by the user still shows the full traceback.

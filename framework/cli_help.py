@@ -24,7 +24,7 @@ COMMON_SETTINGS = (
     ("dataset.root=<folder>", "a KITTI tracking tree (default: the embedded copy in data/kitti)"),
     ("results_dir=results", "where runs, tables, figures and caches are written (relative to the working "
                             "directory)"),
-    ("progress=false", "plain log lines instead of progress bars"),
+    ("progress=false", "no progress output (else one bar a run on a terminal, a line a scene in a log)"),
     ("force=true", "rerun even when a finished run has the same cache key"),
     ("seed=0", "the seed of every random draw (simulated lidar, subselection)"),
 )
