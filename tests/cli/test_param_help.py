@@ -62,3 +62,10 @@ def test_run_py_prints_the_chosen_plugins_pages_and_the_overview_otherwise() -> 
     assert "  tracker.gate_sigma=4.0    [a finite number > 0]\n" in proc.stdout
     assert "schema" not in proc.stdout and "tracker.name" not in proc.stdout  # internal keys stay hidden
     assert page_for(["--help"], REGISTRY, CONF_DIR).startswith("PersistBench:")
+
+
+def test_a_misspelt_plugin_before_help_is_the_one_line_error() -> None:
+    proc = subprocess.run([sys.executable, "run.py", "tracker=pdfmt", "--help"], cwd=REPO_ROOT, capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.strip() == "error: unknown tracker 'pdfmt'; available trackers: ab3dmot, none, pdfmht"
