@@ -25,7 +25,7 @@ from typing import Any
 
 import yaml
 
-from framework.validation import _show, describe_range, rules
+from framework.validation import describe_range, rules, show_value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,9 +154,9 @@ def plugin_keys(spec: Any, kind: str, conf_dir: Path, overrides: dict[str, Any] 
             value = from_yaml[f.name]
         else:
             value = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        shown = _show(value)
+        shown = show_value(value)
         if value is None and resolved is not None and hasattr(resolved, f.name):
-            shown = f"null (= {_show(getattr(resolved, f.name))} from the preset)"
+            shown = f"null (= {show_value(getattr(resolved, f.name))} from the preset)"
         rule = declared.get(f.name)
         out.append(KeyHelp(f"{kind}.{f.name}", shown, describe_range(rule) if rule else "",
                            " ".join(part for part in (docs.get(f.name, ""),

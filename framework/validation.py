@@ -267,6 +267,11 @@ def _show(value: Any) -> str:
     return repr(value).replace("\n", " ")
 
 
+def show_value(value: Any) -> str:
+    """A value as the command line writes it (``true``, ``null``, ``'2019'``): how ``--help`` shows defaults."""
+    return _show(value)
+
+
 def _reads_typed(text: str) -> bool:
     """Whether ``text`` would read as a number, boolean or null unquoted (so "0.5" the string is shown quoted)."""
     if text.lower() in ("true", "false", "yes", "no", "on", "off", "null", "none", "~"):
