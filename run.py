@@ -37,7 +37,7 @@ Errors in the input (a malformed file, an unknown plugin, a wrong path) end the 
 line on stderr and exit status 2, never a traceback.
 """
 
-from framework.cli import cli
+from framework.cli import REGISTRY, cli, main  # noqa: F401  (scripts and tests use run.REGISTRY and run.main)
 
 if __name__ == "__main__":
     cli()
