@@ -11,6 +11,9 @@ flag away (``--hydra-help``), and ``--cfg job`` prints every key of a run with i
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 from framework.plugins import Registry
 
@@ -19,8 +22,9 @@ COMMON_SETTINGS = (
     ("dataset.scenes=paper", "paper | train | all | [0, 3] | [\"1:181-447\"] (sequence 1, frames 181..446)"),
     ("dataset.lidar=auto", "auto | real | simulated (a stand-in) | none"),
     ("dataset.root=<folder>", "a KITTI tracking tree (default: the embedded copy in data/kitti)"),
-    ("results_dir=results", "where runs, tables, figures and caches are written"),
-    ("progress=false", "plain log lines instead of progress bars"),
+    ("results_dir=results", "where runs, tables, figures and caches are written (relative to the working "
+                            "directory)"),
+    ("progress=false", "no progress output (else one bar a run on a terminal, a line a scene in a log)"),
     ("force=true", "rerun even when a finished run has the same cache key"),
     ("seed=0", "the seed of every random draw (simulated lidar, subselection)"),
 )
@@ -51,7 +55,8 @@ def help_text(registry: Registry, conf_dir: Path) -> str:
     lines = ["PersistBench: vehicle multi-object trackers and 3-D detectors on the KITTI tracking benchmark.", "",
              "usage: python run.py [mode=<mode>] [detector=<name>] [tracker=<name>] [key=value ...]",
              "       python run.py -m key=a,b ...      a grid (Hydra multirun); add hydra/launcher=joblib "
-             "hydra.launcher.n_jobs=2", ""]
+             "hydra.launcher.n_jobs=2",
+             "       persistbench ...                  the same command, from any directory (pip install -e .)", ""]
     lines += ["modes (mode=..., default run):"]
     lines += _rows([(name, spec.summary) for name, spec in sorted(registry.modes.items())])
     lines += ["", "detectors (detector=..., default pointrcnn):"]
@@ -65,6 +70,39 @@ def help_text(registry: Registry, conf_dir: Path) -> str:
     lines += _rows(list(COMMON_SETTINGS))
     lines += ["", "more:",
               *_rows([("python run.py tracker=pdfmht --cfg job", "every key of that run, with its value"),
+                      ("python run.py tracker=pdfmht --help", "every key of that tracker (or detector=<name>): "
+                       "default, range, meaning"),
                       ("python run.py --hydra-help", "Hydra's own options"),
                       ("README.md", "what each result means")])]
     return "\n".join(lines) + "\n"
+
+
+def _value(text: str) -> Any:
+    """A command-line value as Hydra would read it (``true``, ``0.5``, ``[1, 2]``), or the text itself."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def page_for(argv: list[str], registry: Registry, conf_dir: Path) -> str:
+    """What ``run.py <argv> --help`` prints: the plugin pages of the ``detector=``/``tracker=`` choices given
+    (:mod:`framework.param_help`), else the overview (:func:`help_text`).
+
+    ``tracker.<key>=<value>`` arguments are shown as that key's value (and resolve presets).
+    """
+    from framework.param_help import plugin_page
+
+    pages = []
+    for kind, table in (("detector", registry.detectors), ("tracker", registry.trackers)):
+        overrides = {}
+        for arg in (a.lstrip("+") for a in argv if "=" in a):
+            key, value = arg.split("=", 1)
+            if key.startswith(f"{kind}.") and "." not in key[len(kind) + 1:]:
+                overrides[key[len(kind) + 1:]] = _value(value)
+        for arg in argv:
+            if arg.startswith(f"{kind}="):
+                for name in arg.split("=", 1)[1].split(","):
+                    if name in table:
+                        pages.append(plugin_page(table[name], kind, conf_dir, overrides))
+    return "\n".join(pages) if pages else help_text(registry, conf_dir)
