@@ -35,7 +35,7 @@ from framework.kitti.layout import TRAIN_SEQUENCES
 #: Metrics kept from a held-out re-scoring (what the tables and the bootstrap read).
 HELDOUT_KEYS = ("mota", "motp", "hota", "deta", "assa", "idf1", "clear_mota", "clear_id_switches", "id_switches",
                 "recall", "precision", "threshold", "threshold_policy", "tp", "fp", "fn", "n_gt", "per_scene",
-                "per_block")
+                "per_scene_sums", "per_block")
 
 
 # --------------------------------------------------------------------------------------------------

@@ -37,8 +37,11 @@ def run_mode(cfg: DictConfig, context: ModeContext) -> None:
     (output_dir / "failed.json").unlink(missing_ok=True)  # a rerun replaces an earlier failure
     metrics = execute(plan)
     print(f"{label}: MOTA {metrics['mota']:.1f}  MOTP {metrics['motp']:.1f}  HOTA {metrics['hota']:.1f}  "
-          f"IDF1 {metrics['idf1']:.1f}  IDS {metrics['id_switches']}  n_gt {metrics['n_gt']}  "
-          f"tracker {metrics['tracker_fps']:.0f} frames/s  -> {settings.output_dir}")
+          f"IDF1 {metrics['idf1']:.1f}  IDS {metrics['clear_id_switches']} (CLEAR; paper {metrics['id_switches']})  "
+          f"n_gt {metrics['n_gt']}  tracker {metrics['tracker_fps']:.0f} frames/s  -> {settings.output_dir}")
+    from framework.evaluation.scene_results import per_scene_console
+
+    print(per_scene_console(metrics), flush=True)
 
 
 def report_mode(cfg: DictConfig, context: ModeContext) -> None:

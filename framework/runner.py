@@ -374,6 +374,10 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
     })
     atomic_write_text(out / "curves.csv", curves.to_csv(index=False))
     atomic_write_text(out / "prediction_curves.csv", pred_curves.to_csv(index=False))
+    from framework.evaluation.scene_results import per_scene_markdown
+
+    atomic_write_text(out / "per_scene.md", f"# Per-scene results: {trk_spec.name} on {det_spec.name}\n\n"
+                                            + per_scene_markdown(metrics))
     label = f"{trk_spec.name}{'-' + settings.variant if settings.variant else ''}"
     from framework.reports.plots import four_panel  # matplotlib: imported when the figure is drawn, not at start-up
 

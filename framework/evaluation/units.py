@@ -1,4 +1,7 @@
-"""Per-unit counts of a run (``metrics.json["per_scene"]`` and ``["per_block"]``), for the bootstrap intervals.
+"""Per-unit counts of a run (``metrics.json["per_scene_sums"]`` and ``["per_block"]``), for the bootstrap intervals.
+
+(Runs written before per-scene results existed stored the scene sums under ``per_scene``; that key now holds
+the readable per-scene table of :mod:`framework.evaluation.scene_results`, and the readers accept both.)
 
 The headline MOTA and HOTA of a run are ratios of sums over the evaluated frames. Both keep exactly the
 same value when their sums are first taken over *units* (scenes, or blocks of frames within a scene) and
@@ -151,7 +154,7 @@ def _lists(values: dict[str, Any]) -> dict[str, Any]:
 def unit_counts(scenes: Sequence[Any], matches: Sequence[Sequence[FrameMatches]], records: Sequence[Records],
                 standard: Sequence[SequenceMatches], hota_parts: Sequence[dict[str, Any]], threshold: float
                 ) -> dict[str, dict[str, Any]]:
-    """``{"per_scene": ..., "per_block": ...}`` of one evaluation (column lists, one entry per unit).
+    """``{"per_scene_sums": ..., "per_block": ...}`` of one evaluation (column lists, one entry per unit).
 
     Parameters
     ----------
@@ -193,7 +196,7 @@ def unit_counts(scenes: Sequence[Any], matches: Sequence[Sequence[FrameMatches]]
                 per_block = np.zeros((n_blocks, len(ALPHAS)), sums[key].dtype)
                 np.add.at(per_block, block, sums[key])
                 block_cols[key] += per_block.tolist()
-    return {"per_scene": {"note": UNIT_NOTE, **scene_cols},
+    return {"per_scene_sums": {"note": UNIT_NOTE, **scene_cols},
             "per_block": {"note": UNIT_NOTE, "block_frames": BLOCK_FRAMES, **_lists(block_cols)}}
 
 
@@ -222,7 +225,7 @@ def hota_from_sums(tp: NDArray, fn: NDArray, fp: NDArray, assa_sum: NDArray, key
 
 
 def recombine(units: dict[str, Any], key: str) -> float:
-    """``key`` (``mota``, ``hota``, ``deta`` or ``assa``) of the sum of every unit of ``per_scene`` / ``per_block``."""
+    """``key`` (``mota``, ``hota``, ``deta``, ``assa``) summed over every unit of ``per_scene_sums`` / ``per_block``."""
     if key == "mota":
         return float(mota_from_counts(*(np.sum(units[k]) for k in ("n_gt", "tp", "fp", "ids"))))
     sums = [np.sum(np.asarray(units[k]), axis=0) for k in HOTA_FIELDS]

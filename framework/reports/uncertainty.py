@@ -1,7 +1,7 @@
 """95 % bootstrap intervals of a run's MOTA / HOTA and of paired differences between runs, with verdicts.
 
 Every run stores the sums behind its MOTA and HOTA per scene and per block of frames
-(``metrics.json["per_scene"]``, ``["per_block"]``; :mod:`framework.evaluation.units`). A bootstrap resample
+(``metrics.json["per_scene_sums"]``, ``["per_block"]``; :mod:`framework.evaluation.units`). A bootstrap resample
 draws units with replacement, sums their counts with the multiplicity drawn and recomputes the metric
 from the sums (MOTA and HOTA are ratios of sums, so this is exactly how the run's own number is made
 from all its units). The 95 % interval is the 2.5 and 97.5 percentiles of :data:`N_BOOT` resamples.
@@ -105,7 +105,8 @@ def _units(metrics: dict[str, Any], key: str) -> tuple[str, dict[str, Any]] | No
     """("scenes" | "blocks", the unit columns) a run's interval of ``key`` resamples, or None without counts."""
     if key not in KEYS:
         raise ValueError(f"no interval for {key!r}; one of {', '.join(KEYS)}")
-    scenes, blocks = metrics.get("per_scene"), metrics.get("per_block")
+    scenes = metrics.get("per_scene_sums", metrics.get("per_scene"))  # runs before per-scene results: per_scene
+    blocks = metrics.get("per_block")
     needs = ("n_gt", "tp", "fp", "ids") if key == "mota" else HOTA_FIELDS
     if isinstance(scenes, dict) and len(scenes.get("sequence", [])) >= MIN_SCENES:
         return ("scenes", scenes) if _complete(scenes, needs) else None

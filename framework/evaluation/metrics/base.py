@@ -15,6 +15,7 @@ from functools import cached_property
 from typing import Any
 
 from framework.estimates import EstimateTable
+from framework.evaluation.metrics.clear import clear_metrics
 from framework.evaluation.metrics.data import SequenceMatches
 from framework.evaluation.metrics.hota import hota_metrics
 from framework.evaluation.metrics.paper import Curves, Records
@@ -76,6 +77,11 @@ class MetricInputs:
     def hota_parts(self) -> list[dict[str, Any]]:
         """:func:`hota_metrics` of each scene, computed once: the HOTA metric and the per-unit sums both use it."""
         return [hota_metrics(s) for s in self.standard]
+
+    @cached_property
+    def clear_parts(self) -> list[dict[str, Any]]:
+        """:func:`clear_metrics` of each scene, computed once: the CLEAR metric and the per-scene results use it."""
+        return [clear_metrics(s, self.params.iou_threshold) for s in self.standard]
 
 
 @dataclass(frozen=True)

@@ -14,9 +14,10 @@ from typing import Any
 
 from framework.errors import ConfigError, PluginError
 from framework.evaluation.metrics.base import MetricInputs, MetricSpec
-from framework.evaluation.metrics.clear import clear_metrics, combine_clear
+from framework.evaluation.metrics.clear import combine_clear
 from framework.evaluation.metrics.hota import combine_hota
 from framework.evaluation.metrics.identity import combine_identity, identity_metrics
+from framework.evaluation.scene_results import scene_results
 from framework.evaluation.units import unit_counts
 
 PAPER_KEYS = ("n_gt", "n_vehicles", "mota", "motp", "threshold", "recall", "precision", "id_switches", "tp", "fp",
@@ -36,7 +37,7 @@ def paper_metric(inputs: MetricInputs) -> dict[str, Any]:
 
 def clear_metric(inputs: MetricInputs) -> dict[str, Any]:
     """Standard CLEAR MOT beside the paper's (last-matched ID switches at the same threshold)."""
-    clear = combine_clear([clear_metrics(s, inputs.params.iou_threshold) for s in inputs.standard])
+    clear = combine_clear(inputs.clear_parts)
     return {"clear_mota": 100.0 * float(clear["MOTA"]), "clear_motp": 100.0 * float(clear["MOTP"]),
             "clear_id_switches": int(clear["IDSW"])}
 
@@ -55,9 +56,9 @@ def identity_metric(inputs: MetricInputs) -> dict[str, Any]:
 
 
 def units_metric(inputs: MetricInputs) -> dict[str, Any]:
-    """The per-scene and per-block sums behind MOTA and HOTA, for the bootstrap intervals.
+    """The per-scene results and the per-scene and per-block sums behind MOTA and HOTA (bootstrap intervals).
 
-    See :mod:`framework.evaluation.units`.
+    See :mod:`framework.evaluation.scene_results` and :mod:`framework.evaluation.units`.
 
     ``best_operating_point`` reports nothing (tp = fp = 0) when no threshold gives a positive MOTA: then
     nothing is kept. A fixed threshold keeps what it keeps, even nothing.
@@ -66,7 +67,8 @@ def units_metric(inputs: MetricInputs) -> dict[str, Any]:
     kept = best["threshold"] if best["tp"] + best["fp"] > 0 else float("inf")
     if inputs.fixed_threshold is not None:
         kept = float(inputs.fixed_threshold)
-    return unit_counts(inputs.scenes, inputs.matches, inputs.records, inputs.standard, inputs.hota_parts, kept)
+    units = unit_counts(inputs.scenes, inputs.matches, inputs.records, inputs.standard, inputs.hota_parts, kept)
+    return {"per_scene": scene_results(inputs, kept), **units}
 
 
 def prediction_metric(inputs: MetricInputs) -> dict[str, Any]:
@@ -84,7 +86,8 @@ FRAMEWORK_METRICS = [
     MetricSpec("clear", clear_metric, ("clear_mota", "clear_motp", "clear_id_switches"), "standard CLEAR MOT"),
     MetricSpec("hota", hota_metric, ("hota", "deta", "assa"), "HOTA, DetA, AssA"),
     MetricSpec("identity", identity_metric, ("idf1",), "IDF1"),
-    MetricSpec("units", units_metric, ("per_scene", "per_block"), "per-scene and per-block sums (bootstrap)"),
+    MetricSpec("units", units_metric, ("per_scene", "per_scene_sums", "per_block"),
+               "per-scene results; per-scene and per-block sums (bootstrap)"),
     MetricSpec("prediction", prediction_metric, ("prediction_n_gt", "prediction_max_recall"),
                "prediction ground truths and best recall"),
 ]
