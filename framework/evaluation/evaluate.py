@@ -65,8 +65,11 @@ def _standard_inputs(matches: list[FrameMatches], threshold: float) -> SequenceM
     return SequenceMatches.from_arrays(gt_ids, trk_ids, sims)
 
 
-#: Points of the sweep at which the CLEAR ID switches are counted (panel 3): evenly spaced in recall.
-CLEAR_CURVE_POINTS = 40
+#: Points of the sweep at which the CLEAR ID switches are counted (panel 3), evenly spaced in recall from
+#: :data:`CLEAR_CURVE_FROM` (the figure's left edge) to the highest recall: each costs a whole CLEAR evaluation
+#: (about 60 ms on the paper scenes), 24 of them keep the run's evaluation within 2 s of what it was.
+CLEAR_CURVE_POINTS = 24
+CLEAR_CURVE_FROM = 0.4
 
 
 def clear_switch_curve(inputs: MetricInputs, points: int = CLEAR_CURVE_POINTS) -> NDArray[np.float64]:
@@ -74,14 +77,15 @@ def clear_switch_curve(inputs: MetricInputs, points: int = CLEAR_CURVE_POINTS) -
 
     Why sampled: CLEAR matches frame by frame with a memory of earlier matches, so unlike the paper's count it
     cannot be accumulated along the sweep; each point is a whole CLEAR evaluation. The points are the first
-    of the sweep at ``points`` recalls evenly spaced up to the highest, plus the run's operating point (where the
-    value equals ``metrics["clear_id_switches"]``) and the last point.
+    of the sweep at ``points`` recalls evenly spaced from :data:`CLEAR_CURVE_FROM` to the highest, plus the run's
+    operating point (where the value equals ``metrics["clear_id_switches"]``) and the last point.
     """
     curves = inputs.curves
     out = np.full(len(curves.threshold), np.nan)
     if len(out) == 0:
         return out
-    wanted = np.linspace(0.0, float(curves.recall.max()), points)
+    top = float(curves.recall.max())
+    wanted = np.linspace(min(CLEAR_CURVE_FROM, top), top, points)
     chosen = set(np.searchsorted(curves.recall, wanted, side="left").clip(0, len(out) - 1).tolist())
     chosen.add(len(out) - 1)
     above = np.flatnonzero(curves.threshold >= inputs.operating_point["threshold"])  # as operating_point_at
