@@ -378,8 +378,10 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
 
     atomic_write_text(out / "per_scene.md", f"# Per-scene results: {trk_spec.name} on {det_spec.name}\n\n"
                                             + per_scene_markdown(metrics))
-    label = f"{trk_spec.name}{'-' + settings.variant if settings.variant else ''}"
+    from framework.reports.names import run_name
     from framework.reports.plots import four_panel  # matplotlib: imported when the figure is drawn, not at start-up
+
+    label = run_name(metrics)
 
     four_panel({label: (curves, pred_curves)}, out / "four_panel.png",
                title=f"{det_spec.name}: {detector.provenance}")

@@ -18,6 +18,7 @@ import pandas as pd
 
 from framework.evaluation.units import BLOCK_FRAMES, MIN_SCENES
 from framework.io import atomic_write_text
+from framework.reports.names import run_name
 from framework.reports.plots import four_panel
 from framework.reports.uncertainty import N_BOOT, SEED, interval
 
@@ -202,9 +203,7 @@ def draw_figures(runs: list[tuple[Path, dict]], results_dir: Path) -> None:
         for run_dir, m in runs:
             if m["detector"] not in members or not (run_dir / "curves.csv").is_file():
                 continue
-            label = m["tracker"] + (f" {m['variant']}" if m.get("variant") else "")
-            if len(members) > 1:
-                label = f"{m['detector']} {label}"
+            label = run_name(m, with_detector=len(members) > 1)
             if label in curves:
                 label += f" [{run_dir.name}]"
             pred_path = run_dir / "prediction_curves.csv"
