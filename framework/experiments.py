@@ -6,8 +6,9 @@ API. It prints "run k of N done" as runs finish (N counted from the sweep overri
 ``glob(...)`` over ``conf/row``), and when ``+experiment=paper_table`` ends it writes
 ``results/paper_table.{md,csv,tex}`` and the per-block figures.
 
-Progress across processes: each finished job drops an empty marker in ``<sweep dir>/.progress``
-(cleared when the grid starts), so joblib workers and Slurm jobs count the same way.
+Progress across processes: each finished job drops a marker in ``<sweep dir>/.progress`` (cleared when the
+grid starts) holding its run directory and overrides, so joblib workers and Slurm jobs count the same way,
+and the grid's end can print (and write to ``<sweep dir>/summary.md``) a table of exactly its own runs.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from framework.io import atomic_write_text
 from framework.rows import CONF_ROW
 
 log = logging.getLogger("persistbench")
@@ -155,7 +157,9 @@ class MultirunReport(Callback):
         try:
             marks = Path(config.hydra.sweep.dir) / ".progress"
             marks.mkdir(parents=True, exist_ok=True)
-            (marks / f"{num}").touch()
+            mark = {"dir": str(OmegaConf.select(config, "hydra.runtime.output_dir", default="") or ""),
+                    "overrides": _run_overrides(OmegaConf.select(config, "hydra.overrides.task", default=None))}
+            atomic_write_text(marks / f"{num}", json.dumps(mark))
             done = len(list(marks.glob("*")))
         except OSError:
             return
@@ -170,6 +174,7 @@ class MultirunReport(Callback):
         seconds = time.perf_counter() - getattr(self, "_start", time.perf_counter())
         failed = failures_of_grid(Path(config.hydra.sweep.dir), grid_id())
         print(f"multirun: finished in {seconds:.0f} s, {len(failed)} failed run(s)", flush=True)
+        _print_summary(Path(config.hydra.sweep.dir))
         if _is_experiment(config, "real_vs_sim"):
             from framework.reports.real_vs_sim import to_markdown as real_vs_sim_markdown
             from framework.reports.real_vs_sim import write_real_vs_sim
@@ -188,3 +193,67 @@ class MultirunReport(Callback):
             for path in failed:
                 print(f"multirun: FAILED {path.parent}: {json.loads(path.read_text()).get('error')}", flush=True)
             sys.exit(1)  # finished runs are kept; rerunning the command redoes only the failed and missing ones
+
+
+#: Overrides that say where or how a run is shown, not what it runs: left out of the summary table.
+_NOT_OF_THE_RUN = ("results_dir", "progress", "force", "hydra.")
+
+
+def _run_overrides(task: Any) -> str:
+    """A job's command-line overrides that describe the run, space-separated."""
+    items = [str(x) for x in (task or [])]
+    return " ".join(x for x in items if not x.lstrip("+~").startswith(_NOT_OF_THE_RUN))
+
+
+def grid_runs(sweep_dir: Path) -> list[dict[str, Any]]:
+    """The runs of the grid that just ended, in job order, from its ``.progress`` markers.
+
+    Each is ``{"num", "dir", "overrides", "metrics"}`` (``metrics`` None for a failed or unreadable run).
+    """
+    runs = []
+    marks = Path(sweep_dir) / ".progress"
+    for path in sorted(marks.glob("*"), key=lambda p: (len(p.name), p.name)):
+        try:
+            mark = json.loads(path.read_text() or "{}")
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            mark = {}
+        metrics = None
+        run_dir = Path(mark["dir"]) if mark.get("dir") else None
+        if run_dir is not None and (run_dir / "metrics.json").is_file():
+            try:
+                metrics = json.loads((run_dir / "metrics.json").read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+                metrics = None
+        runs.append({"num": path.name, "dir": run_dir, "overrides": mark.get("overrides", ""), "metrics": metrics})
+    return runs
+
+
+def summary_markdown(runs: list[dict[str, Any]]) -> str:
+    """The grid's summary: one row per run (detector/tracker, overrides, MOTA, HOTA, IDF1, CLEAR IDS, n_gt)."""
+    lines = ["| run | overrides | MOTA | HOTA | IDF1 | CLEAR IDS | n_gt |", "|---|---|---|---|---|---|---|"]
+    for run in runs:
+        m = run["metrics"]
+        overrides = f"`{run['overrides']}`" if run["overrides"] else ""
+        if m is None:
+            name = run["dir"].relative_to(run["dir"].parents[1]) if run["dir"] is not None else f"job {run['num']}"
+            lines.append(f"| {name} | {overrides} | FAILED | | | | |")
+            continue
+        name = f"{m.get('detector')}/{m.get('tracker')}"
+        cells = [f"{m.get(k, float('nan')):.1f}" for k in ("mota", "hota", "idf1")]
+        lines.append(f"| {name} | {overrides} | {' | '.join(cells)} | {m.get('clear_id_switches', '')} | "
+                     f"{m.get('n_gt', '')} |")
+    return "\n".join(lines) + "\n"
+
+
+def _print_summary(sweep_dir: Path) -> None:
+    """Print the grid's summary table and write it to ``<sweep dir>/summary.md`` (nothing for an empty grid)."""
+    try:
+        runs = grid_runs(sweep_dir)
+        if not runs:
+            return
+        table = summary_markdown(runs)
+        atomic_write_text(Path(sweep_dir) / "summary.md", table)
+    except OSError as error:
+        log.warning("multirun summary not written: %s", error)
+        return
+    print(table + f"multirun summary -> {Path(sweep_dir) / 'summary.md'}", flush=True)
