@@ -21,6 +21,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
+from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from framework.io import atomic_save
@@ -81,7 +82,16 @@ def _switch_axis(ax: plt.Axes, tops: dict[str, float]) -> None:
 
 def four_panel(curves: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], path: Path, title: str = "",
                notes: str = "") -> None:
-    """Draw one four-panel figure; ``curves`` maps a legend name to (curves, prediction curves)."""
+    """Draw one four-panel figure into ``path``; ``curves`` maps a legend name to (curves, prediction curves)."""
+    fig = draw_four_panel(curves, title, notes)
+    # zlib level 1: a larger file than the default 6, written several times faster (the PNG is every run's)
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, pil_kwargs={"compress_level": 1}))
+    plt.close(fig)
+
+
+def draw_four_panel(curves: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], title: str = "",
+                    notes: str = "") -> Figure:
+    """The figure of :func:`four_panel`, not saved (the caller closes it)."""
     fig, axes = plt.subplots(1, 4, figsize=(18, 4.9), constrained_layout=True)
     top_switches: dict[str, float] = {}
     no_predictions: list[str] = []
@@ -125,6 +135,4 @@ def four_panel(curves: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], path
     wrapped = "\n".join(textwrap.wrap(notes, 220)) if notes else ""
     caption = "\n".join(textwrap.wrap(CAPTION, 220))
     fig.suptitle(title + (f"\n{wrapped}" if wrapped else "") + f"\n{caption}", fontsize=9)
-    # zlib level 1: a larger file than the default 6, written several times faster (the PNG is every run's)
-    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, pil_kwargs={"compress_level": 1}))
-    plt.close(fig)
+    return fig

@@ -17,7 +17,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from framework.config import CONF_DIR, REPO_ROOT, config_hash, register_configs
-from framework.experiments import count_jobs
+from framework.experiments import count_jobs, grid_runs, summary_markdown
 from framework.plugins import build_registry
 from framework.reports.paper_table import PAPER_N_GT, check_gaps
 from framework.rows import CONF_ROW
@@ -225,3 +225,27 @@ def test_a_failing_run_does_not_stop_or_spoil_the_grid(tmp_path: Path) -> None:
     assert "0099" in failure and "label" in failure
     assert "0099" in (bad / "run.log").read_text()
     assert not (bad / "metrics.json").exists()
+    # the grid's summary: both of its runs, in job order, the failed one marked, printed and written
+    summary = (tmp_path / "runs" / "summary.md").read_text()
+    rows = summary.splitlines()[2:]
+    assert len(rows) == 2 and summary in out
+    assert rows[0].startswith("| pointrcnn/none | `") and rows[0].endswith(" | 210 |")
+    assert "FAILED" in rows[1] and "dataset.scenes=[99]" in rows[1]
+
+
+def test_summary_lists_exactly_the_grids_runs(tmp_path: Path) -> None:
+    """Markers name each job's run directory; a run outside the grid (no marker) is not in its table."""
+    marks = tmp_path / ".progress"
+    marks.mkdir()
+    for num, (name, mota) in enumerate([("a", 80.25), ("b", 61.0)]):
+        run = tmp_path / "pointrcnn" / name
+        run.mkdir(parents=True)
+        (run / "metrics.json").write_text(json.dumps({"detector": "pointrcnn", "tracker": name, "mota": mota,
+                                                      "hota": 70.0, "idf1": 75.0, "clear_id_switches": 3 + num,
+                                                      "n_gt": 100}))
+        (marks / str(num)).write_text(json.dumps({"dir": str(run), "overrides": f"tracker={name}"}))
+    (tmp_path / "pointrcnn" / "c").mkdir()
+    (tmp_path / "pointrcnn" / "c" / "metrics.json").write_text("{}")
+    table = summary_markdown(grid_runs(tmp_path)).splitlines()
+    assert table[2:] == ["| pointrcnn/a | `tracker=a` | 80.2 | 70.0 | 75.0 | 3 | 100 |",
+                         "| pointrcnn/b | `tracker=b` | 61.0 | 70.0 | 75.0 | 4 | 100 |"]

@@ -1,4 +1,4 @@
-"""Per-unit counts (metrics["per_scene"], ["per_block"]): they recombine to the run's own MOTA and HOTA exactly."""
+"""Per-unit counts (metrics["per_scene_sums"], ["per_block"]): they recombine to the run's own MOTA and HOTA exactly."""
 
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ def real_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 def test_per_scene_and_per_block_recombine_to_the_headline_numbers(real_run: dict) -> None:
     m = real_run
-    scenes, blocks = m["per_scene"], m["per_block"]
+    scenes, blocks = m["per_scene_sums"], m["per_block"]
     assert recombine(scenes, "mota") == m["mota"]  # bit-identical: the same integer expression as the sweep
     assert recombine(blocks, "mota") == m["mota"]
     for key in ("hota", "deta", "assa"):
@@ -61,7 +61,7 @@ def test_per_scene_and_per_block_recombine_to_the_headline_numbers(real_run: dic
 
 
 def test_blocks_tile_each_scene_and_add_up_to_it(real_run: dict) -> None:
-    scenes, blocks = real_run["per_scene"], real_run["per_block"]
+    scenes, blocks = real_run["per_scene_sums"], real_run["per_block"]
     assert blocks["block_frames"] == BLOCK_FRAMES
     for i, sequence in enumerate(scenes["sequence"]):
         mine = [j for j, s in enumerate(blocks["sequence"]) if s == sequence]
@@ -81,7 +81,7 @@ def test_blocks_tile_each_scene_and_add_up_to_it(real_run: dict) -> None:
 def test_golden_sequence_counts_at_the_best_threshold() -> None:
     """The three-frame golden sequence: best MOTA 4/6 at τ = 0.8 (TP 4, FP 0, FN 2, no switch)."""
     metrics, _, _ = evaluate_scenes([SceneData(0, 0, 3, LABELS, CALIB, ESTIMATES)], PARAMS)
-    scenes = metrics["per_scene"]
+    scenes = metrics["per_scene_sums"]
     assert {k: scenes[k] for k in MOTA_FIELDS} == {"n_gt": [6], "tp": [4], "fp": [0], "fn": [2], "ids": [0]}
     assert recombine(scenes, "mota") == metrics["mota"] == pytest.approx(100 * 4 / 6)
 
@@ -91,16 +91,16 @@ def test_a_run_reporting_nothing_has_zero_counts() -> None:
     false_only = table([(f, 7, car(40.0, 8.0), 0.9) for f in range(3)])
     metrics, _, _ = evaluate_scenes([SceneData(0, 0, 3, LABELS, CALIB, false_only)], PARAMS)
     assert metrics["mota"] == 0.0
-    assert {k: metrics["per_scene"][k] for k in ("tp", "fp", "ids")} == {"tp": [0], "fp": [0], "ids": [0]}
-    assert recombine(metrics["per_scene"], "mota") == 0.0
+    assert {k: metrics["per_scene_sums"][k] for k in ("tp", "fp", "ids")} == {"tp": [0], "fp": [0], "ids": [0]}
+    assert recombine(metrics["per_scene_sums"], "mota") == 0.0
 
 
 def test_many_scenes_store_block_mota_counts_only() -> None:
     scenes = [SceneData(s, 0, 3, LABELS, CALIB, ESTIMATES) for s in range(MIN_SCENES)]
     metrics, _, _ = evaluate_scenes(scenes, PARAMS)
     assert not any(k in metrics["per_block"] for k in HOTA_FIELDS)
-    assert all(k in metrics["per_scene"] for k in HOTA_FIELDS)
-    assert recombine(metrics["per_scene"], "hota") == metrics["hota"]
+    assert all(k in metrics["per_scene_sums"] for k in HOTA_FIELDS)
+    assert recombine(metrics["per_scene_sums"], "hota") == metrics["hota"]
     assert recombine(metrics["per_block"], "mota") == metrics["mota"]
 
 
@@ -126,5 +126,5 @@ def test_frame_hota_sums_add_up_to_hota_metrics(seed: int) -> None:
 def test_units_are_json_numbers(real_run: dict, tmp_path: Path) -> None:
     """metrics.json holds plain lists (written and read back unchanged)."""
     path = tmp_path / "m.json"
-    path.write_text(json.dumps({k: real_run[k] for k in ("per_scene", "per_block")}))
-    assert json.loads(path.read_text())["per_scene"] == real_run["per_scene"]
+    path.write_text(json.dumps({k: real_run[k] for k in ("per_scene_sums", "per_block")}))
+    assert json.loads(path.read_text())["per_scene_sums"] == real_run["per_scene_sums"]

@@ -49,9 +49,9 @@ def test_a_fixed_threshold_scores_what_the_curves_say(threshold: float) -> None:
     fixed, curves, _ = evaluate_scenes(scenes, EvalParams(), threshold=threshold)
     assert fixed["threshold"] == threshold and fixed["threshold_policy"] == "fixed"
     assert fixed["mota"] == pytest.approx(heldout.mota_at_threshold(curves, threshold), abs=1e-12)
-    assert recombine(fixed["per_scene"], "mota") == pytest.approx(fixed["mota"], abs=1e-12)
-    assert recombine(fixed["per_scene"], "hota") == pytest.approx(fixed["hota"], abs=1e-9)
-    assert sum(fixed["per_scene"]["tp"]) == fixed["tp"] and sum(fixed["per_scene"]["fp"]) == fixed["fp"]
+    assert recombine(fixed["per_scene_sums"], "mota") == pytest.approx(fixed["mota"], abs=1e-12)
+    assert recombine(fixed["per_scene_sums"], "hota") == pytest.approx(fixed["hota"], abs=1e-9)
+    assert sum(fixed["per_scene_sums"]["tp"]) == fixed["tp"] and sum(fixed["per_scene_sums"]["fp"]) == fixed["fp"]
 
 
 def test_the_default_is_unchanged_and_the_best_threshold_reproduces_it() -> None:
@@ -59,7 +59,8 @@ def test_the_default_is_unchanged_and_the_best_threshold_reproduces_it() -> None
     best, _, _ = evaluate_scenes(scenes, EvalParams())
     assert "threshold_policy" not in best and best["mota"] == pytest.approx(100 * 4 / 6)  # 4 TP, 0 FP at τ = 0.8
     fixed, _, _ = evaluate_scenes(scenes, EvalParams(), threshold=best["threshold"])
-    for key in ("mota", "motp", "hota", "idf1", "clear_mota", "tp", "fp", "fn", "id_switches", "per_scene"):
+    for key in ("mota", "motp", "hota", "idf1", "clear_mota", "tp", "fp", "fn", "id_switches", "per_scene",
+                "per_scene_sums"):
         assert fixed[key] == best[key], key
     low, _, _ = evaluate_scenes(scenes, EvalParams(), threshold=0.0)  # everything kept: below the best
     assert low["mota"] == pytest.approx(100 * (2 * 5 - 8 - 1) / 6)  # 5 TP of 8 kept, 1 switch
@@ -209,7 +210,7 @@ def test_the_heldout_mota_is_the_test_run_rescored_at_the_train_threshold(tmp_pa
     assert row["heldout_mota_low"] < row["heldout_mota"] < row["heldout_mota_high"]
     assert row["heldout_hota"] == pytest.approx(direct["hota"], abs=1e-12)
     (cache,) = (tmp_path / "results" / "heldout").glob("*.json")
-    assert json.loads(cache.read_text())["metrics"]["per_scene"] == direct["per_scene"]
+    assert json.loads(cache.read_text())["metrics"]["per_scene_sums"] == direct["per_scene_sums"]
     again = _heldout_row(tmp_path / "results", rescore=True)
     assert again["heldout_mota"] == row["heldout_mota"] and again["heldout_mota_low"] == row["heldout_mota_low"]
 
