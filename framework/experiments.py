@@ -229,7 +229,8 @@ def grid_runs(sweep_dir: Path) -> list[dict[str, Any]]:
 
 
 def summary_markdown(runs: list[dict[str, Any]]) -> str:
-    """The grid's summary: one row per run (detector/tracker, overrides, MOTA, HOTA, IDF1, CLEAR IDS, n_gt)."""
+    """The grid's summary: one row per run (detector/tracker[-variant], overrides, MOTA, HOTA, IDF1, CLEAR IDS,
+    n_gt)."""
     lines = ["| run | overrides | MOTA | HOTA | IDF1 | CLEAR IDS | n_gt |", "|---|---|---|---|---|---|---|"]
     for run in runs:
         m = run["metrics"]
@@ -238,7 +239,7 @@ def summary_markdown(runs: list[dict[str, Any]]) -> str:
             name = run["dir"].relative_to(run["dir"].parents[1]) if run["dir"] is not None else f"job {run['num']}"
             lines.append(f"| {name} | {overrides} | FAILED | | | | |")
             continue
-        name = f"{m.get('detector')}/{m.get('tracker')}"
+        name = f"{m.get('detector')}/{m.get('tracker')}" + (f"-{m['variant']}" if m.get("variant") else "")
         cells = [f"{m.get(k, float('nan')):.1f}" for k in ("mota", "hota", "idf1")]
         lines.append(f"| {name} | {overrides} | {' | '.join(cells)} | {m.get('clear_id_switches', '')} | "
                      f"{m.get('n_gt', '')} |")

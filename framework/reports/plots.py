@@ -129,8 +129,9 @@ def draw_four_panel(curves: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]],
                      color="0.35")
     handles, labels = axes[0].get_legend_handles_labels()
     if handles:
-        fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 3), fontsize=9,
-                   frameon=False, handlelength=3.5)
+        columns = 2 if len(labels) == 4 else min(len(labels), 3)  # four entries: two even rows
+        fig.legend(handles, labels, loc="outside lower center", ncol=columns, fontsize=9, frameon=False,
+                   handlelength=3.5)
     # provenance lines can be long (stand-ins are spelled out): wrap them instead of clipping them
     wrapped = "\n".join(textwrap.wrap(notes, 220)) if notes else ""
     caption = "\n".join(textwrap.wrap(CAPTION, 220))
