@@ -25,11 +25,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
 
 from framework.estimates import EstimateTable
+from framework.evaluation.clear_curve import clear_switch_curve
 from framework.evaluation.metrics.base import MetricInputs, MetricSpec, SceneData
-from framework.evaluation.metrics.clear import clear_metrics
 from framework.evaluation.metrics.data import SequenceMatches
 from framework.evaluation.metrics.paper import (
     Curves,
@@ -45,8 +44,7 @@ from framework.evaluation.prepare import EvalParams, FrameMatches, match_sequenc
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["SceneData", "clear_switch_curve", "evaluate_scenes",
-           "load_run_scenes", "operating_point_at", "prepare_inputs", "rescore_at",
+__all__ = ["SceneData", "evaluate_scenes", "load_run_scenes", "operating_point_at", "prepare_inputs", "rescore_at",
            "score_scenes"]
 
 
@@ -63,38 +61,6 @@ def _standard_inputs(matches: list[FrameMatches], threshold: float) -> SequenceM
         trk_ids.append(m.est_track_id[keep])
         sims.append(m.iou_scored[:, keep])
     return SequenceMatches.from_arrays(gt_ids, trk_ids, sims)
-
-
-#: Points of the sweep at which the CLEAR ID switches are counted (panel 3), evenly spaced in recall from
-#: :data:`CLEAR_CURVE_FROM` (the figure's left edge) to the highest recall: each costs a whole CLEAR evaluation
-#: (about 60 ms on the paper scenes), 24 of them keep the run's evaluation within 2 s of what it was.
-CLEAR_CURVE_POINTS = 24
-CLEAR_CURVE_FROM = 0.4
-
-
-def clear_switch_curve(inputs: MetricInputs, points: int = CLEAR_CURVE_POINTS) -> NDArray[np.float64]:
-    """CLEAR ID switches (last-matched, all scenes) at about ``points`` thresholds of the sweep, NaN elsewhere.
-
-    Why sampled: CLEAR matches frame by frame with a memory of earlier matches, so unlike the paper's count it
-    cannot be accumulated along the sweep; each point is a whole CLEAR evaluation. The points are the first
-    of the sweep at ``points`` recalls evenly spaced from :data:`CLEAR_CURVE_FROM` to the highest, plus the run's
-    operating point (where the value equals ``metrics["clear_id_switches"]``) and the last point.
-    """
-    curves = inputs.curves
-    out = np.full(len(curves.threshold), np.nan)
-    if len(out) == 0:
-        return out
-    top = float(curves.recall.max())
-    wanted = np.linspace(min(CLEAR_CURVE_FROM, top), top, points)
-    chosen = set(np.searchsorted(curves.recall, wanted, side="left").clip(0, len(out) - 1).tolist())
-    chosen.add(len(out) - 1)
-    above = np.flatnonzero(curves.threshold >= inputs.operating_point["threshold"])  # as operating_point_at
-    if len(above):
-        chosen.add(int(above[-1]))
-    for i in sorted(chosen):
-        standard = [_standard_inputs(m, float(curves.threshold[i])) for m in inputs.matches]
-        out[i] = sum(clear_metrics(s, inputs.params.iou_threshold)["IDSW"] for s in standard)
-    return out
 
 
 def operating_point_at(curves: Curves, n_gt: int, threshold: float) -> dict[str, float]:
@@ -169,7 +135,9 @@ def evaluate_scenes(scenes: list[SceneData], params: EvalParams, threshold: floa
     curves = inputs.curves
     curve_frame = pd.DataFrame({k: getattr(curves, k) for k in (
         "threshold", "recall", "precision", "close_fit_recall", "id_switches", "mota", "tp", "fp", "motp")})
-    curve_frame["clear_id_switches"] = clear_switch_curve(inputs)
+    curve_frame["clear_id_switches"] = clear_switch_curve(curves.threshold, curves.recall,
+                                                          float(inputs.operating_point["threshold"]),
+                                                          inputs.matches, params.iou_threshold)
     pred_frame = pd.DataFrame(columns=["threshold", "recall", "precision"])
     if inputs.prediction_curves is not None:
         pc = inputs.prediction_curves

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from evaluation_cases import CALIB, car, ground_truth, table
 
-from framework.evaluation.evaluate import SceneData, evaluate_scenes
-from framework.evaluation.prepare import EvalParams
+from framework.evaluation.clear_curve import clear_switches_at
+from framework.evaluation.evaluate import SceneData, _standard_inputs, evaluate_scenes
+from framework.evaluation.metrics import clear_metrics
+from framework.evaluation.prepare import EvalParams, FrameMatches
 from framework.evaluation.scene_results import SCENE_KEYS, per_scene_console, per_scene_markdown
 
 # Two scored cars for three frames; car 11 is followed by track 2 (0.8), then by track 3 (0.4: a CLEAR
@@ -89,3 +92,29 @@ def test_clear_switch_curve_counts_clear_switches_at_its_thresholds() -> None:
     # the paper's previous-frame count is unchanged beside it
     assert curves["id_switches"].dtype.kind == "i"
 
+
+
+def _random_frames(rng: np.random.Generator, n_frames: int) -> list[FrameMatches]:
+    """Frames with crowded pairs (several GT over one estimate and back), ignored estimates, empty frames."""
+    frames = []
+    for f in range(n_frames):
+        n_gt, n_est = int(rng.integers(0, 4)), int(rng.integers(0, 5))
+        gt = rng.choice(6, size=n_gt, replace=False).astype(np.int64)
+        trk = rng.choice(9, size=n_est, replace=False).astype(np.int64)
+        iou = rng.random((n_gt, n_est)) * (rng.random((n_gt, n_est)) < 0.7)
+        zeros = np.zeros(n_est)
+        frames.append(FrameMatches(f, trk, np.round(rng.random(n_est), 1), np.full(n_est, -1), zeros,
+                                   zeros.astype(bool), rng.random(n_est) < 0.1, gt, iou))
+    return frames
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_fast_clear_count_is_clear_metrics_count(seed: int) -> None:
+    """clear_switches_at counts exactly what clear_metrics counts on the same kept estimates, at every threshold."""
+    rng = np.random.default_rng(seed)
+    scenes = [_random_frames(rng, int(rng.integers(5, 40))) for _ in range(3)]
+    thresholds = [1.0, 0.9, 0.7, 0.5, 0.3, 0.1, 0.0]
+    fast = clear_switches_at(scenes, thresholds, 0.3).tolist()
+    slow = [sum(clear_metrics(_standard_inputs(m, t), 0.3)["IDSW"] for m in scenes) for t in thresholds]
+    assert fast == slow
+    assert max(slow) > 0  # the random frames do switch ids, so the comparison means something

@@ -128,3 +128,14 @@ def test_units_are_json_numbers(real_run: dict, tmp_path: Path) -> None:
     path = tmp_path / "m.json"
     path.write_text(json.dumps({k: real_run[k] for k in ("per_scene_sums", "per_block")}))
     assert json.loads(path.read_text())["per_scene_sums"] == real_run["per_scene_sums"]
+
+
+def test_per_scene_results_of_a_real_run_add_up(real_run: dict) -> None:
+    """Real detections without tracking (hundreds of CLEAR switches): each scene's counts sum to the run's."""
+    rows = real_run["per_scene"]
+    assert [r["sequence"] for r in rows] == real_run["per_scene_sums"]["sequence"] == [0, 3]
+    for key in ("n_gt", "fp", "fn", "clear_id_switches"):
+        assert sum(r[key] for r in rows) == real_run[key], key
+    assert real_run["clear_id_switches"] > 100
+    assert [r["mota"] for r in rows] == [recombine({k: [v[i]] for k, v in real_run["per_scene_sums"].items()
+                                                    if k != "note"}, "mota") for i in range(2)]
