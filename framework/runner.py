@@ -372,17 +372,18 @@ def _run_into(plan: RunPlan, out: Path, ledger: Any, clock: CompileClock) -> dic
         "config": {"detector": settings.detector, "tracker": settings.tracker, "eval": settings.eval.__dict__,
                    "dataset_root": str(settings.dataset_root), "lidar": settings.lidar, "seed": settings.seed},
     })
-    atomic_write_text(out / "curves.csv", curves.to_csv(index=False))
-    atomic_write_text(out / "prediction_curves.csv", pred_curves.to_csv(index=False))
-    from framework.evaluation.scene_results import per_scene_markdown
+    _write_tables_and_figure(out, metrics, curves, pred_curves, f"{det_spec.name}: {detector.provenance}")
+    return metrics
 
-    atomic_write_text(out / "per_scene.md", f"# Per-scene results: {trk_spec.name} on {det_spec.name}\n\n"
-                                            + per_scene_markdown(metrics))
+
+def _write_tables_and_figure(out: Path, metrics: dict[str, Any], curves: Any, pred_curves: Any, title: str) -> None:
+    """The end of a run's outputs: the sweep tables, ``per_scene.md`` and ``four_panel.png``."""
+    from framework.evaluation.scene_results import per_scene_markdown
     from framework.reports.names import run_name
     from framework.reports.plots import four_panel  # matplotlib: imported when the figure is drawn, not at start-up
 
-    label = run_name(metrics)
-
-    four_panel({label: (curves, pred_curves)}, out / "four_panel.png",
-               title=f"{det_spec.name}: {detector.provenance}")
-    return metrics
+    atomic_write_text(out / "curves.csv", curves.to_csv(index=False))
+    atomic_write_text(out / "prediction_curves.csv", pred_curves.to_csv(index=False))
+    atomic_write_text(out / "per_scene.md", f"# Per-scene results: {metrics['tracker']} on {metrics['detector']}\n\n"
+                                            + per_scene_markdown(metrics))
+    four_panel({run_name(metrics): (curves, pred_curves)}, out / "four_panel.png", title=title)
