@@ -8,7 +8,7 @@ frames), more than the rest of the evaluation for a few dozen points. This compu
 faster, from one observation: in a frame where the allowed pairs (IoU ≥ the matching threshold, among the kept
 estimates) already form a matching — almost every frame — CLEAR keeps exactly those pairs, whatever the previous
 frame; only the other ("ambiguous") frames need the sequential Hungarian step with the continuation bonus,
-done with CLEAR's own :func:`~framework.evaluation.metrics.clear._match_frame`. The switches then follow from
+done with CLEAR's own :func:`~framework.evaluation.metrics.clear.match_frame`. The switches then follow from
 the matches alone (a GT matched to another tracker id than at its previous match). Tests pin it to
 ``clear_metrics`` on random sequences and on a real run.
 """
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from framework.evaluation.metrics.clear import EPS, _match_frame
+from framework.evaluation.metrics.clear import EPS, match_frame
 from framework.evaluation.prepare import FrameMatches
 
 #: Points of the sweep at which the CLEAR switches are counted: evenly spaced in recall from
@@ -103,7 +103,7 @@ def _scene_switches(matches: Sequence[FrameMatches], pairs: _ScenePairs, thresho
                     previous[row] = where.get(g, -1)
                 keep = ~m.est_is_ignored & (m.est_score >= threshold)
                 trk = pairs.dense[f][keep]
-                rows, cols = _match_frame(previous, trk, m.iou_scored[:, keep], iou_threshold)
+                rows, cols = match_frame(previous, trk, m.iou_scored[:, keep], iou_threshold)
                 solved[f] = (m.gt_track_id[rows], trk[cols])
                 frames.append(np.full(len(rows), f))
                 gts.append(m.gt_track_id[rows])

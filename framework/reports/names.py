@@ -9,7 +9,10 @@ settings in words ("PDFMHT w/o detectability, genuity").
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 from typing import Any
+
+import yaml
 
 #: Display names of the framework's detectors and trackers (others keep their plugin name).
 DETECTOR_NAMES = {"pointrcnn": "PointRCNN", "voxeljones": "Voxel Jones", "mono3d": "MonoGRNet stand-in",
@@ -17,15 +20,21 @@ DETECTOR_NAMES = {"pointrcnn": "PointRCNN", "voxeljones": "Voxel Jones", "mono3d
 TRACKER_NAMES = {"pdfmht": "PDFMHT", "ab3dmot": "AB3DMOT", "none": "no tracking"}
 
 
-@functools.cache
-def _row_names() -> dict[tuple[str, str, str], str]:
-    """(detector, tracker, variant) → paper row name, for every row of ``conf/row`` (empty when unreadable)."""
-    try:
-        from framework.rows import row_configs, row_variant
+#: The paper rows (``conf/row/*.yaml``, as :data:`framework.rows.CONF_ROW`; read here as plain YAML, because
+#: this module is imported by the runner and :mod:`framework.rows` imports the config, which imports the runner).
+CONF_ROW = Path(__file__).resolve().parents[2] / "conf" / "row"
 
-        return {(r.detector, r.tracker, row_variant(r)): r.paper_row for r in row_configs() if r.paper_row}
-    except Exception:  # a legend falls back to the short name, never fails a run
-        return {}
+
+@functools.cache
+def paper_row_name(row: str) -> str:
+    """The paper's name of the row ``conf/row/<row>.yaml`` (``row.paper_row``), "" when there is none."""
+    if not row:
+        return ""
+    try:
+        text = yaml.safe_load((CONF_ROW / f"{row}.yaml").read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return ""
+    return str((text.get("row") or {}).get("paper_row", "") or "") if isinstance(text, dict) else ""
 
 
 def _split_variant(variant: str) -> list[str]:
@@ -58,14 +67,20 @@ def short_name(tracker: str, variant: str = "") -> str:
         f"{TRACKER_NAMES.get(tracker, tracker)} {'; '.join(words)}"
 
 
-def run_name(metrics: dict[str, Any], with_detector: bool = False) -> str:
-    """The legend name of a run: its paper row name (from ``metrics["row"]`` or its settings), else short."""
+def run_name(metrics: dict[str, Any], with_detector: bool = False,
+             rows: dict[tuple[str, str, str], str] | None = None) -> str:
+    """The legend name of a run: its paper row name, else a short one.
+
+    The row is ``metrics["row"]`` (a run started with ``+row=<name>``) or, given ``rows`` (
+    :func:`framework.reports.row_names.row_names`: (detector, tracker, variant) → paper name), the row whose
+    settings the run has (the equivalent command line of a row).
+    """
     detector, tracker, variant = metrics.get("detector", ""), metrics.get("tracker", ""), metrics.get("variant") or ""
-    paper = _row_names().get((detector, tracker, variant))
+    paper = paper_row_name(str(metrics.get("row") or "")) or (rows or {}).get((detector, tracker, variant))
     if paper:
         return paper
     name = short_name(tracker, variant)
     return f"{DETECTOR_NAMES.get(detector, detector)} / {name}" if with_detector else name
 
 
-__all__ = ["DETECTOR_NAMES", "TRACKER_NAMES", "run_name", "short_name"]
+__all__ = ["DETECTOR_NAMES", "TRACKER_NAMES", "paper_row_name", "run_name", "short_name"]

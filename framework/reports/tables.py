@@ -20,6 +20,7 @@ from framework.evaluation.units import BLOCK_FRAMES, MIN_SCENES
 from framework.io import atomic_write_text
 from framework.reports.names import run_name
 from framework.reports.plots import four_panel
+from framework.reports.row_names import row_names
 from framework.reports.uncertainty import N_BOOT, SEED, interval
 
 log = logging.getLogger(__name__)
@@ -203,7 +204,7 @@ def draw_figures(runs: list[tuple[Path, dict]], results_dir: Path) -> None:
         for run_dir, m in runs:
             if m["detector"] not in members or not (run_dir / "curves.csv").is_file():
                 continue
-            label = run_name(m, with_detector=len(members) > 1)
+            label = run_name(m, with_detector=len(members) > 1, rows=row_names())
             if label in curves:
                 label += f" [{run_dir.name}]"
             pred_path = run_dir / "prediction_curves.csv"

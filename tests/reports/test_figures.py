@@ -9,6 +9,7 @@ import pytest
 
 from framework.reports.names import run_name, short_name
 from framework.reports.plots import PALETTE, draw_four_panel
+from framework.reports.row_names import row_names
 
 
 def _curves(mota_peak: float, switches: float, clear: bool = True) -> pd.DataFrame:
@@ -62,11 +63,17 @@ def test_panel_four_says_which_tracker_has_no_predictions(figure) -> None:
 
 
 def test_paper_rows_get_their_names_and_other_runs_short_ones() -> None:
-    assert run_name({"detector": "pointrcnn", "tracker": "pdfmht", "variant": ""}) == "PointRCNN / PDFMHT"
-    assert run_name({"detector": "pointrcnn", "tracker": "pdfmht", "variant": "detectability=false"}) == \
+    rows = row_names()
+    assert run_name({"detector": "pointrcnn", "tracker": "pdfmht", "variant": ""}, rows=rows) == "PointRCNN / PDFMHT"
+    assert run_name({"detector": "pointrcnn", "tracker": "pdfmht", "variant": "detectability=false"}, rows=rows) == \
         "PointRCNN / w/o Detectability"
-    assert run_name({"detector": "pointrcnn", "tracker": "pdfmht", "variant": "detectability=false,genuity=false"}) \
-        == "PDFMHT w/o detectability, genuity"
+    assert run_name({"detector": "pointrcnn", "tracker": "pdfmht", "variant": "detectability=false,genuity=false"},
+                    rows=rows) == "PDFMHT w/o detectability, genuity"
+    # a run started with +row=<name> is named from its row file, without the settings lookup
+    assert run_name({"detector": "pointrcnn", "tracker": "pdfmht", "variant": "genuity=false",
+                     "row": "pointrcnn-wo_genuity"}) == "PointRCNN / w/o Genuity, cutoff 0.15 (authors' note)"
+    assert run_name({"detector": "pointrcnn", "tracker": "pdfmht", "variant": "genuity=false"}) == \
+        "PDFMHT w/o genuity"
     assert run_name({"detector": "voxeljones", "tracker": "pdfmht", "variant": "hypotheses=10"},
                     with_detector=True) == "Voxel Jones / PDFMHT hypotheses 10"
     assert short_name("ab3dmot", "dataset.scenes=['0','3'],preset=2022") == \

@@ -30,7 +30,7 @@ COUNT_FIELDS = ("TP", "FN", "FP", "IDSW", "MT", "PT", "ML", "Frag")
 def clear_metrics(seq: SequenceMatches, threshold: float = 0.5) -> dict[str, Any]:
     """CLEAR MOT metrics of one sequence.
 
-    Matching, frame by frame: :func:`_match_frame`. Counts: ``TP`` = matches, ``FN`` = unmatched GT,
+    Matching, frame by frame: :func:`match_frame`. Counts: ``TP`` = matches, ``FN`` = unmatched GT,
     ``FP`` = unmatched tracker detections. ``IDSW`` counts a matched GT whose tracker id differs from
     the id it was *last* matched to, in any earlier frame, however long ago (last-matched convention;
     a GT's first match is never a switch).
@@ -87,7 +87,7 @@ def clear_metrics(seq: SequenceMatches, threshold: float = 0.5) -> dict[str, Any
             res["FN"] += len(gt)
             continue
 
-        rows, cols = _match_frame(prev_frame_match[gt], trk, sim, threshold)
+        rows, cols = match_frame(prev_frame_match[gt], trk, sim, threshold)
         matched_gt, matched_trk = gt[rows], trk[cols]
 
         previous = last_match[matched_gt]
@@ -108,7 +108,7 @@ def clear_metrics(seq: SequenceMatches, threshold: float = 0.5) -> dict[str, Any
     return _final_fields(_trajectory_counts(res, frames_matched, frames_present, track_starts))
 
 
-def _match_frame(previous: np.ndarray, trk: np.ndarray, sim: np.ndarray, threshold: float
+def match_frame(previous: np.ndarray, trk: np.ndarray, sim: np.ndarray, threshold: float
                  ) -> tuple[np.ndarray, np.ndarray]:
     """The (GT row, tracker column) pairs matched in one frame.
 
