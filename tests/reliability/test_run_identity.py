@@ -32,7 +32,8 @@ def run_cli(*args: str, cwd: Path, check: bool = True) -> subprocess.CompletedPr
 
 
 def run_dir_of(result: subprocess.CompletedProcess) -> Path:
-    return Path(result.stdout.strip().splitlines()[-1].rsplit("-> ", 1)[1])
+    summary = next(line for line in reversed(result.stdout.splitlines()) if "-> " in line)  # per-scene table after it
+    return Path(summary.rsplit("-> ", 1)[1])
 
 
 def mota_of(result: subprocess.CompletedProcess) -> float:
