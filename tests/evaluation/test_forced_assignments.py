@@ -11,7 +11,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from framework.assignment import forced_pairs
-from framework.evaluation.metrics.clear import _match_frame
+from framework.evaluation.metrics.clear import match_frame
 from framework.evaluation.metrics.hota import _hota_matches
 
 EPS = np.finfo(float).eps
@@ -42,7 +42,7 @@ def test_clear_matches_are_the_solvers():
     for rng, sim, _ in _frames(seed=1):
         g, k = sim.shape
         previous, trk = rng.integers(-1, max(k, 1), g), np.arange(k)
-        rows, cols = _match_frame(previous, trk, sim, 0.5)
+        rows, cols = match_frame(previous, trk, sim, 0.5)
         score = 1000.0 * (previous[:, None] == trk[None, :]) + sim
         score[sim < 0.5 - EPS] = 0.0
         r, c = linear_sum_assignment(-score)
