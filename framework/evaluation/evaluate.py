@@ -7,7 +7,8 @@ from that one :class:`~framework.evaluation.metrics.base.MetricInputs`, so this 
 ``python -m framework.evaluation RUN_DIR`` re-scores a finished run from its ``estimates/`` and
 ``predictions/`` files and its ``metrics.json`` scene list, without running any tracker.
 
-Besides the headline numbers, the metrics carry ``per_scene`` and ``per_block``: the sums behind MOTA and HOTA
+Besides the headline numbers, the metrics carry ``per_scene`` (each scene's numbers,
+:mod:`framework.evaluation.scene_results`) and ``per_scene_sums`` / ``per_block``: the sums behind MOTA and HOTA
 for each scene and each block of frames (:mod:`framework.evaluation.units`), from which
 :mod:`framework.reports.uncertainty` bootstraps intervals. They are computed from the same matches and at the
 same threshold, and do not change any headline number.
@@ -26,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from framework.estimates import EstimateTable
+from framework.evaluation.clear_curve import clear_switch_curve
 from framework.evaluation.metrics.base import MetricInputs, MetricSpec, SceneData
 from framework.evaluation.metrics.data import SequenceMatches
 from framework.evaluation.metrics.paper import (
@@ -133,6 +135,9 @@ def evaluate_scenes(scenes: list[SceneData], params: EvalParams, threshold: floa
     curves = inputs.curves
     curve_frame = pd.DataFrame({k: getattr(curves, k) for k in (
         "threshold", "recall", "precision", "close_fit_recall", "id_switches", "mota", "tp", "fp", "motp")})
+    curve_frame["clear_id_switches"] = clear_switch_curve(curves.threshold, curves.recall,
+                                                          float(inputs.operating_point["threshold"]),
+                                                          inputs.matches, params.iou_threshold)
     pred_frame = pd.DataFrame(columns=["threshold", "recall", "precision"])
     if inputs.prediction_curves is not None:
         pc = inputs.prediction_curves
