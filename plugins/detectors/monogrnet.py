@@ -69,8 +69,8 @@ class MonoGRNetParams:
     half_width_bounds: list[float] = param([0.65, 1.2], gt=0, length=2)
     min_probability: float = param(0.0, ge=0, lt=1)  #: keep p > this (the authors apply no cut: 0)
     min_x: float = param(-3.0)  #: region of interest, m: min_x < x < max_x, |y| < max_abs_y
-    max_x: float = param(57.0)
-    max_abs_y: float = param(48.0, ge=0)
+    max_x: float = param(57.0)  #: region of interest: keep x < this [m]
+    max_abs_y: float = param(48.0, ge=0)  #: region of interest: keep |y| < this [m]
 
 
 def score_to_probability(score: NDArray) -> NDArray[np.float64]:

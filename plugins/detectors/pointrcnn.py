@@ -44,10 +44,10 @@ class PointRCNNParams:
 
     path: str = param("", path=True)  #: folder of saved detections; empty = ``<dataset.root>/detections/pointrcnn``
     score_offset: float = param(3.0)  #: p = sigmoid(score − offset)  (SPEC §1.4)
-    max_probability: float = param(0.99, gt=0, le=1)
+    max_probability: float = param(0.99, gt=0, le=1)  #: probabilities are clipped to at most this
     min_probability: float = param(0.03, ge=0, lt=1)  #: keep p > this
-    max_x: float = param(57.0)  #: region of interest, m
-    max_abs_y: float = param(48.0, ge=0)
+    max_x: float = param(57.0)  #: region of interest: keep x < this [m]
+    max_abs_y: float = param(48.0, ge=0)  #: keep |y| < this [m]
     #: x, y, θ, l/2, w/2
     noise_std: list[float] = param([0.4, 0.4, 0.2, 0.5, 0.25], gt=0, length=5)
 

@@ -38,16 +38,16 @@ class Mono3DParams:
     # --- fitted: the values printed by `python -m plugins.detectors.mono3d.calibrate` (scenes 10-20 only),
     # rounded; tests/detectors/test_mono3d.py refits them and checks these defaults. ---
     probability_slope: float = param(0.596, gt=0)  #: p = sigmoid(slope·logit(score) + intercept)
-    probability_intercept: float = param(1.441)
+    probability_intercept: float = param(1.441)  #: the intercept of that sigmoid
     car_height: float = param(1.504, gt=0)  #: effective car height H of the height range Z = f_y·H/(y2 − y1) [m]
     height_centre_offset: float = param(2.47)  #: car centre beyond the height range's near-face point [m]
     height_std_floor: float = param(0.261, ge=0)  #: height range std = √(floor² + (ratio·r)² + (quadratic·r²)²) [m]
-    height_std_ratio: float = param(0.0564, ge=0)
+    height_std_ratio: float = param(0.0564, ge=0)  #: height range std: its term proportional to range
     height_std_quadratic: float = param(0.00066, ge=0)  #: [1/m]
     centre_offset: float = param(0.96)  #: car centre beyond the bottom-edge ground point, along the line of sight [m]
     #: ground range std, the same form [m] (floor and ratio fit to 0: pure r²)
     range_std_floor: float = param(0.0, ge=0)
-    range_std_ratio: float = param(0.0, ge=0)
+    range_std_ratio: float = param(0.0, ge=0)  #: ground range std: its term proportional to range
     range_std_quadratic: float = param(0.00713, ge=0)  #: [1/m]
     lateral_std: float = param(0.121, gt=0)  #: std across the line of sight = lateral_std + bearing_std·range [m]
     bearing_std: float = param(0.0, ge=0)  #: [rad]
@@ -60,29 +60,29 @@ class Mono3DParams:
     heading_std: float = param(0.3927, gt=0)  #: heading_method=constant: heading 0, this std [rad] (≥ π/8)
     # heading_method=aspect (heading.py), fitted on scenes 10-20 by calibrate.fit_heading. Prior of the heading
     # modulo π: weight·N(0, std²) + (1 − weight)·uniform (cars along the ego lane, or any way) ...
-    heading_prior_weight: float = param(0.770, gt=0, lt=1)
+    heading_prior_weight: float = param(0.770, gt=0, lt=1)  #: weight of the along-the-lane part of that prior
     heading_prior_std: float = param(0.0448, gt=0, le=1)  #: [rad]
     # ... and box aspect ratio (x2 − x1)/(y2 − y1) = (side + side_near/r)|sin β| + (end + end_near/r)|cos β|
     # (β = heading − bearing, r the reference range [m]), log-normal with std log_std and an outlier fraction
-    aspect_side: float = param(2.704, gt=0, le=10)
-    aspect_end: float = param(1.098, gt=0, le=10)
+    aspect_side: float = param(2.704, gt=0, le=10)  #: aspect ratio of a car seen from the side (far away)
+    aspect_end: float = param(1.098, gt=0, le=10)  #: aspect ratio of a car seen from behind or ahead (far away)
     aspect_side_near: float = param(-7.07, ge=-50, le=50)  #: [m]
     aspect_end_near: float = param(-2.00, ge=-50, le=50)  #: [m]
-    aspect_log_std: float = param(0.0772, gt=0, le=1)
+    aspect_log_std: float = param(0.0772, gt=0, le=1)  #: std of the log aspect ratio around that model
     aspect_outlier: float = param(0.0039, ge=0, lt=1)  #: boxes whose aspect says nothing (occluded, merged)
     #: added in quadrature to the posterior's std [rad]; tuned (not fitted) on scenes 10-20 by pdfmht MOTA
     heading_std_floor: float = param(0.3, ge=0, le=1)
     half_length: float = param(1.93, gt=0)  #: measured half length [m] (clamped to [1.45, 2.45])
-    half_length_std: float = param(0.20, gt=0)
+    half_length_std: float = param(0.20, gt=0)  #: std of the measured half length [m]
     half_width: float = param(0.82, gt=0)  #: measured half width [m] (clamped to [0.65, 1.2])
-    half_width_std: float = param(0.053, gt=0)
+    half_width_std: float = param(0.053, gt=0)  #: std of the measured half width [m]
     half_height: float = param(0.76, ge=0)  #: box half height [m]; the box stands on the ground
     # --- region and probability cut (as the paper's sensors) ---
-    max_probability: float = param(0.99, gt=0, le=1)
+    max_probability: float = param(0.99, gt=0, le=1)  #: probabilities are clipped to at most this
     min_probability: float = param(0.03, ge=0, lt=1)  #: keep p > this
     min_x: float = param(-3.0)  #: region of interest, m: min_x < x < max_x, |y| < max_abs_y
-    max_x: float = param(57.0)
-    max_abs_y: float = param(48.0, ge=0)
+    max_x: float = param(57.0)  #: region of interest: keep x < this [m]
+    max_abs_y: float = param(48.0, ge=0)  #: region of interest: keep |y| < this [m]
     # --- diagnostic ---
     #: none | range | range_heading: DIAGNOSTIC ONLY, uses ground truth. Boxes matched to a labelled Car/Van
     #: (image IoU ≥ 0.5) get the label's true range on their own bearing (and, range_heading, its heading);

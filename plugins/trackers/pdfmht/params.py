@@ -53,18 +53,18 @@ class PDFMHTParams:
     survival: float = param(0.997, gt=0, le=1)  #: per step, all objects
     #: per step, a persistent false object (= survival: no difference, the authors')
     false_survival: float = param(0.997, ge=0, le=1)
-    detectability_steady_state: float = param(0.99, gt=0, le=1)
+    detectability_steady_state: float = param(0.99, gt=0, le=1)  #: d*, the detectability each step moves towards
     detectability_timestep_ratio: float = param(0.75, gt=0, le=1)  #: d ← d·(1 − a) + d*·a per step
     #: a used when detectability=false (misses independent in time)
     no_detectability_ratio: float = param(0.9999, gt=0, le=1)
     exist_object_ratio: float = param(0.65, gt=0, lt=1)  #: new-object existence 0.65·o / (0.65·o + 0.35)
     stationary_speed: float = param(3.5, gt=0)  #: m/s; genuity motion rule s = 3.5 / max(|v|, 3.5)
-    min_stationaryness: float = param(0.3, ge=0, le=1)
+    min_stationaryness: float = param(0.3, ge=0, le=1)  #: floor of that motion rule's s
     #: running RMS of scores for the first N detections, then exponential 0.9/0.1
     rms_window: int = param(10, ge=0, le=1000)
     report_cutoff: float = param(0.1, ge=0, lt=1)  #: report objects with existence·genuity above this
     # --- region of interest (SPEC §1.5 prediction step 2) ---
-    roi_slope: float = param(0.87, ge=0)
+    roi_slope: float = param(0.87, ge=0)  #: sides: inside when |y| ≤ slope·x + offset (roi_inner/outer)
     #: x_min, x_max, |y| offset: r halved
     roi_inner: list[float] = param([0.0, 55.0, 1.87], length=3)
     #: outside: r = 0
@@ -97,7 +97,7 @@ class PDFMHTParams:
     fusion_box_log_rate: float = param(-2.0)  #: + log laser occupancy: a lidar box is clutter
     fusion_fragment_log_rate: float = param(0.5)  #: the same for a position-only fragment
     fusion_laser_evidence: float = param(0.5, ge=0)  #: laser grid += this per lidar return, then × decay
-    fusion_laser_decay: float = param(0.5, ge=0, le=1)
+    fusion_laser_decay: float = param(0.5, ge=0, le=1)  #: the laser grid's factor per frame
     #: clip of the laser grid
     fusion_laser_occupancy_range: list[float] = param([0.05, 1.0], gt=0, le=1, length=2)
     fusion_bias_gain: float = param(0.2, ge=0, le=1)  #: steady-state gain of the camera range-bias feature
