@@ -68,4 +68,5 @@ def test_a_misspelt_plugin_before_help_is_the_one_line_error() -> None:
     proc = subprocess.run([sys.executable, "run.py", "tracker=pdfmt", "--help"], cwd=REPO_ROOT, capture_output=True,
                           text=True, timeout=120, env={**os.environ, "MPLBACKEND": "Agg"})
     assert proc.returncode == 2 and proc.stdout == ""
-    assert proc.stderr.strip() == "error: unknown tracker 'pdfmt'; available trackers: ab3dmot, none, pdfmht"
+    available = ", ".join(sorted(REGISTRY.table("tracker")))  # an installed plugin package adds its trackers
+    assert proc.stderr.strip() == f"error: unknown tracker 'pdfmt'; available trackers: {available}"
